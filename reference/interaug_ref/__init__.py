@@ -1,0 +1,1 @@
+"""PyTorch reference of the interaug model (see ../shared/MODEL.md)."""

@@ -1,0 +1,250 @@
+"""Data → InteractionMesh augmentation → training → fixtures/<model>/ (one command).
+
+    python3 reference/make_fixtures.py                      # both models
+    python3 reference/make_fixtures.py --model cmu25-small  # one model
+    python3 reference/make_fixtures.py --traces-only        # reuse weights, rewrite traces
+
+See fixtures/README.md for the files written.
+"""
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: the solver's tiny systems
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+import torch
+from safetensors.numpy import save_file as save_np
+from safetensors.torch import load_file, save_file
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from interaug_ref import data, dataset, sampler  # noqa: E402
+from interaug_ref.model import InterAug  # noqa: E402
+from interaug_ref.train import evaluate, train  # noqa: E402
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
+CACHE = os.path.join(ROOT, "reference", ".cache")
+
+MODELS = {
+    "cmu25-small": {"hidden": 64, "skeleton_latent": 64, "condition": 16},
+    "cmu25-paper": {"hidden": 256, "skeleton_latent": 256, "condition": 16},
+}
+# [joint of A, joint of B]: A's right hand to B's right hand (handshake, high five, the
+# pull's grip) and A's right hand to B's left forearm (the stumble). See PAIRS.md.
+CONTACT_PAIRS = [[24, 24], [24, 19]]
+STEPS_TRACED = 3
+
+
+def make_config(name, names, parents):
+    c = {"name": name, "joints": len(names), "parents": parents, "joint_names": names,
+         "temporal_kernel": 5, "strides": [1, 2, 2, 2, 1], "fps": 30,
+         "contact_pairs": CONTACT_PAIRS, "templates": list(data.PAIRS.keys())}
+    c.update(MODELS[name])
+    return c
+
+
+def load_inference_weights(model, path):
+    sd = load_file(path)
+    for k in list(sd):
+        if k.endswith("tconv.weight"):
+            sd[k] = sd[k].unsqueeze(-1)
+    missing, unexpected = model.load_state_dict(sd, strict=False)
+    assert not unexpected, unexpected
+    inf = [k for k in missing if k.startswith(("mlp2.", "ggru", "stgcn3.")) and "num_batches" not in k]
+    assert not inf, inf
+
+
+def trace_cases(ds):
+    """The golden cases: (name, task, template, latents, seed, scale words, b_s or dataset index)."""
+    J = 25
+    cases = []
+
+    def uni(s):
+        return np.full(J - 1, s, dtype=np.float32)
+
+    def bone(b, s):
+        v = np.ones(J - 1, dtype=np.float32)
+        v[b] = s
+        return v
+
+    full = [0.65, 0.75, 0.9, 1.0, 1.1, 1.25, 1.3]
+    for tpl, scales in (("pull", full), ("handshake", full), ("highfive", [0.65, 1.0, 1.3]),
+                        ("stumble", [0.65, 1.0, 1.3])):
+        for s in scales:
+            cases.append((f"retarget-{tpl}-u{s:.2f}-zero", "retarget", tpl, "zero", None,
+                          f"uniform {s:.2f}", uni(s)))
+    for tpl, s, seed in (("pull", 1.25, 3), ("handshake", 0.75, 11), ("highfive", 1.1, 5),
+                         ("stumble", 0.9, 8)):
+        cases.append((f"retarget-{tpl}-u{s:.2f}-seed{seed}", "retarget", tpl, "seeded", seed,
+                      f"uniform {s:.2f}", uni(s)))
+    for tpl, b, bname, s, lat, seed in (("pull", 22, "RightForeArm", 1.25, "zero", None),
+                                        ("handshake", 17, "LeftArm", 0.8, "seeded", 21),
+                                        ("highfive", 11, "Spine", 0.75, "zero", None),
+                                        ("stumble", 23, "RightHand", 1.2, "seeded", 4)):
+        tag = "zero" if lat == "zero" else f"seed{seed}"
+        cases.append((f"retarget-{tpl}-{bname}{s:.2f}-{tag}", "retarget", tpl, lat, seed,
+                      f"bone {bname} {s:.2f}", bone(b, s)))
+    for tpl in data.PAIRS:
+        cases.append((f"generate-{tpl}-zero", "generate", tpl, "zero", None, "from the prior", None))
+        seed = 100 + len(cases)
+        cases.append((f"generate-{tpl}-seed{seed}", "generate", tpl, "seeded", seed, "from the prior", None))
+    # adaptation to InteractionMesh-solved B motions (keyframed motions the model did not make)
+    for tpl, label, lat, seed in (("pull", "uniform 0.80", "zero", None), ("pull", "bone RightArm 1.20", "seeded", 31),
+                                  ("handshake", "uniform 1.20", "seeded", 32), ("handshake", "bone Head 0.75", "zero", None),
+                                  ("highfive", "uniform 0.85", "zero", None), ("highfive", "bone LeftForeArm 1.25", "seeded", 33),
+                                  ("stumble", "uniform 1.15", "zero", None), ("stumble", "bone Spine1 0.80", "seeded", 34)):
+        idx = [i for i in range(len(ds["template"])) if ds["template"][i] == tpl and ds["label"][i] == label]
+        assert len(idx) == 1, (tpl, label)
+        tag = "zero" if lat == "zero" else f"seed{seed}"
+        cases.append((f"adapt-{tpl}-{label.replace(' ', '')}-{tag}", "adapt", tpl, lat, seed,
+                      f"B motion solved for {label}", idx[0]))
+    return cases
+
+
+@torch.no_grad()
+def write_traces(model, cfg, ds, templates, path):
+    J, d_h, d_z = cfg["joints"], cfg["hidden"], cfg["skeleton_latent"]
+    tensors, meta = {}, []
+    for name, task, tpl, lat, seed, words, arg in trace_cases(ds):
+        if lat == "seeded":
+            z_s, z_b, z_a = sampler.latents(seed, J, d_h, d_z)
+        else:
+            z_s, z_b, z_a = (np.zeros(d_z, np.float32), np.zeros((J, d_h), np.float32),
+                             np.zeros((J, d_h), np.float32))
+        qa_hat = torch.tensor(templates[tpl][0]).unsqueeze(0)
+        qb_hat = torch.tensor(templates[tpl][1]).unsqueeze(0)
+        t = {}
+        if task == "adapt":
+            q_b = torch.tensor(ds["q_b"][arg]).unsqueeze(0)
+            t["q_b_in"] = q_b[0]
+        else:
+            if task == "generate":
+                b_s = model.decode_bs(torch.tensor(z_s).unsqueeze(0))
+                t["z_s"] = torch.tensor(z_s)
+            else:
+                b_s = torch.tensor(arg).unsqueeze(0)
+                t["b_s_in"] = b_s[0]
+            t["z_b"] = torch.tensor(z_b)
+            q_b, tr1 = model.retarget_b(torch.tensor(z_b).unsqueeze(0), b_s, qb_hat, STEPS_TRACED)
+            t["b_s"] = b_s[0]
+            for k, v in tr1.items():
+                t[f"ggru1.{k}"] = torch.stack([x[0] for x in v])
+        c_b = model.condition(q_b)
+        q_a, tr2 = model.adapt_a(torch.tensor(z_a).unsqueeze(0), c_b, qa_hat, STEPS_TRACED)
+        t["z_a"] = torch.tensor(z_a)
+        t["q_b"] = q_b[0]
+        t["c_b"] = c_b[0]
+        t["q_a"] = q_a[0]
+        for k, v in tr2.items():
+            t[f"ggru2.{k}"] = torch.stack([x[0] for x in v])
+        for k, v in t.items():
+            tensors[f"{name}.{k}"] = v.detach().to(torch.float32).clone().contiguous()
+        meta.append({"name": name, "task": task, "template": tpl, "latents": lat, "seed": seed,
+                     "scale": words, "steps_traced": STEPS_TRACED})
+    save_file(tensors, path, metadata={"cases": json.dumps(meta)})
+    return len(meta)
+
+
+def cpu_name():
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+        for line in out.splitlines():
+            if line.startswith("Model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def write_report(path, cfg, ds, splits, results, imesh_stats):
+    lines = [f"# {cfg['name']}: training and float accuracy", "",
+             f"J={cfg['joints']}, d_h={cfg['hidden']}, d_z={cfg['skeleton_latent']}, "
+             f"d_c={cfg['condition']}, k_t={cfg['temporal_kernel']}.", "",
+             "## Data", "",
+             f"{len(ds['template'])} clips: the four CMU base pairs (handshake 18_01+19_01, "
+             "high five 20_11+21_11, pull 18_03+19_03, stumble 22_12+23_12; A = the first subject, "
+             "B = the second), each with 11 uniform scalings of B (0.75 … 1.25 step 0.05) and "
+             "10 upper-body bones × 10 single-bone scalings, solved by the InteractionMesh-style "
+             "optimisation of `reference/interaug_ref/imesh.py`.", "",
+             f"InteractionMesh solve time: {imesh_stats['mean']:.2f} s per clip on average "
+             f"({imesh_stats['per_frame_ms']:.1f} ms per frame, {imesh_stats['total']:.0f} s for all "
+             f"clips, one core each of 2 processes, {cpu_name()}); the paper quotes ~120 s per "
+             "optimisation (with manual weight tuning).", "",
+             "## Results (retargeting, B_s given, zero latents, against the InteractionMesh targets)", "",
+             "| split | train clips | test clips | epochs | training time | E_r (mm) | E_b (mm) | JPD (mm) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for split, r in results.items():
+        lines.append(f"| {split} | {len(splits[split][0])} | {len(splits[split][1])} | {r['train']['epochs']} | "
+                     f"{r['train']['seconds'] / 60:.1f} min | {r['eval']['E_r_mm']:.1f} | "
+                     f"{r['eval']['E_b_mm']:.1f} | {r['eval']['JPD_mm']:.1f} |")
+    lines += ["", f"Machine: {cpu_name()}, {results['random']['train']['machine']}.",
+              "E_r and E_b are averaged over A and B (E_b over non-zero bones; A against its own "
+              "lengths, B against the target lengths); JPD over the contact pairs "
+              f"{cfg['contact_pairs']} ([A joint, B joint]).", "",
+              "The shipped weights (`weights.safetensors`) are the model trained on the random "
+              "split; the cross-scale model is trained only for this report.", ""]
+    for split, r in results.items():
+        lines.append(f"Loss per epoch ({split}): " + ", ".join(f"{x:.4f}" for x in r["train"]["loss"]))
+        lines.append("")
+    with open(path, "w") as f:
+        f.write("\n".join(lines))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", choices=list(MODELS), action="append")
+    ap.add_argument("--traces-only", action="store_true")
+    ap.add_argument("--epochs", type=int, default=None)
+    ap.add_argument("--budget-min", type=float, default=None, help="stop training after this long")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    pairs, names, parents = data.load_pairs()
+    ds = dataset.build(os.path.join(CACHE, "dataset.npz"))
+    splits = dataset.splits(ds)
+    secs = np.array(ds["seconds"], dtype=np.float64)
+    frames = np.array([len(q) for q in ds["q_a"]])
+    imesh_stats = {"mean": secs.mean(), "total": secs.sum(), "per_frame_ms": 1000 * secs.sum() / frames.sum()}
+    for name in args.model or list(MODELS):
+        out = os.path.join(ROOT, "fixtures", name)
+        os.makedirs(out, exist_ok=True)
+        cfg = make_config(name, names, parents)
+        with open(os.path.join(out, "config.json"), "w") as f:
+            json.dump(cfg, f, indent=1)
+        tpl = {}
+        for k, (qa, qb) in pairs.items():
+            tpl[f"{k}.q_a"] = qa.astype(np.float32)
+            tpl[f"{k}.q_b"] = qb.astype(np.float32)
+        save_np(tpl, os.path.join(out, "templates.safetensors"))
+        small = name == "cmu25-small"
+        epochs = args.epochs or (40 if small else 12)
+        budget = 60 * (args.budget_min or (15 if small else 45))
+        if args.traces_only:
+            model = InterAug(cfg)
+            load_inference_weights(model, os.path.join(out, "weights.safetensors"))
+            model.eval()
+        else:
+            results = {}
+            model = None
+            for split in ("random", "cross-scale"):
+                m, info = train(cfg, ds, pairs, splits[split][0], epochs, budget)
+                ev = evaluate(m, cfg, ds, pairs, splits[split][1])
+                print(name, split, ev, flush=True)
+                results[split] = {"train": info, "eval": ev}
+                if split == "random":
+                    model = m
+                    save_file(m.inference_state_dict(), os.path.join(out, "weights.safetensors"))
+                    torch.save(m.state_dict(), os.path.join(CACHE, f"{name}-full.pt"))
+            write_report(os.path.join(out, "REPORT.md"), cfg, ds, splits, results, imesh_stats)
+        n = write_traces(model, cfg, ds, pairs, os.path.join(out, "traces.safetensors"))
+        print(f"{name}: {n} trace cases written", flush=True)
+
+
+if __name__ == "__main__":
+    main()
