@@ -64,9 +64,12 @@ def trace_cases(ds):
     """The golden cases: (name, task, template, latents, seed, scale words, b_s or dataset index)."""
     J = 25
     cases = []
+    # zero-length bones have no scale to change: they stay at 1, as in the training data
+    pairs, _, parents = data.load_pairs()
+    nonzero = data.bone_lengths(pairs["handshake"][1][0].astype(np.float64), parents) > 1e-6
 
     def uni(s):
-        return np.full(J - 1, s, dtype=np.float32)
+        return np.where(nonzero, s, 1.0).astype(np.float32)
 
     def bone(b, s):
         v = np.ones(J - 1, dtype=np.float32)
@@ -162,7 +165,81 @@ def cpu_name():
     return platform.processor() or platform.machine()
 
 
-def write_report(path, cfg, ds, splits, results, imesh_stats):
+PROBE_SCALES = (0.65, 0.8, 0.9, 1.1, 1.2, 1.3)
+
+
+@torch.no_grad()
+def scale_response(model, cfg, templates):
+    out = {}
+    parents = cfg["parents"]
+    for tpl, (_, qb) in templates.items():
+        lb = data.bone_lengths(qb[0].astype(np.float64), parents)
+        nz = lb > 1e-6
+        ratios = []
+        for s in PROBE_SCALES:
+            b_s = torch.tensor(np.where(nz, s, 1.0), dtype=torch.float32).unsqueeze(0)
+            q, _ = model.retarget_b(torch.zeros(1, cfg["joints"], cfg["hidden"]), b_s,
+                                    torch.tensor(qb).unsqueeze(0))
+            ratios.append(float((data.bone_lengths(q[0].numpy().astype(np.float64), parents)[:, nz]
+                                 / lb[nz]).mean()))
+        out[tpl] = ratios
+    return out
+
+
+SCALE_HEADING = "## Does B follow B_s? (shipped model, zero latents, uniform scales)"
+
+
+def baseline_rows(cfg, ds, splits):
+    """E_r / E_b / JPD of the unchanged template against the same test targets."""
+    parents = cfg["parents"]
+    rows = []
+    for split, (_, test) in splits.items():
+        er, eb, jpd = [], [], []
+        for i in test:
+            qa_t, qb_t = (np.asarray(ds[k][i], dtype=np.float64) for k in ("q_a", "q_b"))
+            qa_h, qb_h = (np.asarray(x, dtype=np.float64) for x in data.load_pairs()[0][ds["template"][i]])
+            er.append(0.5 * (np.linalg.norm(qa_h - qa_t, axis=-1).mean() + np.linalg.norm(qb_h - qb_t, axis=-1).mean()))
+            la, lb = data.bone_lengths(qa_t[0], parents), data.bone_lengths(qb_t[0], parents)
+            nz = la > 1e-6
+            eb.append(0.5 * (np.abs(data.bone_lengths(qa_h, parents) - la)[:, nz].mean()
+                             + np.abs(data.bone_lengths(qb_h, parents) - lb)[:, nz].mean()))
+            jpd.append(np.mean([np.abs(np.linalg.norm(qa_h[:, a] - qb_h[:, b], axis=-1)
+                                       - np.linalg.norm(qa_t[:, a] - qb_t[:, b], axis=-1)).mean()
+                                for a, b in cfg["contact_pairs"]]))
+        rows.append(f"| {split} | {1000 * np.mean(er):.1f} | {1000 * np.mean(eb):.1f} | {1000 * np.mean(jpd):.1f} |")
+    return rows
+
+
+def scale_section(model, cfg, templates, ds, splits):
+    lines = [SCALE_HEADING, "",
+             "Mean ratio of B's generated bone lengths to its template lengths, over frames and "
+             "non-zero bones (1.0 = the template unchanged; the target is the scale):", "",
+             "| template | " + " | ".join(f"{s:.2f}" for s in PROBE_SCALES) + " |",
+             "|---|" + "---|" * len(PROBE_SCALES)]
+    for tpl, ratios in scale_response(model, cfg, templates).items():
+        lines.append(f"| {tpl} | " + " | ".join(f"{r:.3f}" for r in ratios) + " |")
+    lines += ["", "For scale, the unchanged template (no retargeting at all) scores against the "
+              "same test targets:", "", "| split | E_r (mm) | E_b (mm) | JPD (mm) |", "|---|---|---|---|"]
+    return lines + baseline_rows(cfg, ds, splits) + [""]
+
+
+def refresh_scale_section(path, model, cfg, templates, ds, splits):
+    """Rewrite (or append) the scale-response section of an existing REPORT.md."""
+    text = open(path).read() if os.path.exists(path) else ""
+    head, sep, rest = text.partition(SCALE_HEADING)
+    tail = ""
+    if sep:
+        nxt = rest.find("\n## ")
+        mach = rest.find("\nMachine:")
+        cut = min([x for x in (nxt, mach) if x >= 0], default=-1)
+        tail = rest[cut:] if cut >= 0 else ""
+    else:
+        head = text.rstrip("\n") + "\n\n"
+    with open(path, "w") as f:
+        f.write(head + "\n".join(scale_section(model, cfg, templates, ds, splits)) + "\n" + tail)
+
+
+def write_report(path, cfg, ds, splits, results, imesh_stats, model, templates):
     lines = [f"# {cfg['name']}: training and float accuracy", "",
              f"J={cfg['joints']}, d_h={cfg['hidden']}, d_z={cfg['skeleton_latent']}, "
              f"d_c={cfg['condition']}, k_t={cfg['temporal_kernel']}.", "",
@@ -180,9 +257,11 @@ def write_report(path, cfg, ds, splits, results, imesh_stats):
              "| split | train clips | test clips | epochs | training time | E_r (mm) | E_b (mm) | JPD (mm) |",
              "|---|---|---|---|---|---|---|---|"]
     for split, r in results.items():
-        lines.append(f"| {split} | {len(splits[split][0])} | {len(splits[split][1])} | {r['train']['epochs']} | "
+        lines.append(f"| {split} | {len(splits[split][0])} | {len(splits[split][1])} | "
+                     f"{r['train']['warmup_epochs']} uniform-only + {r['train']['epochs']} | "
                      f"{r['train']['seconds'] / 60:.1f} min | {r['eval']['E_r_mm']:.1f} | "
                      f"{r['eval']['E_b_mm']:.1f} | {r['eval']['JPD_mm']:.1f} |")
+    lines += [""] + scale_section(model, cfg, templates, ds, splits)
     lines += ["", f"Machine: {cpu_name()}, {results['random']['train']['machine']}.",
               "E_r and E_b are averaged over A and B (E_b over non-zero bones; A against its own "
               "lengths, B against the target lengths); JPD over the contact pairs "
@@ -219,8 +298,9 @@ def main():
             json.dump(cfg, f, indent=1)
         tpl = {}
         for k, (qa, qb) in pairs.items():
-            tpl[f"{k}.q_a"] = qa.astype(np.float32)
-            tpl[f"{k}.q_b"] = qb.astype(np.float32)
+            # contiguous copies: safetensors writes numpy arrays in memory order
+            tpl[f"{k}.q_a"] = np.ascontiguousarray(qa, dtype=np.float32)
+            tpl[f"{k}.q_b"] = np.ascontiguousarray(qb, dtype=np.float32)
         save_np(tpl, os.path.join(out, "templates.safetensors"))
         small = name == "cmu25-small"
         epochs = args.epochs or (40 if small else 12)
@@ -229,6 +309,7 @@ def main():
             model = InterAug(cfg)
             load_inference_weights(model, os.path.join(out, "weights.safetensors"))
             model.eval()
+            refresh_scale_section(os.path.join(out, "REPORT.md"), model, cfg, pairs, ds, splits)
         else:
             results = {}
             model = None
@@ -241,7 +322,8 @@ def main():
                     model = m
                     save_file(m.inference_state_dict(), os.path.join(out, "weights.safetensors"))
                     torch.save(m.state_dict(), os.path.join(CACHE, f"{name}-full.pt"))
-            write_report(os.path.join(out, "REPORT.md"), cfg, ds, splits, results, imesh_stats)
+            write_report(os.path.join(out, "REPORT.md"), cfg, ds, splits, results, imesh_stats,
+                         model, pairs)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "traces.safetensors"))
         print(f"{name}: {n} trace cases written", flush=True)
 

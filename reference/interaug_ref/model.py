@@ -186,13 +186,26 @@ class InterAug(nn.Module):
         return out
 
     # ---- training ----
-    @staticmethod
-    def _sample(mu, logvar):
+    #: Probability that a training batch decodes from z = 0 (the prior mean) instead of a
+    #: posterior sample. Zero latents are the default at inference (MODEL.md §5); training on
+    #: them directly makes the decoders carry B_s (and c_B) rather than the posterior latent.
+    ZERO_LATENT_P = 0.5
+
+    def _sample(self, mu, logvar):
+        if self.training and torch.rand(()) < self.ZERO_LATENT_P:
+            return torch.zeros_like(mu)
         return mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
 
     @staticmethod
     def kl(mu, logvar):
-        return 0.5 * torch.mean(mu.pow(2) + logvar.exp() - 1.0 - logvar)
+        """KL(q(z|x) ‖ N(0, I)) summed over all latent elements of a sample, mean over the batch.
+
+        The sum (the standard VAE form) matters: with a per-element mean the KL term is so
+        weak that the decoders read the motion from the posterior latent and ignore B_s,
+        and then the zero latent reproduces the template whatever the scale.
+        """
+        kl = 0.5 * (mu.pow(2) + logvar.exp() - 1.0 - logvar)
+        return kl.reshape(kl.shape[0], -1).sum(-1).mean()
 
     def forward_train(self, b_s, qa_hat, qb_hat, qa, qb):
         B, T, J, _ = qa.shape

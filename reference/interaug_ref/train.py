@@ -11,11 +11,18 @@ from . import data
 from .model import InterAug, loss
 
 
+UNIFORM_REPEAT = 10
+WARMUP_EPOCHS = 10
+
+
 def _batches(idx, ds, batch, rng):
     """Mini-batches of up to `batch` clips of one template each (clips of a template share T)."""
     by_t = {}
     for i in idx:
-        by_t.setdefault(ds["template"][i], []).append(i)
+        # Uniform scalings are a tenth of the clips but carry the largest motion changes;
+        # each appears UNIFORM_REPEAT times per epoch so the decoders learn to follow B_s.
+        reps = UNIFORM_REPEAT if ds["label"][i].startswith("uniform") else 1
+        by_t.setdefault(ds["template"][i], []).extend([i] * reps)
     out = []
     for items in by_t.values():
         items = list(rng.permutation(items))
@@ -34,6 +41,25 @@ def _tensors(ds, ids, templates):
     return b_s, qa_hat, qb_hat, qa, qb
 
 
+@torch.no_grad()
+def _probe(model, cfg, templates):
+    """Progress check: B's mean bone-length ratio reached at uniform 0.8 / 1.2, zero latents."""
+    was = model.training
+    model.eval()
+    qa_hat, qb_hat = templates["handshake"]
+    qb_hat = torch.tensor(qb_hat).unsqueeze(0)
+    lb = data.bone_lengths(qb_hat[0, 0].numpy().astype(np.float64), cfg["parents"])
+    nz = lb > 1e-6
+    out = []
+    for s in (0.8, 1.2):
+        b_s = torch.tensor(np.where(nz, s, 1.0), dtype=torch.float32).unsqueeze(0)
+        q, _ = model.retarget_b(torch.zeros(1, cfg["joints"], cfg["hidden"]), b_s, qb_hat)
+        ratio = data.bone_lengths(q[0].numpy().astype(np.float64), cfg["parents"])[:, nz] / lb[nz]
+        out.append(f"{s}: {ratio.mean():.3f}")
+    model.train(was)
+    return "bone ratio " + ", ".join(out)
+
+
 def train(cfg, ds, templates, train_idx, epochs, budget_s, seed=0, log=print):
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -43,6 +69,21 @@ def train(cfg, ds, templates, train_idx, epochs, budget_s, seed=0, log=print):
     t0 = time.time()
     history = []
     done = 0
+    uniform_idx = [i for i in train_idx if ds["label"][i].startswith("uniform")]
+    for ep in range(WARMUP_EPOCHS):
+        # warm-up on the uniform scalings only: on the full mix the decoders first settle on
+        # the template (most clips change one bone a little) and are slow to leave it
+        model.train()
+        for ids in _batches(uniform_idx, ds, 32, rng):
+            b_s, qa_hat, qb_hat, qa, qb = _tensors(ds, ids, templates)
+            l, _ = loss(model.forward_train(b_s, qa_hat, qb_hat, qa, qb), b_s, qa, qb, parents)
+            opt.zero_grad()
+            l.backward()
+            for sub in model.children():
+                torch.nn.utils.clip_grad_norm_(sub.parameters(), 5.0)
+            opt.step()
+        log(f"[{cfg['name']}] warm-up {ep + 1}/{WARMUP_EPOCHS} ({time.time() - t0:.0f} s); "
+            f"{_probe(model, cfg, templates)}")
     for ep in range(epochs):
         model.train()
         tot, nb = 0.0, 0
@@ -52,18 +93,22 @@ def train(cfg, ds, templates, train_idx, epochs, budget_s, seed=0, log=print):
             l, parts = loss(out, b_s, qa, qb, parents)
             opt.zero_grad()
             l.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            # clip per top-level module: a global norm would let the large early KL
+            # gradients of the encoders shrink the decoders' steps to nothing
+            for sub in model.children():
+                torch.nn.utils.clip_grad_norm_(sub.parameters(), 5.0)
             opt.step()
             tot += float(l)
             nb += 1
         done = ep + 1
         history.append(tot / max(nb, 1))
-        log(f"[{cfg['name']}] epoch {ep + 1}/{epochs} loss {history[-1]:.5f} ({time.time() - t0:.0f} s)")
+        log(f"[{cfg['name']}] epoch {ep + 1}/{epochs} loss {history[-1]:.5f} "
+            f"({time.time() - t0:.0f} s); {_probe(model, cfg, templates)}")
         if time.time() - t0 > budget_s:
             log(f"[{cfg['name']}] time budget reached after {done} epochs")
             break
     model.eval()
-    return model, {"epochs": done, "seconds": time.time() - t0, "loss": history,
+    return model, {"epochs": done, "warmup_epochs": WARMUP_EPOCHS, "seconds": time.time() - t0, "loss": history,
                    "machine": f"{platform.processor() or platform.machine()}, "
                               f"{torch.get_num_threads()} torch threads, torch {torch.__version__}"}
 
