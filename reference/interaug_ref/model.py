@@ -245,4 +245,4 @@ def loss(out, b_s, qa, qb, parents):
     l_bs = (out["b_rec"] - b_s).pow(2).mean() + out["kl_s"]
     l_bm = motion_loss(out["qb"], qb, out["kl_b"], parents)
     l_am = motion_loss(out["qa"], qa, out["kl_a"], parents)
-    return l_bs + l_bm + l_am, {"bs": float(l_bs), "bm": float(l_bm), "am": float(l_am)}
+    return l_bs + l_bm + l_am, {"bs": l_bs.item(), "bm": l_bm.item(), "am": l_am.item()}
