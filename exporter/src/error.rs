@@ -1,0 +1,226 @@
+//! The exporter's one error type.
+//!
+//! Every failure to load a model folder or to run a task is a variant here;
+//! the loaders never panic on a bad file. Messages name the file, the key and
+//! the numbers involved, so they can be acted on without a debugger.
+
+use std::fmt;
+use std::path::PathBuf;
+
+/// Everything that can go wrong while loading model files or running the
+/// float path on them.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A file could not be read (missing, unreadable).
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+
+    /// A JSON file (or JSON inside a file) did not parse into what was
+    /// expected: bad syntax, a missing field, a wrong type.
+    #[error("{}: {what} is not valid: {source}", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// Which JSON document: `config.json`, or the `cases` metadata.
+        what: &'static str,
+        /// serde_json's description, with line and column.
+        source: serde_json::Error,
+    },
+
+    /// A config value is out of range or inconsistent with another.
+    #[error("{}: `{field}` {reason}", path.display())]
+    Config {
+        /// The config file.
+        path: PathBuf,
+        /// The offending field.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+
+    /// A joint's parent is not an earlier joint (or the root's is not `-1`).
+    #[error(
+        "{}: parents[{joint}] = {parent}, but the root must have parent -1 and \
+         every other joint j a parent in 0..j",
+        path.display()
+    )]
+    Parents {
+        /// The config file.
+        path: PathBuf,
+        /// The joint whose parent is wrong.
+        joint: usize,
+        /// The parent given for it.
+        parent: i64,
+    },
+
+    /// A file is not a readable safetensors file (garbage, truncated, bad
+    /// header or offsets).
+    #[error("{}: not a valid safetensors file: {source}", path.display())]
+    Safetensors {
+        /// The file.
+        path: PathBuf,
+        /// What the safetensors parser said.
+        source: safetensors::SafeTensorError,
+    },
+
+    /// A tensor the model needs is not in the file.
+    #[error("{}: missing tensor `{key}`", path.display())]
+    MissingKey {
+        /// The file.
+        path: PathBuf,
+        /// The tensor's key.
+        key: String,
+    },
+
+    /// A tensor is not `f32`.
+    #[error("{}: tensor `{key}` has dtype {found}, expected F32", path.display())]
+    WrongDtype {
+        /// The file.
+        path: PathBuf,
+        /// The tensor's key.
+        key: String,
+        /// The dtype found, as safetensors names it.
+        found: String,
+    },
+
+    /// A tensor has the wrong shape.
+    #[error(
+        "{}: tensor `{key}` has shape {}, expected {}",
+        path.display(),
+        Shape(found),
+        Shape(expected)
+    )]
+    WrongShape {
+        /// The file.
+        path: PathBuf,
+        /// The tensor's key.
+        key: String,
+        /// The shape the config implies.
+        expected: Vec<usize>,
+        /// The shape in the file.
+        found: Vec<usize>,
+    },
+
+    /// `config.json` and the weights disagree on a size.
+    #[error(
+        "config.json says {field} = {config}, but {} has `{key}` of shape {}, \
+         which implies {field} = {implied}",
+        path.display(),
+        Shape(found)
+    )]
+    ConfigMismatch {
+        /// The weights file.
+        path: PathBuf,
+        /// The config field (`hidden`, `joints`, ...).
+        field: &'static str,
+        /// Its value in the config.
+        config: usize,
+        /// The tensor whose shape gives it away.
+        key: String,
+        /// That tensor's shape.
+        found: Vec<usize>,
+        /// The value the tensor implies.
+        implied: usize,
+    },
+
+    /// A tensor holds a value it must not: a NaN or an infinity anywhere, or
+    /// a negative BatchNorm running variance.
+    #[error(
+        "{}: tensor `{key}` has {value} at flat index {index}, but {rule}",
+        path.display()
+    )]
+    BadValue {
+        /// The file.
+        path: PathBuf,
+        /// The tensor's key.
+        key: String,
+        /// The first bad element, row-major.
+        index: usize,
+        /// Its value.
+        value: f32,
+        /// The rule it breaks.
+        rule: &'static str,
+    },
+
+    /// `traces.safetensors` has no `cases` entry in its `__metadata__`.
+    #[error("{}: no `cases` entry in the safetensors `__metadata__`", path.display())]
+    MissingCases {
+        /// The traces file.
+        path: PathBuf,
+    },
+
+    /// A trace case is inconsistent (a seed on a zero-latent case, a name
+    /// used twice, ...).
+    #[error("{}: case `{case}`: {reason}", path.display())]
+    BadCase {
+        /// The traces file.
+        path: PathBuf,
+        /// The case's name.
+        case: String,
+        /// What is wrong.
+        reason: String,
+    },
+
+    /// A template name the model does not have.
+    #[error("unknown template `{name}`; the model has: {available}")]
+    UnknownTemplate {
+        /// The name asked for.
+        name: String,
+        /// The names the model has, comma-separated.
+        available: String,
+    },
+
+    /// An input handed to the float path or a metric has the wrong size.
+    #[error("{what}: expected {expected}, found {found}")]
+    BadInput {
+        /// Which input.
+        what: &'static str,
+        /// What was expected.
+        expected: String,
+        /// What was given.
+        found: String,
+    },
+
+    /// Quantization of a layer failed (a bias or scale out of range).
+    #[error("cannot quantize {layer}: {reason}")]
+    Quantize {
+        /// The layer.
+        layer: String,
+        /// Why.
+        reason: String,
+    },
+
+    /// The runtime rejected a blob.
+    #[error("{}: {source}", path.display())]
+    Blob {
+        /// The blob file.
+        path: PathBuf,
+        /// The runtime's error.
+        source: interaug_runtime::Error,
+    },
+}
+
+/// Formats a shape as `[25, 64]`.
+pub(crate) struct Shape<'a>(pub &'a [usize]);
+
+impl fmt::Display for Shape<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "[")?;
+        for (i, d) in self.0.iter().enumerate() {
+            if i > 0 {
+                write!(f, ", ")?;
+            }
+            write!(f, "{d}")?;
+        }
+        write!(f, "]")
+    }
+}
+
+/// The exporter's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

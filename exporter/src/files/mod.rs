@@ -1,0 +1,71 @@
+//! Loading a model folder: `config.json`, `weights.safetensors`,
+//! `templates.safetensors` and (for tests) `traces.safetensors`.
+//!
+//! Every loader checks what it reads against the config and returns a
+//! specific [`Error`](crate::Error) for a missing file, bad JSON, an
+//! inconsistent config, a missing key, a wrong dtype or shape, or a config
+//! that disagrees with the weights. Nothing here panics on a bad file.
+
+pub mod config;
+pub mod templates;
+pub mod traces;
+pub mod weights;
+
+mod tensor_file;
+
+use std::path::{Path, PathBuf};
+
+pub use config::Config;
+pub use templates::{Template, Templates};
+pub use traces::{CaseInfo, LatentSource, TraceCase, Traces};
+pub use weights::Weights;
+
+use crate::error::Result;
+
+/// File name of the config inside a model folder.
+pub const CONFIG_FILE: &str = "config.json";
+/// File name of the weights inside a model folder.
+pub const WEIGHTS_FILE: &str = "weights.safetensors";
+/// File name of the templates inside a model folder.
+pub const TEMPLATES_FILE: &str = "templates.safetensors";
+/// File name of the golden traces inside a model folder.
+pub const TRACES_FILE: &str = "traces.safetensors";
+
+/// A loaded, checked model folder.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelDir {
+    /// The folder.
+    pub path: PathBuf,
+    /// `config.json`.
+    pub config: Config,
+    /// `weights.safetensors`.
+    pub weights: Weights,
+    /// `templates.safetensors`.
+    pub templates: Templates,
+}
+
+impl ModelDir {
+    /// Loads `config.json`, `weights.safetensors` and `templates.safetensors`
+    /// from `dir`.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let config = Config::load(&dir.join(CONFIG_FILE))?;
+        let weights = Weights::load(&dir.join(WEIGHTS_FILE), &config)?;
+        let templates = Templates::load(&dir.join(TEMPLATES_FILE), &config)?;
+        Ok(Self {
+            path: dir.to_owned(),
+            config,
+            weights,
+            templates,
+        })
+    }
+
+    /// Whether the folder has a `traces.safetensors`.
+    pub fn has_traces(dir: &Path) -> bool {
+        dir.join(TRACES_FILE).is_file()
+    }
+
+    /// Loads the folder's `traces.safetensors`.
+    pub fn traces(&self) -> Result<Traces> {
+        Traces::load(&self.path.join(TRACES_FILE), &self.config, &self.templates)
+    }
+}

@@ -1,0 +1,35 @@
+//! `interaug-exporter`: the host side of interaug.
+//!
+//! It reads a model folder produced by the PyTorch reference
+//! (`fixtures/<model>/`), runs the network of `shared/MODEL.md` in `f32`, and
+//! measures motions with the paper's metrics. Later it will calibrate, fold
+//! and quantize the model into the blob the no_std runtime loads.
+//!
+//! ```text
+//! fixtures/<model>/ config.json, weights.safetensors, templates.safetensors
+//!    │ files: load + check (typed Config, Weights, Templates, Traces)
+//!    ▼
+//! float::FloatModel: MLP2 → G-GRU1 → ST-GCN3 → G-GRU2 (generate / retarget / adapt)
+//!    │
+//!    ▼
+//! metrics: E_r, E_b, JPD
+//! ```
+//!
+//! - [`files`]: loaders and their checks; every failure is an [`Error`].
+//! - [`float`]: the float path and its numeric contract.
+//! - [`metrics`]: `E_r`, `E_b`, `JPD`.
+//! - [`tensor`]: the owned [`Matrix`](tensor::Matrix) and
+//!   [`Clip`](tensor::Clip) types.
+//!
+//! The binary `interaug` is a thin command line over this library.
+#![deny(missing_docs)]
+
+pub mod error;
+pub mod files;
+pub mod float;
+pub mod host;
+pub mod metrics;
+pub mod quant;
+pub mod tensor;
+
+pub use error::{Error, Result};

@@ -1,0 +1,940 @@
+//! Calibration, folding and quantization: a model folder → the blob of
+//! `runtime/FORMAT.md`.
+//!
+//! 1. [`folded::Folded`] folds `W_g` into `lin_h*`, BN1 into an affine and
+//!    BN2 into TConv (all in `f64`).
+//! 2. Calibration runs the folded model over every trace case's inputs (and
+//!    so over every template) and records the largest `|x|` of each
+//!    activation ([`folded::Ranges`]).
+//! 3. Each activation gets a power-of-two format: `frac = 15 −
+//!    ⌈log₂(1.05 · max)⌉`, clamped to `[0, 15]` (5 % headroom), except the
+//!    fixed Q3.12 hidden state and Q4.11 gate pre-activations.
+//! 4. Weights: symmetric per output channel, `s[o] = max_i |V[o][i]| / 127`
+//!    (or `/ 32767` at 16 bits) where `V = W · diag(2^−frac_in)` folds the
+//!    input columns' formats into the weights; biases `round(b / s[o])` in
+//!    `i32`; `Requant::from_f64(s[o] · 2^frac_out)` per channel.
+
+pub mod folded;
+
+use std::fmt::Write as _;
+
+use interaug_runtime::fixed::Requant;
+use interaug_runtime::format::{self, ConfigRecord, Sizes, GATE_FRAC, H_FRAC};
+
+use crate::error::{Error, Result};
+use crate::files::{ModelDir, Traces};
+use crate::float::Task;
+use folded::{Dense, Folded, Ranges};
+
+/// A quantized linear layer, owned, with its statistics.
+#[derive(Clone, Debug)]
+pub struct QLinear {
+    /// Its name (`ggru1.h_r`, ...).
+    pub name: String,
+    /// 8 or 16.
+    pub bits: u8,
+    /// Output channels.
+    pub outputs: usize,
+    /// Input width.
+    pub inputs: usize,
+    /// Output fraction bits.
+    pub out_frac: u8,
+    /// Weight bytes.
+    pub weight: Vec<u8>,
+    /// Bias bytes (`i32` LE).
+    pub bias: Vec<u8>,
+    /// Requant bytes.
+    pub requant: Vec<u8>,
+    /// Smallest and largest per-channel weight scale `s[o]` (in the
+    /// original weight units, i.e. with the input format taken out).
+    pub scale: (f64, f64),
+    /// Max `|Ŵ − W|`.
+    pub max_err: f64,
+    /// RMS `|Ŵ − W|`.
+    pub rms_err: f64,
+    /// Largest `|W|`.
+    pub max_w: f64,
+    /// Calibrated output range (max `|y|`).
+    pub range: f64,
+}
+
+impl QLinear {
+    /// The blob record.
+    pub fn record(&self) -> format::Linear<'_> {
+        format::Linear {
+            bits: self.bits,
+            outputs: self.outputs as u16,
+            inputs: self.inputs as u16,
+            out_frac: self.out_frac,
+            weight: &self.weight,
+            bias: &self.bias,
+            requant: &self.requant,
+        }
+    }
+}
+
+/// `frac = 15 − ⌈log₂(1.05 · max)⌉` in `[0, 15]`.
+pub fn frac_for(max: f64) -> u8 {
+    if max.is_nan() || max <= 0.0 || !max.is_finite() {
+        return 15;
+    }
+    let e = (1.05 * max).log2().ceil() as i32;
+    (15 - e).clamp(0, 15) as u8
+}
+
+fn pow2(e: i32) -> f64 {
+    2f64.powi(e)
+}
+
+/// Quantizes `d` for inputs whose column `i` has `in_fracs[i]` fraction
+/// bits, to an output with `out_frac`.
+pub fn quantize_linear(
+    name: &str,
+    d: &Dense,
+    in_fracs: &[u8],
+    out_frac: u8,
+    bits: u8,
+    range: f64,
+) -> Result<QLinear> {
+    let qmax = if bits == 16 { 32767.0 } else { 127.0 };
+    let (n_out, n_in) = (d.outputs, d.inputs);
+    let mut weight = Vec::with_capacity(n_out * n_in * usize::from(bits / 8));
+    let mut bias = Vec::with_capacity(4 * n_out);
+    let mut requant = Vec::with_capacity(5 * n_out);
+    let (mut smin, mut smax) = (f64::INFINITY, 0.0f64);
+    let (mut max_err, mut sum_sq, mut max_w) = (0.0f64, 0.0f64, 0.0f64);
+    for o in 0..n_out {
+        let row = &d.w[o * n_in..(o + 1) * n_in];
+        let v: Vec<f64> = row
+            .iter()
+            .zip(in_fracs)
+            .map(|(&w, &f)| w * pow2(-i32::from(f)))
+            .collect();
+        let vmax = v.iter().fold(0.0f64, |m, &x| m.max(x.abs()));
+        // The bias must fit i32 in accumulator units: coarsen s if needed.
+        let s = (vmax / qmax).max(d.b[o].abs() / pow2(30));
+        let s = if s > 0.0 { s } else { pow2(-24) };
+        for (i, &vi) in v.iter().enumerate() {
+            let q = (vi / s).round().clamp(-qmax, qmax);
+            if bits == 16 {
+                weight.extend_from_slice(&(q as i16).to_le_bytes());
+            } else {
+                weight.push(q as i8 as u8);
+            }
+            let back = q * s * pow2(i32::from(in_fracs[i]));
+            let err = (back - row[i]).abs();
+            max_err = max_err.max(err);
+            sum_sq += err * err;
+            max_w = max_w.max(row[i].abs());
+        }
+        let b = (d.b[o] / s).round();
+        if b.abs() >= 2f64.powi(31) {
+            return Err(Error::Quantize {
+                layer: name.to_owned(),
+                reason: format!("bias of channel {o} is {b:.3e} accumulator units, beyond i32"),
+            });
+        }
+        bias.extend_from_slice(&(b as i32).to_le_bytes());
+        let scale = s * pow2(i32::from(out_frac));
+        let rq = Requant::from_f64(scale).ok_or_else(|| Error::Quantize {
+            layer: name.to_owned(),
+            reason: format!("requant scale {scale:e} of channel {o} is not representable"),
+        })?;
+        requant.extend_from_slice(&rq.multiplier.to_le_bytes());
+        requant.push(rq.shift as u8);
+        // The scale in original weight units (for the table): s · 2^f.
+        let s_orig = s * pow2(i32::from(in_fracs.first().copied().unwrap_or(0)));
+        smin = smin.min(s_orig);
+        smax = smax.max(s_orig);
+    }
+    Ok(QLinear {
+        name: name.to_owned(),
+        bits,
+        outputs: n_out,
+        inputs: n_in,
+        out_frac,
+        weight,
+        bias,
+        requant,
+        scale: (smin, smax),
+        max_err,
+        rms_err: (sum_sq / (n_out * n_in).max(1) as f64).sqrt(),
+        max_w,
+        range,
+    })
+}
+
+/// An adjacency quantized to `i16` with the finest format that holds it.
+#[derive(Clone, Debug)]
+pub struct QAdjacency {
+    /// Fraction bits.
+    pub frac: u8,
+    /// `i16` LE bytes.
+    pub values: Vec<u8>,
+    /// Max `|Â − A|`.
+    pub max_err: f64,
+}
+
+fn quantize_adjacency(a: &[f64]) -> QAdjacency {
+    let max = a.iter().fold(0.0f64, |m, &x| m.max(x.abs()));
+    let frac = frac_for(max / 1.05 * 1.0001);
+    let mut values = Vec::with_capacity(2 * a.len());
+    let mut max_err = 0.0f64;
+    for &v in a {
+        let q = (v * pow2(i32::from(frac))).round().clamp(-32768.0, 32767.0);
+        values.extend_from_slice(&(q as i16).to_le_bytes());
+        max_err = max_err.max((q * pow2(-i32::from(frac)) - v).abs());
+    }
+    QAdjacency {
+        frac,
+        values,
+        max_err,
+    }
+}
+
+/// BN1 as `round((x · mult + offset) / 2^shift)`.
+#[derive(Clone, Debug)]
+pub struct QAffine {
+    /// Shift.
+    pub shift: u8,
+    /// Output frac.
+    pub out_frac: u8,
+    /// `i32` LE.
+    pub mult: Vec<u8>,
+    /// `i32` LE.
+    pub offset: Vec<u8>,
+}
+
+fn quantize_affine(gamma: &[f64], beta: &[f64], in_frac: u8, out_frac: u8) -> QAffine {
+    let (fi, fo) = (i32::from(in_frac), i32::from(out_frac));
+    let fits = |sh: i32| {
+        gamma.iter().zip(beta).all(|(&g, &b)| {
+            (g * pow2(fo - fi + sh)).abs() < pow2(30) && (b * pow2(fo + sh)).abs() < pow2(30)
+        })
+    };
+    let mut shift = 40;
+    while shift > 0 && !fits(shift) {
+        shift -= 1;
+    }
+    let mut mult = Vec::new();
+    let mut offset = Vec::new();
+    for (&g, &b) in gamma.iter().zip(beta) {
+        let m = (g * pow2(fo - fi + shift)).round() as i32;
+        let o = (b * pow2(fo + shift)).round() as i32;
+        mult.extend_from_slice(&m.to_le_bytes());
+        offset.extend_from_slice(&o.to_le_bytes());
+    }
+    QAffine {
+        shift: shift as u8,
+        out_frac,
+        mult,
+        offset,
+    }
+}
+
+/// One quantized G-GRU.
+#[derive(Clone, Debug)]
+pub struct QGGru {
+    /// Condition frac.
+    pub cond_frac: u8,
+    /// `Δ` frac.
+    pub delta_frac: u8,
+    /// `A·H` frac.
+    pub g_frac: u8,
+    /// `A`.
+    pub adjacency: QAdjacency,
+    /// `x_r`, `x_u`, `x_c`.
+    pub x: [QLinear; 3],
+    /// `h_r'`, `h_u'`, `h_c'`.
+    pub h: [QLinear; 3],
+    /// Head.
+    pub head: [QLinear; 3],
+}
+
+/// One quantized encoder block.
+#[derive(Clone, Debug)]
+pub struct QBlock {
+    /// `A_n X` frac.
+    pub ax_frac: u8,
+    /// Graph layer.
+    pub graph: QLinear,
+    /// BN1.
+    pub bn1: QAffine,
+    /// TConv (BN2 folded).
+    pub tconv: QLinear,
+}
+
+/// One template at `pos_frac`.
+#[derive(Clone, Debug)]
+pub struct QTemplate {
+    /// Name.
+    pub name: String,
+    /// `T`.
+    pub frames: u32,
+    /// `q̂_A` bytes.
+    pub q_a: Vec<u8>,
+    /// `q̂_B` bytes.
+    pub q_b: Vec<u8>,
+}
+
+/// The whole quantized model, owned.
+#[derive(Clone, Debug)]
+pub struct Quantized {
+    /// Sizes.
+    pub joints: u16,
+    /// `d_h`.
+    pub hidden: u16,
+    /// `d_z`.
+    pub skeleton_latent: u16,
+    /// `d_c`.
+    pub condition: u16,
+    /// `k_t`.
+    pub kernel: u8,
+    /// fps.
+    pub fps: f32,
+    /// Position frac.
+    pub pos_frac: u8,
+    /// Parents bytes.
+    pub parents: Vec<u8>,
+    /// Strides bytes.
+    pub strides: Vec<u8>,
+    /// Contact pairs bytes.
+    pub contact_pairs: Vec<u8>,
+    /// MLP2 input frac.
+    pub mlp2_in_frac: u8,
+    /// MLP2.
+    pub mlp2: [QLinear; 4],
+    /// G-GRUs.
+    pub ggru: [QGGru; 2],
+    /// `A_n`.
+    pub stgcn_adjacency: QAdjacency,
+    /// Blocks.
+    pub blocks: Vec<QBlock>,
+    /// Templates.
+    pub templates: Vec<QTemplate>,
+    /// The calibrated ranges.
+    pub ranges: Ranges,
+}
+
+/// Which layers keep 16-bit weights: every layer whose name starts with one
+/// of these prefixes.
+#[derive(Clone, Debug, Default)]
+pub struct Policy {
+    /// Name prefixes (`ggru1.h`, `ggru2.head`, ...).
+    pub int16: Vec<String>,
+}
+
+/// The layers `export` keeps at 16 bits unless told otherwise: the whole
+/// encoder (its first graph layer mixes `A_n·X` and `X` columns of very
+/// different scales in one row, which int8 per-channel cannot hold), the
+/// input gates `x_*` (positions, scales and `Δ` side by side) and the
+/// output layers `head.2` (which set `Δ` directly). On `cmu25-small` this
+/// takes the worst `E_r` from 0.66 mm (all int8) to 0.10 mm for +8 % flash;
+/// the large `d_h × d_h` matrices (`h_*`, `head.0`, `head.1`) stay int8.
+pub const DEFAULT_INT16: [&str; 5] = [
+    "stgcn3",
+    "ggru1.x",
+    "ggru2.x",
+    "ggru1.head.2",
+    "ggru2.head.2",
+];
+
+impl Policy {
+    /// [`DEFAULT_INT16`].
+    pub fn default_int16() -> Self {
+        Self {
+            int16: DEFAULT_INT16.iter().map(|s| (*s).to_owned()).collect(),
+        }
+    }
+
+    /// Every layer int8.
+    pub fn all_int8() -> Self {
+        Self { int16: Vec::new() }
+    }
+
+    fn bits(&self, name: &str) -> u8 {
+        if self.int16.iter().any(|p| name.starts_with(p.as_str())) {
+            16
+        } else {
+            8
+        }
+    }
+}
+
+fn f64s(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|&x| f64::from(x)).collect()
+}
+
+/// Runs the folded model over every case of `traces` (and every template),
+/// recording ranges. `progress` is called after each case.
+pub fn calibrate(
+    model: &ModelDir,
+    folded: &Folded,
+    traces: &Traces,
+    mut progress: impl FnMut(usize, usize),
+) -> Ranges {
+    let config = &model.config;
+    let j = config.joints;
+    let mut r = Ranges::default();
+    for t in model.templates.iter() {
+        r.pos.see(&f64s(t.q_a.data()));
+        r.pos.see(&f64s(t.q_b.data()));
+    }
+    let n = traces.cases.len();
+    for (i, case) in traces.cases.iter().enumerate() {
+        let Ok(tpl) = model.templates.get(&case.info.template) else {
+            continue;
+        };
+        let q_b = match case.info.task {
+            Task::Adapt => case.q_b_in.as_ref().map(|q| f64s(q.data())),
+            Task::Generate | Task::Retarget => {
+                let b_s = if case.info.task == Task::Generate {
+                    let z_s = case.z_s.as_deref().map(f64s).unwrap_or_default();
+                    folded.mlp2(&z_s, &mut r)
+                } else {
+                    case.b_s_in.as_deref().map(f64s).unwrap_or_default()
+                };
+                let mut s = vec![1.0; j];
+                for (k, &v) in b_s.iter().enumerate().take(j - 1) {
+                    s[k + 1] = v;
+                }
+                let z_b = case
+                    .z_b
+                    .as_ref()
+                    .map(|z| f64s(z.data()))
+                    .unwrap_or_default();
+                Some(folded.rollout(0, &s, 1, &f64s(tpl.q_b.data()), &z_b, &mut r))
+            }
+        };
+        if let Some(q_b) = q_b {
+            let c_b = folded.encode(&q_b, &mut r);
+            let z_a = f64s(case.z_a.data());
+            folded.rollout(
+                1,
+                &c_b,
+                config.condition,
+                &f64s(tpl.q_a.data()),
+                &z_a,
+                &mut r,
+            );
+        }
+        progress(i + 1, n);
+    }
+    r
+}
+
+/// Quantizes a calibrated, folded model.
+pub fn quantize(
+    model: &ModelDir,
+    folded: &Folded,
+    ranges: Ranges,
+    policy: &Policy,
+) -> Result<Quantized> {
+    let config = &model.config;
+    let pos_frac = frac_for(ranges.pos.0);
+    // MLP2: z_s in Q3.12 (the sampler's ±6 fits).
+    let mlp2_in_frac = H_FRAC;
+    let mut mlp2 = Vec::new();
+    let mut in_frac = mlp2_in_frac;
+    for (i, l) in folded.mlp2.iter().enumerate() {
+        let f = frac_for(ranges.mlp2[i].0);
+        let name = format!("mlp2.{i}");
+        mlp2.push(quantize_linear(
+            &name,
+            l,
+            &vec![in_frac; l.inputs],
+            f,
+            policy.bits(&name),
+            ranges.mlp2[i].0,
+        )?);
+        in_frac = f;
+    }
+
+    // The encoder first: G-GRU2's condition format is its output's.
+    let stgcn_adjacency = quantize_adjacency(&folded.stgcn_adjacency);
+    let mut blocks = Vec::new();
+    let mut in_frac = pos_frac;
+    for (i, b) in folded.blocks.iter().enumerate() {
+        let rb = ranges.blocks.get(i).copied().unwrap_or_default();
+        let ax_frac = frac_for(rb.ax.0).min(stgcn_adjacency.frac + in_frac);
+        let c_in = b.graph.inputs / 2;
+        let mut fr = vec![ax_frac; c_in];
+        fr.extend(std::iter::repeat_n(in_frac, c_in));
+        let s_frac = frac_for(rb.s.0);
+        let name = format!("stgcn3.blocks.{i}.graph");
+        let graph = quantize_linear(&name, &b.graph, &fr, s_frac, policy.bits(&name), rb.s.0)?;
+        let bn_frac = frac_for(rb.bn1.0);
+        let bn1 = quantize_affine(&b.gamma, &b.beta, s_frac, bn_frac);
+        let out_frac = frac_for(rb.out.0);
+        let name = format!("stgcn3.blocks.{i}.tconv");
+        let tconv = quantize_linear(
+            &name,
+            &b.tconv,
+            &vec![bn_frac; b.tconv.inputs],
+            out_frac,
+            policy.bits(&name),
+            rb.out.0,
+        )?;
+        blocks.push(QBlock {
+            ax_frac,
+            graph,
+            bn1,
+            tconv,
+        });
+        in_frac = out_frac;
+    }
+    let c_b_frac = in_frac;
+
+    let mut ggru = Vec::new();
+    for k in 0..2 {
+        let g = &folded.ggru[k];
+        let rg = &ranges.ggru[k];
+        let prefix = format!("ggru{}", k + 1);
+        let cond_frac = if k == 0 {
+            frac_for(rg.cond.0.max(1.0))
+        } else {
+            c_b_frac
+        };
+        let c = if k == 0 { 1 } else { config.condition };
+        let delta_frac = frac_for(rg.delta.0);
+        let adjacency = quantize_adjacency(&g.adjacency);
+        let g_frac = frac_for(rg.g.0).min(adjacency.frac + H_FRAC);
+        let mut x_fracs = vec![cond_frac; c];
+        x_fracs.extend(std::iter::repeat_n(pos_frac, 6));
+        x_fracs.extend(std::iter::repeat_n(delta_frac, 3));
+        let names = ["r", "u", "c"];
+        let mut x = Vec::new();
+        let mut h = Vec::new();
+        for (i, gate) in names.iter().enumerate() {
+            let name = format!("{prefix}.x_{gate}");
+            x.push(quantize_linear(
+                &name,
+                &g.x[i],
+                &x_fracs,
+                GATE_FRAC,
+                policy.bits(&name),
+                rg.gates.0,
+            )?);
+            let name = format!("{prefix}.h_{gate}");
+            h.push(quantize_linear(
+                &name,
+                &g.h[i],
+                &vec![g_frac; g.h[i].inputs],
+                GATE_FRAC,
+                policy.bits(&name),
+                rg.gates.0,
+            )?);
+        }
+        let f1 = frac_for(rg.head[0].0);
+        let f2 = frac_for(rg.head[1].0);
+        let d = config.hidden;
+        let head = [
+            quantize_linear(
+                &format!("{prefix}.head.0"),
+                &g.head[0],
+                &vec![H_FRAC; d],
+                f1,
+                policy.bits(&format!("{prefix}.head.0")),
+                rg.head[0].0,
+            )?,
+            quantize_linear(
+                &format!("{prefix}.head.1"),
+                &g.head[1],
+                &vec![f1; d],
+                f2,
+                policy.bits(&format!("{prefix}.head.1")),
+                rg.head[1].0,
+            )?,
+            quantize_linear(
+                &format!("{prefix}.head.2"),
+                &g.head[2],
+                &vec![f2; d],
+                delta_frac,
+                policy.bits(&format!("{prefix}.head.2")),
+                rg.delta.0,
+            )?,
+        ];
+        let [x0, x1, x2]: [QLinear; 3] = x.try_into().map_err(|_| internal("x gates"))?;
+        let [h0, h1, h2]: [QLinear; 3] = h.try_into().map_err(|_| internal("h gates"))?;
+        ggru.push(QGGru {
+            cond_frac,
+            delta_frac,
+            g_frac,
+            adjacency,
+            x: [x0, x1, x2],
+            h: [h0, h1, h2],
+            head,
+        });
+    }
+
+    let to_i16 = |v: &[f32]| -> Vec<u8> {
+        v.iter()
+            .flat_map(|&x| {
+                let q = (f64::from(x) * pow2(i32::from(pos_frac)))
+                    .round()
+                    .clamp(-32768.0, 32767.0) as i16;
+                q.to_le_bytes()
+            })
+            .collect()
+    };
+    let templates = model
+        .templates
+        .iter()
+        .map(|t| QTemplate {
+            name: t.name.clone(),
+            frames: t.frames() as u32,
+            q_a: to_i16(t.q_a.data()),
+            q_b: to_i16(t.q_b.data()),
+        })
+        .collect();
+
+    let [m0, m1, m2, m3]: [QLinear; 4] = mlp2.try_into().map_err(|_| internal("mlp2"))?;
+    let [g1, g2]: [QGGru; 2] = ggru.try_into().map_err(|_| internal("ggru"))?;
+    Ok(Quantized {
+        joints: config.joints as u16,
+        hidden: config.hidden as u16,
+        skeleton_latent: config.skeleton_latent as u16,
+        condition: config.condition as u16,
+        kernel: config.temporal_kernel as u8,
+        fps: config.fps as f32,
+        pos_frac,
+        parents: config
+            .parents
+            .iter()
+            .map(|&p| if p < 0 { 0xFF } else { p as u8 })
+            .collect(),
+        strides: config.strides.iter().map(|&s| s as u8).collect(),
+        contact_pairs: config
+            .contact_pairs
+            .iter()
+            .flat_map(|&[a, b]| [a as u8, b as u8])
+            .collect(),
+        mlp2_in_frac,
+        mlp2: [m0, m1, m2, m3],
+        ggru: [g1, g2],
+        stgcn_adjacency,
+        blocks,
+        templates,
+        ranges,
+    })
+}
+
+fn internal(what: &str) -> Error {
+    Error::Quantize {
+        layer: what.to_owned(),
+        reason: "internal: wrong layer count".into(),
+    }
+}
+
+impl Quantized {
+    /// The sizes.
+    pub fn sizes(&self) -> Sizes {
+        Sizes {
+            joints: usize::from(self.joints),
+            hidden: usize::from(self.hidden),
+            skeleton_latent: usize::from(self.skeleton_latent),
+            condition: usize::from(self.condition),
+            kernel: usize::from(self.kernel),
+            blocks: self.strides.len(),
+        }
+    }
+
+    /// Every linear layer, in blob order.
+    pub fn linears(&self) -> Vec<&QLinear> {
+        let mut v: Vec<&QLinear> = self.mlp2.iter().collect();
+        for g in &self.ggru {
+            v.extend(g.x.iter());
+            v.extend(g.h.iter());
+            v.extend(g.head.iter());
+        }
+        for b in &self.blocks {
+            v.push(&b.graph);
+            v.push(&b.tconv);
+        }
+        v
+    }
+
+    /// Serializes the blob.
+    pub fn to_blob(&self) -> Result<Vec<u8>> {
+        let config = ConfigRecord {
+            joints: self.joints,
+            hidden: self.hidden,
+            skeleton_latent: self.skeleton_latent,
+            condition: self.condition,
+            temporal_kernel: self.kernel,
+            fps: self.fps,
+            pos_frac: self.pos_frac,
+            parents: &self.parents,
+            strides: &self.strides,
+            contact_pairs: &self.contact_pairs,
+            templates: self.templates.len() as u16,
+            workspace_bytes: self.sizes().workspace_bytes() as u32,
+        };
+        fn ggru(g: &QGGru) -> format::GGru<'_> {
+            format::GGru {
+                cond_frac: g.cond_frac,
+                delta_frac: g.delta_frac,
+                g_frac: g.g_frac,
+                adjacency: format::Adjacency {
+                    frac: g.adjacency.frac,
+                    values: &g.adjacency.values,
+                },
+                x: [g.x[0].record(), g.x[1].record(), g.x[2].record()],
+                h: [g.h[0].record(), g.h[1].record(), g.h[2].record()],
+                head: [g.head[0].record(), g.head[1].record(), g.head[2].record()],
+            }
+        }
+        let mut blocks = heapless::Vec::new();
+        for b in &self.blocks {
+            blocks
+                .push(format::Block {
+                    ax_frac: b.ax_frac,
+                    graph: b.graph.record(),
+                    bn1: format::Affine {
+                        shift: b.bn1.shift,
+                        out_frac: b.bn1.out_frac,
+                        mult: &b.bn1.mult,
+                        offset: &b.bn1.offset,
+                    },
+                    tconv: b.tconv.record(),
+                })
+                .map_err(|_| Error::Quantize {
+                    layer: "stgcn3".into(),
+                    reason: format!(
+                        "{} blocks, the format holds {}",
+                        self.blocks.len(),
+                        format::MAX_BLOCKS
+                    ),
+                })?;
+        }
+        let mut templates = heapless::Vec::new();
+        for t in &self.templates {
+            templates
+                .push(format::Template {
+                    name: &t.name,
+                    frames: t.frames,
+                    q_a: &t.q_a,
+                    q_b: &t.q_b,
+                })
+                .map_err(|_| Error::Quantize {
+                    layer: "templates".into(),
+                    reason: format!(
+                        "{} templates, the format holds {}",
+                        self.templates.len(),
+                        format::MAX_TEMPLATES
+                    ),
+                })?;
+        }
+        let tensors = format::Tensors {
+            mlp2: format::Mlp2 {
+                in_frac: self.mlp2_in_frac,
+                layers: [
+                    self.mlp2[0].record(),
+                    self.mlp2[1].record(),
+                    self.mlp2[2].record(),
+                    self.mlp2[3].record(),
+                ],
+            },
+            ggru1: ggru(&self.ggru[0]),
+            ggru2: ggru(&self.ggru[1]),
+            stgcn3: format::StGcn {
+                adjacency: format::Adjacency {
+                    frac: self.stgcn_adjacency.frac,
+                    values: &self.stgcn_adjacency.values,
+                },
+                blocks,
+            },
+            templates,
+        };
+        let raw: usize = self
+            .linears()
+            .iter()
+            .map(|l| l.record().bytes())
+            .sum::<usize>()
+            + self
+                .templates
+                .iter()
+                .map(|t| t.q_a.len() + t.q_b.len())
+                .sum::<usize>()
+            + 4 * usize::from(self.joints).pow(2)
+            + 64 * 1024;
+        let mut buf = vec![0u8; raw];
+        let n = format::write(&config, &tensors, &mut buf).map_err(|e| Error::Quantize {
+            layer: "blob".into(),
+            reason: format!("postcard: {e}"),
+        })?;
+        buf.truncate(n);
+        Ok(buf)
+    }
+
+    /// The per-layer table `export` prints.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "{:<26} {:>4} {:>11} {:>21} {:>10} {:>10} {:>10} {:>9}",
+            "layer", "bits", "shape", "weight scale", "max|W|", "max err", "RMS err", "act max"
+        );
+        for l in self.linears() {
+            let _ = writeln!(
+                s,
+                "{:<26} {:>4} {:>11} {:>10.3e}..{:<9.3e} {:>10.3e} {:>10.3e} {:>10.3e} {:>6.3} Q{}",
+                l.name,
+                l.bits,
+                format!("{}x{}", l.outputs, l.inputs),
+                l.scale.0,
+                l.scale.1,
+                l.max_w,
+                l.max_err,
+                l.rms_err,
+                l.range,
+                l.out_frac
+            );
+        }
+        let r = &self.ranges;
+        let _ = writeln!(
+            s,
+            "positions: max |q| {:.3} m → Q{} ({:.4} mm step)",
+            r.pos.0,
+            self.pos_frac,
+            1e3 * pow2(-i32::from(self.pos_frac))
+        );
+        for (k, g) in self.ggru.iter().enumerate() {
+            let rg = &r.ggru[k];
+            let _ = writeln!(
+                s,
+                "ggru{}: cond max {:.3} Q{}, Δ max {:.4} Q{}, A·H max {:.3} Q{}, H max {:.3} (Q3.12), gate pre-act max {:.3} (Q4.11), A Q{} (max err {:.1e})",
+                k + 1,
+                rg.cond.0,
+                g.cond_frac,
+                rg.delta.0,
+                g.delta_frac,
+                rg.g.0,
+                g.g_frac,
+                rg.h.0,
+                rg.gates.0,
+                g.adjacency.frac,
+                g.adjacency.max_err
+            );
+        }
+        for (i, b) in self.blocks.iter().enumerate() {
+            let rb = r.blocks.get(i).copied().unwrap_or_default();
+            let _ = writeln!(
+                s,
+                "stgcn3.blocks.{i}: A_n·X max {:.3} Q{}, S max {:.3} Q{}, BN1 max {:.3} Q{} (shift {}), out max {:.3} Q{}",
+                rb.ax.0,
+                b.ax_frac,
+                rb.s.0,
+                b.graph.out_frac,
+                rb.bn1.0,
+                b.bn1.out_frac,
+                b.bn1.shift,
+                rb.out.0,
+                b.tconv.out_frac
+            );
+        }
+        s
+    }
+}
+
+/// The accuracy bounds of the issue (fixed point against the float
+/// traces, every case).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    /// Mean joint error (mm).
+    pub e_r_mm: f64,
+    /// Max joint error (mm).
+    pub max_err_mm: f64,
+    /// `|ΔE_b|` (mm).
+    pub delta_e_b_mm: f64,
+    /// `|ΔJPD|` (mm).
+    pub delta_jpd_mm: f64,
+    /// `B_s` max abs error.
+    pub b_s_max_abs: f64,
+}
+
+/// The bounds of the issue: 0.3 mm, 2 mm, 0.2 mm, 0.5 mm, 0.001.
+pub const BOUNDS: Bounds = Bounds {
+    e_r_mm: 0.3,
+    max_err_mm: 2.0,
+    delta_e_b_mm: 0.2,
+    delta_jpd_mm: 0.5,
+    b_s_max_abs: 0.001,
+};
+
+/// The share of each bound the automatic policy aims for (headroom for
+/// inputs beyond the traces).
+pub const AUTO_MARGIN: f64 = 0.8;
+
+/// The layer groups the automatic policy moves to 16 bits, in order, after
+/// [`DEFAULT_INT16`]: the heads (whose output is `Δ` itself), then the
+/// recurrent gates, then MLP2.
+pub const AUTO_GROUPS: [&str; 5] = ["ggru1.head", "ggru2.head", "ggru1.h_", "ggru2.h_", "mlp2"];
+
+impl Bounds {
+    /// Whether `w` is within `share` of every bound.
+    pub fn met(&self, w: &crate::host::Worst, share: f64) -> bool {
+        w.e_r_mm <= share * self.e_r_mm
+            && w.max_err_mm <= share * self.max_err_mm
+            && w.delta_e_b_mm <= share * self.delta_e_b_mm
+            && w.delta_jpd_mm <= share * self.delta_jpd_mm
+            && w.b_s_max_abs <= share * self.b_s_max_abs
+    }
+}
+
+/// The outcome of [`quantize_auto`].
+#[derive(Clone, Debug)]
+pub struct AutoResult {
+    /// The chosen model.
+    pub quantized: Quantized,
+    /// Its policy.
+    pub policy: Policy,
+    /// Its blob.
+    pub blob: Vec<u8>,
+    /// Its accuracy on the traces.
+    pub report: crate::host::VerifyReport,
+    /// `(groups added, flash bytes, worst)` of every policy tried.
+    pub tried: Vec<(String, usize, crate::host::Worst)>,
+}
+
+/// Quantizes with [`DEFAULT_INT16`], runs the runtime on every trace case,
+/// and moves [`AUTO_GROUPS`] to 16 bits one at a time until the worst case
+/// is within [`AUTO_MARGIN`] of [`BOUNDS`] (or every group is 16-bit).
+pub fn quantize_auto(
+    model: &ModelDir,
+    folded: &Folded,
+    ranges: &Ranges,
+    traces: &Traces,
+    mut progress: impl FnMut(&str, usize, &crate::host::Worst),
+) -> Result<AutoResult> {
+    let mut policy = Policy::default_int16();
+    let mut tried = Vec::new();
+    let mut added = String::from("default");
+    let mut next = AUTO_GROUPS.iter();
+    loop {
+        let quantized = quantize(model, folded, ranges.clone(), &policy)?;
+        let blob = quantized.to_blob()?;
+        let report = {
+            let m = crate::host::load(&blob, &model.path)?;
+            crate::host::verify(&m, model, traces)?
+        };
+        progress(&added, blob.len(), &report.worst);
+        tried.push((added.clone(), blob.len(), report.worst.clone()));
+        let done = BOUNDS.met(&report.worst, AUTO_MARGIN);
+        match next.next() {
+            Some(group) if !done => {
+                policy.int16.push((*group).to_owned());
+                added = format!("+{group}");
+            }
+            _ => {
+                return Ok(AutoResult {
+                    quantized,
+                    policy,
+                    blob,
+                    report,
+                    tried,
+                })
+            }
+        }
+    }
+}

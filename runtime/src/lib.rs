@@ -1,0 +1,42 @@
+//! `interaug-runtime`: the `no_std`, allocation-free side of interaug.
+//!
+//! The runtime runs the interaction-augmentation network of
+//! `shared/MODEL.md` on a microcontroller from one quantized blob:
+//!
+//! ```text
+//! blob (flash) ──► Model::from_blob (format: header, CRC, postcard, every check once)
+//!     ──► Model<'a, N16, N32> (borrows the blob) + Workspace<N16, N32> (caller's RAM)
+//! ```
+//!
+//! - [`format`]: the blob's wire format (`runtime/FORMAT.md`), its parser
+//!   and validator; [`error`]: every way a blob can be rejected.
+//! - [`model`]: [`Model`] and [`Workspace`].
+//! - [`fixed`], [`activation`], [`kernels`]: the integer kernels and the
+//!   one rounding rule.
+//! - [`sampler`]: the integer-only seeded Gaussian sampler of
+//!   `docs/SAMPLER.md` and the layout of the latents it fills
+//!   ([`sampler::LatentLayout`]). A seed names the same latents in the
+//!   PyTorch reference, the exporter's float path and this runtime.
+//!
+//! # Features
+//!
+//! - `defmt`: derives `defmt::Format` for [`Error`] and its parts. No
+//!   feature changes numerics. Default: none.
+//!
+//! The crate uses no `alloc` and no `unsafe`.
+#![no_std]
+#![deny(missing_docs)]
+
+pub mod activation;
+pub mod error;
+pub mod fixed;
+pub mod format;
+pub mod kernels;
+pub mod layers;
+pub mod model;
+pub mod sampler;
+pub mod tasks;
+
+pub use error::Error;
+pub use model::{Model, Workspace};
+pub use tasks::{Character, FrameSink, FrameSource, Latents, TaskError};

@@ -1,0 +1,1006 @@
+//! The three tasks of MODEL.md §5 in fixed point: G-GRU cell and rollout,
+//! MLP2, the streaming ST-GCN3 encoder.
+//!
+//! # Numerics
+//!
+//! | value | format |
+//! |---|---|
+//! | `H` | Q3.12 ([`H_FRAC`]) |
+//! | gate pre-activations | Q4.11 ([`GATE_FRAC`]): `lin_x(X)` and `lin_h'(A·H)` each requantized to Q4.11, summed with saturation |
+//! | `r`, `u`, `c` | Q0.15 ([`sigmoid_q11`], [`tanh_q11`]) |
+//! | `r ⊙ hc` | `round(r · hc / 2¹⁵)`, Q4.11 |
+//! | `H'` | `round((8 · u · H + (2¹⁵ − u) · c) / 2¹⁸)`, Q3.12, `i64` intermediate |
+//! | `X`, `Δ`, head, `A·H`, encoder activations | the blob's calibrated power-of-two formats |
+//! | emitted frames | `q̂ᵗ + Δ` in the blob's `pos_frac` |
+//! | `c_B` | `round(Σ_t y_t / n)` (half up, exact integer division) |
+//!
+//! Every rounding is the crate's round-half-up rule; every narrowing
+//! saturates.
+//!
+//! # Accumulator widths (no overflow for any width the format allows)
+//!
+//! - `i8` layers: [`crate::kernels::linear_i8`], `i32` partial sums of 256
+//!   products (`≤ 2³⁰`), widened to `i64`: exact for any `d_in`.
+//! - `i16` layers: each product `≤ 2³⁰` in `i32`, summed in `i64`: exact for
+//!   `d_in < 2³³` (the format allows 1024).
+//! - `A·H`: products `≤ 2³⁰` summed in `i64` ([`matmul_adjacency`]).
+//! - BN1: `|x · mult + offset| ≤ 2¹⁵ · 2³¹ + 2³¹ < 2⁴⁷` in `i64`.
+//! - `H'`: `|8 · u · H| + |(2¹⁵ − u) · c| ≤ 2³⁴` in `i64`.
+//! - The mean's running sum is `i32` (saturating): `|y| ≤ 2¹⁵` per output
+//!   frame, exact for up to 2¹⁶ encoder output frames (the last block sees
+//!   `⌈T / 8⌉` with the paper's strides).
+//!
+//! Nothing here allocates or panics: the loader validated every length,
+//! and every index goes through `get`.
+//!
+//! # Streaming
+//!
+//! Rollouts emit one frame per step to a [`FrameSink`]. The encoder keeps,
+//! per block, a ring of the last `k_t` frames of its BN1 output, emits an
+//! output frame as soon as its window is complete (and the rest, zero
+//! padded, at the end), and the last block's outputs go into an `i32`
+//! running sum. So RAM does not grow with `T`: in generation and
+//! retargeting B's frames go straight from G-GRU1 into the encoder.
+
+use crate::activation::{sigmoid_q11, tanh_q11};
+use crate::fixed::{round_shift_i64, saturate_i16_i64};
+use crate::format::{read_i16, GGru, Sizes, Template, GATE_FRAC, H_FRAC, MAX_BLOCKS, REGIONS};
+use crate::kernels::matmul_adjacency;
+use crate::layers::{affine_relu, convert, decode_i16, linear};
+use crate::model::{Model, Workspace};
+use crate::sampler::LatentLayout;
+
+/// Which character a frame belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Character {
+    /// A, the one who adapts (G-GRU2).
+    A,
+    /// B, the one whose skeleton changes (G-GRU1, or the given motion).
+    B,
+}
+
+/// Where a task's outputs go, as they are produced.
+pub trait FrameSink {
+    /// Frame `t` of character `who`: `J · 3` positions with the model's
+    /// `pos_frac` fraction bits.
+    fn frame(&mut self, who: Character, t: u32, frame: &[i16]);
+
+    /// `B_s` (`J − 1` values with `frac` fraction bits), once, before B's
+    /// frames (generation and retargeting).
+    fn bone_scales(&mut self, _b_s: &[i16], _frac: u8) {}
+
+    /// `c_B` (`[J, d_c]` with `frac` fraction bits), once, before A's
+    /// frames.
+    fn condition(&mut self, _c_b: &[i16], _frac: u8) {}
+}
+
+impl<F: FnMut(Character, u32, &[i16])> FrameSink for F {
+    fn frame(&mut self, who: Character, t: u32, frame: &[i16]) {
+        self(who, t, frame)
+    }
+}
+
+/// A keyframed B motion for adaptation, read one frame at a time.
+pub trait FrameSource {
+    /// Number of frames (at least 1).
+    fn frames(&self) -> u32;
+    /// Writes frame `t` (`J · 3` positions at the model's `pos_frac`).
+    fn read(&mut self, t: u32, out: &mut [i16]);
+}
+
+/// The latents of a task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Latents<'l> {
+    /// All zero: the prior's mean motion.
+    Zero,
+    /// The sampler's latents of a seed (docs/SAMPLER.md), converted from
+    /// Q16.16 with the rounding rule.
+    Seeded(u64),
+    /// Given: `z_s` `[d_z]` at MLP2's input format, `z_B`, `z_A` `[J, d_h]`
+    /// in Q3.12. Missing entries count as 0.
+    Given {
+        /// `z_s`.
+        z_s: &'l [i16],
+        /// `z_B`.
+        z_b: &'l [i16],
+        /// `z_A`.
+        z_a: &'l [i16],
+    },
+}
+
+/// A bad task input (the only error after loading).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum TaskError {
+    /// No template with this index.
+    NoTemplate {
+        /// The index.
+        index: u32,
+        /// How many there are.
+        count: u32,
+    },
+    /// `B_s` has the wrong length.
+    BoneScales {
+        /// `J − 1`.
+        expected: u32,
+        /// Given.
+        got: u32,
+    },
+    /// The adaptation input has no frames.
+    NoFrames,
+}
+
+impl core::fmt::Display for TaskError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            TaskError::NoTemplate { index, count } => {
+                write!(f, "no template {index}: the model has {count}")
+            }
+            TaskError::BoneScales { expected, got } => {
+                write!(f, "B_s has {got} values, the model needs {expected}")
+            }
+            TaskError::NoFrames => write!(f, "the B motion has no frames"),
+        }
+    }
+}
+
+impl core::error::Error for TaskError {}
+
+/// The workspace cut into its regions (FORMAT.md, "Workspace").
+struct Regions<'w> {
+    h: &'w mut [i16],
+    g: &'w mut [i16],
+    a: &'w mut [i16],
+    b: &'w mut [i16],
+    c: &'w mut [i16],
+    x: &'w mut [i16],
+    delta: &'w mut [i16],
+    adj: &'w mut [i16],
+    tile: &'w mut [i16],
+    frame: &'w mut [i16],
+    mlp: &'w mut [i16],
+    s: &'w mut [i16],
+    rings: &'w mut [i16],
+    enc_frame: &'w mut [i16],
+    cat: &'w mut [i16],
+    window: &'w mut [i16],
+    adj_n: &'w mut [i16],
+    sum: &'w mut [i32],
+}
+
+fn take<'w, T>(rest: &mut &'w mut [T], n: usize) -> &'w mut [T] {
+    let all = core::mem::take(rest);
+    let n = n.min(all.len());
+    let (head, tail) = all.split_at_mut(n);
+    *rest = tail;
+    head
+}
+
+impl<'w> Regions<'w> {
+    fn new(w16: &'w mut [i16], w32: &'w mut [i32], s: &Sizes) -> Self {
+        let r: [usize; REGIONS] = s.regions_i16();
+        let mut rest = w16;
+        let mut t = |i: usize| take(&mut rest, r[i]);
+        let (h, g, a, b, c, x, delta, adj, tile) =
+            (t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7), t(8));
+        let (frame, mlp, sv, rings, enc_frame, cat, window, adj_n) =
+            (t(9), t(10), t(11), t(12), t(13), t(14), t(15), t(16));
+        let n32 = s.workspace_i32().min(w32.len());
+        let sum = w32.get_mut(..n32).unwrap_or(&mut []);
+        Self {
+            h,
+            g,
+            a,
+            b,
+            c,
+            x,
+            delta,
+            adj,
+            tile,
+            frame,
+            mlp,
+            s: sv,
+            rings,
+            enc_frame,
+            cat,
+            window,
+            adj_n,
+            sum,
+        }
+    }
+}
+
+/// Fills `h` (`[J, d_h]`, Q3.12) with latent `which` (1: z_B, 2: z_A).
+fn fill_latent(h: &mut [i16], latents: &Latents<'_>, layout: &LatentLayout, which: u8) {
+    let d = layout.hidden as usize;
+    match *latents {
+        Latents::Zero => h.iter_mut().for_each(|v| *v = 0),
+        Latents::Seeded(seed) => {
+            for (i, v) in h.iter_mut().enumerate() {
+                let (j, c) = ((i / d.max(1)) as u32, (i % d.max(1)) as u32);
+                let q16 = if which == 1 {
+                    layout.z_b_q16(seed, j, c)
+                } else {
+                    layout.z_a_q16(seed, j, c)
+                };
+                *v = convert(q16, 16, H_FRAC);
+            }
+        }
+        Latents::Given { z_b, z_a, .. } => {
+            let src = if which == 1 { z_b } else { z_a };
+            for (i, v) in h.iter_mut().enumerate() {
+                *v = src.get(i).copied().unwrap_or(0);
+            }
+        }
+    }
+}
+
+/// One G-GRU, bound to the workspace for a rollout.
+struct Rollout<'m, 'a> {
+    g: &'m GGru<'a>,
+    j: usize,
+    d: usize,
+    d_in: usize,
+    cond: usize,
+    pos_frac: u8,
+}
+
+impl Rollout<'_, '_> {
+    /// `X` for step 0: condition (already in `x`'s first columns is not
+    /// assumed: `cond` is copied in), `q̂⁰`, `q̂^{T−1}`, `Δ = 0`.
+    fn init_x(&self, r: &mut Regions<'_>, cond: &[i16], q: &[u8], frames: usize) {
+        let (j, d_in, c) = (self.j, self.d_in, self.cond);
+        for jj in 0..j {
+            let Some(row) = r.x.get_mut(jj * d_in..(jj + 1) * d_in) else {
+                return;
+            };
+            for (k, v) in row.iter_mut().take(c).enumerate() {
+                *v = cond.get(jj * c + k).copied().unwrap_or(0);
+            }
+            for k in 0..3 {
+                row[c + k] = read_i16(q, jj * 3 + k);
+                row[c + 3 + k] = read_i16(q, ((frames - 1) * j + jj) * 3 + k);
+                row[c + 6 + k] = 0;
+            }
+        }
+    }
+
+    /// One step: `H ← cell(X, H)`, `Δ ← head(H)`.
+    fn step(&self, r: &mut Regions<'_>) {
+        let g = self.g;
+        let j = self.j;
+        let n = j * self.d;
+        let shift = u32::from(g.adjacency.frac) + u32::from(H_FRAC) - u32::from(g.g_frac);
+        // G = A · H, once per step.
+        matmul_adjacency(r.adj, j, r.h, shift, r.g);
+        // r = σ(x_r(X) + h_r'(G)) → a
+        linear(&g.x[0], r.x, j, false, r.a, r.tile);
+        linear(&g.h[0], r.g, j, false, r.b, r.tile);
+        for (a, &b) in r.a.iter_mut().zip(r.b.iter()).take(n) {
+            *a = sigmoid_q11(a.saturating_add(b));
+        }
+        // u = σ(x_u(X) + h_u'(G)) → b
+        linear(&g.x[1], r.x, j, false, r.b, r.tile);
+        linear(&g.h[1], r.g, j, false, r.c, r.tile);
+        for (b, &c) in r.b.iter_mut().zip(r.c.iter()).take(n) {
+            *b = sigmoid_q11(b.saturating_add(c));
+        }
+        // hc → c, then xc → g (G is no longer needed).
+        linear(&g.h[2], r.g, j, false, r.c, r.tile);
+        linear(&g.x[2], r.x, j, false, r.g, r.tile);
+        for ((c, &xc), &rr) in r.c.iter_mut().zip(r.g.iter()).zip(r.a.iter()).take(n) {
+            let rhc = round_shift_i64(i64::from(rr) * i64::from(*c), 15);
+            let pre = saturate_i16_i64(i64::from(xc) + rhc);
+            *c = tanh_q11(pre);
+        }
+        // H' = u ⊙ H + (1 − u) ⊙ c
+        for ((h, &u), &c) in r.h.iter_mut().zip(r.b.iter()).zip(r.c.iter()).take(n) {
+            let u = i64::from(u);
+            let v = 8 * u * i64::from(*h) + (32768 - u) * i64::from(c);
+            *h = saturate_i16_i64(round_shift_i64(v, 18));
+        }
+        // Δ = L_o(relu(L_2(relu(L_1(H')))))
+        linear(&g.head[0], r.h, j, true, r.a, r.tile);
+        linear(&g.head[1], r.a, j, true, r.b, r.tile);
+        linear(&g.head[2], r.b, j, false, r.delta, r.tile);
+    }
+
+    /// After a step: the emitted frame `q̂ᵗ + Δ` into `frame`, and `Δ` into
+    /// `X`.
+    fn emit(&self, r: &mut Regions<'_>, q: &[u8], t: usize) {
+        let (j, d_in, c) = (self.j, self.d_in, self.cond);
+        for i in 0..3 * j {
+            let dq = r.delta.get(i).copied().unwrap_or(0);
+            let d = convert(i32::from(dq), self.g.delta_frac, self.pos_frac);
+            if let Some(f) = r.frame.get_mut(i) {
+                *f = read_i16(q, t * 3 * j + i).saturating_add(d);
+            }
+            if let Some(xv) = r.x.get_mut((i / 3) * d_in + c + 6 + i % 3) {
+                *xv = dq;
+            }
+        }
+    }
+}
+
+/// Per-block counters of the streaming encoder.
+#[derive(Clone, Copy, Default)]
+struct BlockState {
+    n_in: usize,
+    n_out: usize,
+}
+
+/// The streaming ST-GCN3 over the workspace.
+struct Encoder<'m, 'a, const N16: usize, const N32: usize> {
+    m: &'m Model<'a, N16, N32>,
+    state: [BlockState; MAX_BLOCKS],
+    count: u32,
+}
+
+impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
+    fn new(m: &'m Model<'a, N16, N32>, r: &mut Regions<'_>) -> Self {
+        decode_i16(m.tensors.stgcn3.adjacency.values, r.adj_n);
+        r.sum.iter_mut().for_each(|v| *v = 0);
+        Self {
+            m,
+            state: [BlockState::default(); MAX_BLOCKS],
+            count: 0,
+        }
+    }
+
+    fn stride(&self, b: usize) -> usize {
+        usize::from(self.m.config.strides.get(b).copied().unwrap_or(1)).max(1)
+    }
+
+    /// B's frame at `pos_frac` in `enc_frame` enters block 0.
+    fn push(&mut self, r: &mut Regions<'_>) {
+        self.feed(r, 0);
+    }
+
+    /// `enc_frame` enters block `b`; outputs cascade.
+    fn feed(&mut self, r: &mut Regions<'_>, mut b: usize) {
+        let blocks = self.m.sizes.blocks;
+        while b < blocks {
+            self.input(r, b);
+            let st = self.stride(b);
+            let pad = (self.m.sizes.kernel - 1) / 2;
+            let s = self.state[b];
+            if s.n_out * st + pad < s.n_in {
+                self.output(r, b);
+                b += 1;
+            } else {
+                return;
+            }
+        }
+        self.accumulate(r);
+    }
+
+    /// Graph conv + relu + BN1 + relu of `enc_frame` into block `b`'s ring.
+    fn input(&mut self, r: &mut Regions<'_>, b: usize) {
+        let sz = self.m.sizes;
+        let (j, k, c) = (sz.joints, sz.kernel, sz.condition);
+        let c_in = sz.block_input(b);
+        let Some(blk) = self.m.tensors.stgcn3.blocks.get(b) else {
+            return;
+        };
+        let in_frac = if b == 0 {
+            self.m.config.pos_frac
+        } else {
+            self.m
+                .tensors
+                .stgcn3
+                .blocks
+                .get(b - 1)
+                .map_or(0, |p| p.tconv.out_frac)
+        };
+        let shift = u32::from(self.m.tensors.stgcn3.adjacency.frac) + u32::from(in_frac)
+            - u32::from(blk.ax_frac);
+        let x = r.enc_frame.get(..j * c_in).unwrap_or(&[]);
+        let ax = r.window.get_mut(..j * c_in).unwrap_or(&mut []);
+        matmul_adjacency(r.adj_n, j, x, shift, ax);
+        for jj in 0..j {
+            for i in 0..c_in {
+                let (Some(&a), Some(&v)) = (ax.get(jj * c_in + i), x.get(jj * c_in + i)) else {
+                    continue;
+                };
+                if let Some(dst) = r.cat.get_mut(jj * 2 * c_in + i) {
+                    *dst = a;
+                }
+                if let Some(dst) = r.cat.get_mut(jj * 2 * c_in + c_in + i) {
+                    *dst = v;
+                }
+            }
+        }
+        let slot = self.state[b].n_in % k;
+        let ring = (b * k + slot) * j * c;
+        let Some(dst) = r.rings.get_mut(ring..ring + j * c) else {
+            return;
+        };
+        linear(
+            &blk.graph,
+            r.cat.get(..j * 2 * c_in).unwrap_or(&[]),
+            j,
+            true,
+            dst,
+            r.tile,
+        );
+        affine_relu(&blk.bn1, dst, c);
+        self.state[b].n_in += 1;
+    }
+
+    /// Output `n_out` of block `b` (TConv over the ring, zero outside the
+    /// clip) into `enc_frame`.
+    fn output(&mut self, r: &mut Regions<'_>, b: usize) {
+        let sz = self.m.sizes;
+        let (j, k, c) = (sz.joints, sz.kernel, sz.condition);
+        let Some(blk) = self.m.tensors.stgcn3.blocks.get(b) else {
+            return;
+        };
+        let st = self.stride(b);
+        let pad = (k - 1) / 2;
+        let s = self.state[b];
+        for kk in 0..k {
+            let ti = (s.n_out * st + kk).checked_sub(pad).filter(|&t| t < s.n_in);
+            for jj in 0..j {
+                let Some(dst) = r
+                    .window
+                    .get_mut(jj * k * c + kk * c..jj * k * c + (kk + 1) * c)
+                else {
+                    continue;
+                };
+                match ti {
+                    Some(t) => {
+                        let at = (b * k + t % k) * j * c + jj * c;
+                        match r.rings.get(at..at + c) {
+                            Some(src) => dst.copy_from_slice(src),
+                            None => dst.iter_mut().for_each(|v| *v = 0),
+                        }
+                    }
+                    None => dst.iter_mut().for_each(|v| *v = 0),
+                }
+            }
+        }
+        linear(
+            &blk.tconv,
+            r.window.get(..j * k * c).unwrap_or(&[]),
+            j,
+            false,
+            r.enc_frame,
+            r.tile,
+        );
+        self.state[b].n_out += 1;
+    }
+
+    fn accumulate(&mut self, r: &mut Regions<'_>) {
+        for (s, &v) in r.sum.iter_mut().zip(r.enc_frame.iter()) {
+            *s = s.saturating_add(i32::from(v));
+        }
+        self.count += 1;
+    }
+
+    /// Flushes every block (zero padding at the end) and writes
+    /// `c_B = round(sum / n)` (`[J, d_c]`) into the start of `r.x`.
+    fn finish(&mut self, r: &mut Regions<'_>) {
+        let blocks = self.m.sizes.blocks;
+        for b in 0..blocks {
+            let st = self.stride(b);
+            while self.state[b].n_out < self.state[b].n_in.div_ceil(st) {
+                self.output(r, b);
+                self.feed(r, b + 1);
+            }
+        }
+        let n = i64::from(self.count.max(1));
+        for (o, &s) in r.x.iter_mut().zip(r.sum.iter()) {
+            // floor((2s + n) / 2n) = round half up of s / n.
+            *o = saturate_i16_i64((2 * i64::from(s) + n).div_euclid(2 * n));
+        }
+    }
+}
+
+impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
+    fn template_checked(&self, index: usize) -> Result<&Template<'a>, TaskError> {
+        self.tensors
+            .templates
+            .get(index)
+            .ok_or(TaskError::NoTemplate {
+                index: index as u32,
+                count: self.tensors.templates.len() as u32,
+            })
+    }
+
+    fn layout(&self) -> LatentLayout {
+        LatentLayout::new(
+            self.sizes.joints as u32,
+            self.sizes.hidden as u32,
+            self.sizes.skeleton_latent as u32,
+        )
+    }
+
+    /// Generation: `B_s = MLP2(z_s)`, then as [`Model::retarget`].
+    pub fn generate(
+        &self,
+        ws: &mut Workspace<N16, N32>,
+        template: usize,
+        latents: Latents<'_>,
+        sink: &mut impl FrameSink,
+    ) -> Result<(), TaskError> {
+        let tpl = *self.template_checked(template)?;
+        let mut r = Regions::new(&mut ws.w16, &mut ws.w32, &self.sizes);
+        let sz = self.sizes;
+        let m = &self.tensors.mlp2;
+        let (z, rest) = r.mlp.split_at_mut(sz.skeleton_latent.min(r.mlp.len()));
+        let layout = self.layout();
+        for (i, v) in z.iter_mut().enumerate() {
+            *v = match latents {
+                Latents::Zero => 0,
+                Latents::Seeded(seed) => convert(layout.z_s_q16(seed, i as u32), 16, m.in_frac),
+                Latents::Given { z_s, .. } => z_s.get(i).copied().unwrap_or(0),
+            };
+        }
+        let (l0, rest) = rest.split_at_mut(128.min(rest.len()));
+        let (l1, l2) = rest.split_at_mut(64.min(rest.len()));
+        linear(&m.layers[0], z, 1, true, l0, r.tile);
+        linear(&m.layers[1], l0, 1, true, l1, r.tile);
+        linear(&m.layers[2], l1, 1, true, l2, r.tile);
+        // B_s into s[1..J].
+        let bones = sz.joints - 1;
+        {
+            let (_, tail) = r.s.split_at_mut(1.min(r.s.len()));
+            linear(&m.layers[3], l2, 1, false, tail, r.tile);
+        }
+        let b_frac = m.layers[3].out_frac;
+        sink.bone_scales(r.s.get(1..1 + bones).unwrap_or(&[]), b_frac);
+        let cf = self.tensors.ggru1.cond_frac;
+        for v in r.s.iter_mut().skip(1) {
+            *v = convert(i32::from(*v), b_frac, cf);
+        }
+        self.run_b_then_a(&mut r, &tpl, latents, sink);
+        Ok(())
+    }
+
+    /// Retargeting with bone scales `b_s` (`J − 1` values with `frac`
+    /// fraction bits): G-GRU1 → ST-GCN3 → G-GRU2.
+    pub fn retarget(
+        &self,
+        ws: &mut Workspace<N16, N32>,
+        template: usize,
+        b_s: &[i16],
+        frac: u8,
+        latents: Latents<'_>,
+        sink: &mut impl FrameSink,
+    ) -> Result<(), TaskError> {
+        let tpl = *self.template_checked(template)?;
+        let bones = self.sizes.joints - 1;
+        if b_s.len() != bones {
+            return Err(TaskError::BoneScales {
+                expected: bones as u32,
+                got: b_s.len() as u32,
+            });
+        }
+        let mut r = Regions::new(&mut ws.w16, &mut ws.w32, &self.sizes);
+        sink.bone_scales(b_s, frac);
+        let cf = self.tensors.ggru1.cond_frac;
+        for (v, &b) in r.s.iter_mut().skip(1).zip(b_s) {
+            *v = convert(i32::from(b), frac, cf);
+        }
+        self.run_b_then_a(&mut r, &tpl, latents, sink);
+        Ok(())
+    }
+
+    /// Adaptation: ST-GCN3 on the keyframed B motion `q_b`, then G-GRU2.
+    pub fn adapt(
+        &self,
+        ws: &mut Workspace<N16, N32>,
+        template: usize,
+        q_b: &mut impl FrameSource,
+        latents: Latents<'_>,
+        sink: &mut impl FrameSink,
+    ) -> Result<(), TaskError> {
+        let tpl = *self.template_checked(template)?;
+        let frames = q_b.frames();
+        if frames == 0 {
+            return Err(TaskError::NoFrames);
+        }
+        let mut r = Regions::new(&mut ws.w16, &mut ws.w32, &self.sizes);
+        let mut enc = Encoder::new(self, &mut r);
+        let j3 = 3 * self.sizes.joints;
+        for t in 0..frames {
+            q_b.read(t, r.frame);
+            sink.frame(Character::B, t, r.frame.get(..j3).unwrap_or(&[]));
+            let (src, dst) = (&r.frame[..], &mut r.enc_frame[..]);
+            for (d, &s) in dst.iter_mut().zip(src.iter()).take(j3) {
+                *d = s;
+            }
+            enc.push(&mut r);
+        }
+        self.run_a(&mut r, &mut enc, &tpl, latents, sink);
+        Ok(())
+    }
+
+    /// G-GRU1 on B's template with `s` in `r.s` (s₀ set here), each frame
+    /// into the encoder, then G-GRU2.
+    fn run_b_then_a(
+        &self,
+        r: &mut Regions<'_>,
+        tpl: &Template<'a>,
+        latents: Latents<'_>,
+        sink: &mut impl FrameSink,
+    ) {
+        let cf = self.tensors.ggru1.cond_frac;
+        if let Some(s0) = r.s.first_mut() {
+            *s0 = convert(1, 0, cf);
+        }
+        let mut enc = Encoder::new(self, r);
+        let g = &self.tensors.ggru1;
+        let ro = self.rollout(g, 1);
+        decode_i16(g.adjacency.values, r.adj);
+        fill_latent(r.h, &latents, &self.layout(), 1);
+        let frames = tpl.frames as usize;
+        {
+            // X's condition column is s (one channel per joint).
+            let mut s_copy = [0i16; crate::format::MAX_JOINTS];
+            for (d, &v) in s_copy.iter_mut().zip(r.s.iter()) {
+                *d = v;
+            }
+            ro.init_x(r, &s_copy, tpl.q_b, frames);
+        }
+        let j3 = 3 * self.sizes.joints;
+        for t in 0..frames {
+            ro.step(r);
+            ro.emit(r, tpl.q_b, t);
+            sink.frame(Character::B, t as u32, r.frame.get(..j3).unwrap_or(&[]));
+            for (d, &s) in r.enc_frame.iter_mut().zip(r.frame.iter()).take(j3) {
+                *d = s;
+            }
+            enc.push(r);
+        }
+        self.run_a(r, &mut enc, tpl, latents, sink);
+    }
+
+    /// Finishes the encoder into `c_B` and rolls out A.
+    fn run_a(
+        &self,
+        r: &mut Regions<'_>,
+        enc: &mut Encoder<'_, 'a, N16, N32>,
+        tpl: &Template<'a>,
+        latents: Latents<'_>,
+        sink: &mut impl FrameSink,
+    ) {
+        let sz = self.sizes;
+        let jc = sz.joints * sz.condition;
+        // c_B lands in the first J·d_c words of `x` (which holds
+        // J·(d_c + 9)); the encoder does not use `x`.
+        enc.finish(r);
+        let g = &self.tensors.ggru2;
+        sink.condition(r.x.get(..jc).unwrap_or(&[]), g.cond_frac);
+        let ro = self.rollout(g, 2);
+        decode_i16(g.adjacency.values, r.adj);
+        // Spread c_B into X's rows in place, last element first (each
+        // element moves to a higher or equal index).
+        let (j, d_in, c) = (ro.j, ro.d_in, ro.cond);
+        for i in (0..jc).rev() {
+            let (jj, k) = (i / c, i % c);
+            let v = r.x.get(i).copied().unwrap_or(0);
+            if let Some(x) = r.x.get_mut(jj * d_in + k) {
+                *x = v;
+            }
+        }
+        let frames = tpl.frames as usize;
+        for jj in 0..j {
+            if let Some(row) = r.x.get_mut(jj * d_in + c..jj * d_in + c + 9) {
+                for k in 0..3 {
+                    row[k] = read_i16(tpl.q_a, jj * 3 + k);
+                    row[3 + k] = read_i16(tpl.q_a, ((frames - 1) * j + jj) * 3 + k);
+                    row[6 + k] = 0;
+                }
+            }
+        }
+        fill_latent(r.h, &latents, &self.layout(), 2);
+        let j3 = 3 * sz.joints;
+        for t in 0..frames {
+            ro.step(r);
+            ro.emit(r, tpl.q_a, t);
+            sink.frame(Character::A, t as u32, r.frame.get(..j3).unwrap_or(&[]));
+        }
+    }
+
+    fn rollout<'m>(&self, g: &'m GGru<'a>, k: u8) -> Rollout<'m, 'a> {
+        let d_in = self.sizes.ggru_input(k);
+        Rollout {
+            g,
+            j: self.sizes.joints,
+            d: self.sizes.hidden,
+            d_in,
+            cond: d_in - 9,
+            pos_frac: self.config.pos_frac,
+        }
+    }
+}
+
+const _: () = assert!(GATE_FRAC == 11 && H_FRAC == 12);
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::format::{
+        self, Adjacency, Affine, Block, ConfigRecord, Linear, Mlp2, StGcn, Tensors, REQUANT_BYTES,
+    };
+    use std::vec;
+    use std::vec::Vec;
+
+    /// Owned bytes of one linear layer: zero weights, bias `bias` (in
+    /// output units: requant is the identity).
+    struct L {
+        o: usize,
+        i: usize,
+        frac: u8,
+        w: Vec<u8>,
+        b: Vec<u8>,
+        rq: Vec<u8>,
+    }
+
+    fn layer(o: usize, i: usize, frac: u8, bias: i32) -> L {
+        let mut rq = Vec::new();
+        for _ in 0..o {
+            rq.extend_from_slice(&(1i32 << 30).to_le_bytes());
+            rq.push(-1i8 as u8);
+        }
+        L {
+            o,
+            i,
+            frac,
+            w: vec![0; o * i],
+            b: (0..o).flat_map(|_| bias.to_le_bytes()).collect(),
+            rq,
+        }
+    }
+
+    impl L {
+        fn rec(&self) -> Linear<'_> {
+            assert_eq!(self.rq.len(), REQUANT_BYTES * self.o);
+            Linear {
+                bits: 8,
+                outputs: self.o as u16,
+                inputs: self.i as u16,
+                out_frac: self.frac,
+                weight: &self.w,
+                bias: &self.b,
+                requant: &self.rq,
+            }
+        }
+    }
+
+    const J: usize = 3;
+    const H: usize = 4;
+    const Z: usize = 5;
+    const C: usize = 2;
+    const K: usize = 3;
+    const T: usize = 7;
+    const POS: u8 = 12;
+    const DELTA_BIAS: i32 = 5;
+
+    fn ggru<'a>(
+        x: &'a [L; 3],
+        h: &'a [L; 3],
+        o: &'a [L; 3],
+        cond: u8,
+        a: &'a [u8],
+    ) -> format::GGru<'a> {
+        format::GGru {
+            cond_frac: cond,
+            delta_frac: 15,
+            g_frac: 12,
+            adjacency: Adjacency {
+                frac: 14,
+                values: a,
+            },
+            x: [x[0].rec(), x[1].rec(), x[2].rec()],
+            h: [h[0].rec(), h[1].rec(), h[2].rec()],
+            head: [o[0].rec(), o[1].rec(), o[2].rec()],
+        }
+    }
+
+    /// A tiny blob whose only non-zero parameters are `head.2`'s biases
+    /// (`Δ = 5 LSB` of Q15 everywhere) and MLP2's last bias (`B_s = 1`).
+    fn blob() -> Vec<u8> {
+        let mlp = [
+            layer(128, Z, 12, 0),
+            layer(64, 128, 12, 0),
+            layer(32, 64, 12, 0),
+            layer(J - 1, 32, 14, 1 << 14),
+        ];
+        let g = |d_in: usize| {
+            (
+                [
+                    layer(H, d_in, 11, 0),
+                    layer(H, d_in, 11, 0),
+                    layer(H, d_in, 11, 0),
+                ],
+                [layer(H, H, 11, 0), layer(H, H, 11, 0), layer(H, H, 11, 0)],
+                [
+                    layer(H, H, 12, 0),
+                    layer(H, H, 12, 0),
+                    layer(3, H, 15, DELTA_BIAS),
+                ],
+            )
+        };
+        let (g1x, g1h, g1o) = g(10);
+        let (g2x, g2h, g2o) = g(C + 9);
+        let adj: Vec<u8> = (0..J * J)
+            .flat_map(|k| (if k % (J + 1) == 0 { 1i16 << 14 } else { 0 }).to_le_bytes())
+            .collect();
+        let blocks_l = [
+            (layer(C, 6, 12, 0), layer(C, K * C, 12, 0)),
+            (layer(C, 2 * C, 12, 0), layer(C, K * C, 10, 0)),
+        ];
+        let ones: Vec<u8> = (0..C).flat_map(|_| 1i32.to_le_bytes()).collect();
+        let zeros: Vec<u8> = (0..C).flat_map(|_| 0i32.to_le_bytes()).collect();
+        let tpl: Vec<u8> = (0..T * J * 3)
+            .flat_map(|k| ((k as i16) * 7 - 100).to_le_bytes())
+            .collect();
+        let mut blocks = heapless::Vec::new();
+        for (gl, tl) in &blocks_l {
+            let _ = blocks.push(Block {
+                ax_frac: 12,
+                graph: gl.rec(),
+                bn1: Affine {
+                    shift: 0,
+                    out_frac: 12,
+                    mult: &ones,
+                    offset: &zeros,
+                },
+                tconv: tl.rec(),
+            });
+        }
+        let mut templates = heapless::Vec::new();
+        let _ = templates.push(format::Template {
+            name: "t",
+            frames: T as u32,
+            q_a: &tpl,
+            q_b: &tpl,
+        });
+        let tensors = Tensors {
+            mlp2: Mlp2 {
+                in_frac: 12,
+                layers: [mlp[0].rec(), mlp[1].rec(), mlp[2].rec(), mlp[3].rec()],
+            },
+            ggru1: ggru(&g1x, &g1h, &g1o, 14, &adj),
+            ggru2: ggru(&g2x, &g2h, &g2o, 10, &adj),
+            stgcn3: StGcn {
+                adjacency: Adjacency {
+                    frac: 14,
+                    values: &adj,
+                },
+                blocks,
+            },
+            templates,
+        };
+        let sizes = Sizes {
+            joints: J,
+            hidden: H,
+            skeleton_latent: Z,
+            condition: C,
+            kernel: K,
+            blocks: 2,
+        };
+        let config = ConfigRecord {
+            joints: J as u16,
+            hidden: H as u16,
+            skeleton_latent: Z as u16,
+            condition: C as u16,
+            temporal_kernel: K as u8,
+            fps: 30.0,
+            pos_frac: POS,
+            parents: &[0xFF, 0, 1],
+            strides: &[1, 2],
+            contact_pairs: &[2, 2],
+            templates: 1,
+            workspace_bytes: sizes.workspace_bytes() as u32,
+        };
+        let mut out = vec![0u8; 1 << 16];
+        let n = format::write(&config, &tensors, &mut out).unwrap();
+        out.truncate(n);
+        out
+    }
+
+    struct Rec {
+        a: Vec<i16>,
+        b: Vec<i16>,
+        b_s: Vec<i16>,
+        c_b: Vec<i16>,
+    }
+
+    impl FrameSink for Rec {
+        fn frame(&mut self, who: Character, _t: u32, f: &[i16]) {
+            match who {
+                Character::A => self.a.extend_from_slice(f),
+                Character::B => self.b.extend_from_slice(f),
+            }
+        }
+        fn bone_scales(&mut self, b_s: &[i16], _frac: u8) {
+            self.b_s = b_s.to_vec();
+        }
+        fn condition(&mut self, c_b: &[i16], _frac: u8) {
+            self.c_b = c_b.to_vec();
+        }
+    }
+
+    fn rec() -> Rec {
+        Rec {
+            a: Vec::new(),
+            b: Vec::new(),
+            b_s: Vec::new(),
+            c_b: Vec::new(),
+        }
+    }
+
+    /// With zero weights, `Δ` is `head.2`'s bias: 5 LSB of Q0.15, i.e.
+    /// `round(5 / 8) = 1` LSB of Q3.12 on every coordinate of every frame.
+    fn expected() -> Vec<i16> {
+        (0..T * J * 3).map(|k| (k as i16) * 7 - 100 + 1).collect()
+    }
+
+    #[test]
+    fn three_tasks_on_a_tiny_blob() {
+        let blob = blob();
+        let model = Model::<4096, 64>::from_blob(&blob).unwrap();
+        let mut ws = Workspace::<4096, 64>::new();
+
+        let mut r = rec();
+        model
+            .generate(&mut ws, 0, Latents::Seeded(3), &mut r)
+            .unwrap();
+        assert_eq!(r.b_s, vec![1 << 14; J - 1]);
+        assert_eq!(r.a, expected());
+        assert_eq!(r.b, expected());
+        // All encoder weights and biases are zero: c_B = 0.
+        assert_eq!(r.c_b, vec![0; J * C]);
+
+        let mut r = rec();
+        let b_s = [1 << 13; J - 1];
+        model
+            .retarget(&mut ws, 0, &b_s, 13, Latents::Zero, &mut r)
+            .unwrap();
+        assert_eq!(r.a.len(), T * J * 3);
+        assert_eq!(r.b, expected());
+
+        struct Src;
+        impl FrameSource for Src {
+            fn frames(&self) -> u32 {
+                4
+            }
+            fn read(&mut self, t: u32, out: &mut [i16]) {
+                out.iter_mut().for_each(|v| *v = t as i16);
+            }
+        }
+        let mut r = rec();
+        model
+            .adapt(&mut ws, 0, &mut Src, Latents::Zero, &mut r)
+            .unwrap();
+        assert_eq!(r.b.len(), 4 * J * 3);
+        assert_eq!(r.a, expected());
+
+        // Bad inputs are errors, not panics.
+        assert_eq!(
+            model.retarget(&mut ws, 0, &b_s[..1], 13, Latents::Zero, &mut rec()),
+            Err(TaskError::BoneScales {
+                expected: 2,
+                got: 1
+            })
+        );
+        assert_eq!(
+            model.generate(&mut ws, 5, Latents::Zero, &mut rec()),
+            Err(TaskError::NoTemplate { index: 5, count: 1 })
+        );
+    }
+
+    #[test]
+    fn tiny_blob_capacity_is_checked() {
+        let blob = blob();
+        assert!(matches!(
+            Model::<16, 64>::from_blob(&blob),
+            Err(crate::Error::Capacity { .. })
+        ));
+    }
+}
