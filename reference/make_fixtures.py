@@ -2,7 +2,8 @@
 
     python3 reference/make_fixtures.py                      # both models
     python3 reference/make_fixtures.py --model cmu25-small  # one model
-    python3 reference/make_fixtures.py --traces-only        # reuse weights, rewrite traces
+    python3 reference/make_fixtures.py --traces-only        # reuse weights, rewrite traces and
+                                                            # calibration inputs
 
 See fixtures/README.md for the files written.
 """
@@ -110,11 +111,37 @@ def trace_cases(ds):
     return cases
 
 
+def calibration_cases(ds):
+    """Inputs for the exporter's calibration, disjoint from the golden cases of `trace_cases`:
+    other scales, seeds and adapted motions, so the golden tests measure inputs that
+    calibration never saw."""
+    pairs, _, parents = data.load_pairs()
+    nonzero = data.bone_lengths(pairs["handshake"][1][0].astype(np.float64), parents) > 1e-6
+    cases = []
+    for k, tpl in enumerate(data.PAIRS):
+        for s in (0.7, 0.8, 0.95, 1.05, 1.2):
+            cases.append((f"cal-retarget-{tpl}-u{s:.2f}-zero", "retarget", tpl, "zero", None,
+                          f"uniform {s:.2f}", np.where(nonzero, s, 1.0).astype(np.float32)))
+        seed = 500 + k
+        s = (0.85, 1.15, 1.0, 0.9)[k]
+        cases.append((f"cal-retarget-{tpl}-u{s:.2f}-seed{seed}", "retarget", tpl, "seeded", seed,
+                      f"uniform {s:.2f}", np.where(nonzero, s, 1.0).astype(np.float32)))
+        cases.append((f"cal-generate-{tpl}-seed{600 + k}", "generate", tpl, "seeded", 600 + k,
+                      "from the prior", None))
+        for label, lat, seed in (("uniform 0.90", "zero", None), ("bone RightForeArm 0.80", "seeded", 700 + k)):
+            idx = [i for i in range(len(ds["template"])) if ds["template"][i] == tpl and ds["label"][i] == label]
+            assert len(idx) == 1, (tpl, label)
+            tag = "zero" if lat == "zero" else f"seed{seed}"
+            cases.append((f"cal-adapt-{tpl}-{label.replace(' ', '')}-{tag}", "adapt", tpl, lat, seed,
+                          f"B motion solved for {label}", idx[0]))
+    return cases
+
+
 @torch.no_grad()
-def write_traces(model, cfg, ds, templates, path):
+def write_traces(model, cfg, ds, templates, path, cases=None):
     J, d_h, d_z = cfg["joints"], cfg["hidden"], cfg["skeleton_latent"]
     tensors, meta = {}, []
-    for name, task, tpl, lat, seed, words, arg in trace_cases(ds):
+    for name, task, tpl, lat, seed, words, arg in (cases if cases is not None else trace_cases(ds)):
         if lat == "seeded":
             z_s, z_b, z_a = sampler.latents(seed, J, d_h, d_z)
         else:
@@ -326,6 +353,9 @@ def main():
                          model, pairs)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "traces.safetensors"))
         print(f"{name}: {n} trace cases written", flush=True)
+        n = write_traces(model, cfg, ds, pairs, os.path.join(out, "calibration.safetensors"),
+                         calibration_cases(ds))
+        print(f"{name}: {n} calibration cases written", flush=True)
 
 
 if __name__ == "__main__":

@@ -59,7 +59,8 @@ enum Command {
         /// The blob to write.
         #[arg(short, long)]
         out: PathBuf,
-        /// Calibration inputs (default: the folder's traces.safetensors).
+        /// Calibration inputs, in the traces format (default: the folder's
+        /// calibration.safetensors, whose cases are disjoint from the golden traces).
         #[arg(long)]
         traces: Option<PathBuf>,
         /// Layers (name prefixes, comma-separated, e.g. `ggru1.h,ggru2.head`)
@@ -186,10 +187,10 @@ fn export(
     traces: Option<&std::path::Path>,
     int16: Vec<String>,
 ) -> Result<(), Error> {
-    use interaug_exporter::files::{Traces, TRACES_FILE};
+    use interaug_exporter::files::{Traces, CALIBRATION_FILE};
     use interaug_exporter::quant::{self, folded::Folded, Policy};
     let model = ModelDir::load(dir)?;
-    let traces_path = traces.map_or_else(|| dir.join(TRACES_FILE), |p| p.to_owned());
+    let traces_path = traces.map_or_else(|| dir.join(CALIBRATION_FILE), |p| p.to_owned());
     let traces = Traces::load(&traces_path, &model.config, &model.templates)?;
     let folded = Folded::new(&model.config, &model.weights);
     let started = Instant::now();

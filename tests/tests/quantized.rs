@@ -45,10 +45,12 @@ fn traced_models() -> Vec<PathBuf> {
 /// policy) and verifies it.
 fn export(path: &Path) -> Exported {
     let dir = ModelDir::load(path).unwrap_or_else(|e| panic!("{e}"));
-    let traces = dir.traces().unwrap_or_else(|e| panic!("{e}"));
+    // Calibrate and choose the int16 layers on the calibration inputs only; the
+    // golden traces below are inputs the exporter never saw.
+    let calibration = dir.calibration().unwrap_or_else(|e| panic!("{e}"));
     let folded = Folded::new(&dir.config, &dir.weights);
-    let ranges = quant::calibrate(&dir, &folded, &traces, |_, _| {});
-    let auto = quant::quantize_auto(&dir, &folded, &ranges, &traces, |added, bytes, w| {
+    let ranges = quant::calibrate(&dir, &folded, &calibration, |_, _| {});
+    let auto = quant::quantize_auto(&dir, &folded, &ranges, &calibration, |added, bytes, w| {
         println!(
             "{}: policy {added}: {bytes} bytes, worst E_r {:.4} mm, max {:.4} mm",
             dir.config.name, w.e_r_mm, w.max_err_mm
@@ -60,10 +62,15 @@ fn export(path: &Path) -> Exported {
         dir.config.name,
         auto.policy.int16.join(", ")
     );
+    let traces = dir.traces().unwrap_or_else(|e| panic!("{e}"));
+    let report = {
+        let model = host::load(&auto.blob, path).unwrap_or_else(|e| panic!("{e}"));
+        host::verify(&model, &dir, &traces).unwrap_or_else(|e| panic!("{e}"))
+    };
     Exported {
         name: dir.config.name.clone(),
+        cases: report.cases,
         blob: auto.blob,
-        cases: auto.report.cases,
     }
 }
 

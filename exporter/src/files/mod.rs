@@ -30,6 +30,10 @@ pub const WEIGHTS_FILE: &str = "weights.safetensors";
 pub const TEMPLATES_FILE: &str = "templates.safetensors";
 /// File name of the golden traces inside a model folder.
 pub const TRACES_FILE: &str = "traces.safetensors";
+/// The calibration inputs beside the weights: the traces format, with cases
+/// disjoint from the golden ones in [`TRACES_FILE`], so that the golden tests
+/// measure inputs the exporter's calibration never saw.
+pub const CALIBRATION_FILE: &str = "calibration.safetensors";
 
 /// A loaded, checked model folder.
 #[derive(Clone, Debug, PartialEq)]
@@ -67,5 +71,15 @@ impl ModelDir {
     /// Loads the folder's `traces.safetensors`.
     pub fn traces(&self) -> Result<Traces> {
         Traces::load(&self.path.join(TRACES_FILE), &self.config, &self.templates)
+    }
+
+    /// Loads the folder's `calibration.safetensors` (the exporter's default
+    /// calibration inputs).
+    pub fn calibration(&self) -> Result<Traces> {
+        Traces::load(
+            &self.path.join(CALIBRATION_FILE),
+            &self.config,
+            &self.templates,
+        )
     }
 }
