@@ -80,6 +80,27 @@ pub struct BatchNorm {
 /// The BatchNorm epsilon of the reference (PyTorch's default).
 pub const BATCH_NORM_EPS: f64 = 1e-5;
 
+impl BatchNorm {
+    /// The per-channel affine map of inference, `y = γ·x + β` with
+    /// `γ = weight / sqrt(running_var + ε)` and `β = bias − running_mean·γ`.
+    pub fn inference_affine(&self) -> (Vec<f64>, Vec<f64>) {
+        let gamma: Vec<f64> = self
+            .weight
+            .iter()
+            .zip(&self.running_var)
+            .map(|(&w, &v)| f64::from(w) / (f64::from(v) + BATCH_NORM_EPS).sqrt())
+            .collect();
+        let beta = self
+            .bias
+            .iter()
+            .zip(&self.running_mean)
+            .zip(&gamma)
+            .map(|((&b, &m), &g)| f64::from(b) - f64::from(m) * g)
+            .collect();
+        (gamma, beta)
+    }
+}
+
 /// One ST-GCN block (MODEL.md §4).
 #[derive(Clone, Debug, PartialEq)]
 pub struct StGcnBlock {

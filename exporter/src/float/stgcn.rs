@@ -3,7 +3,7 @@
 //! Activations are `[frames · J, channels]` matrices, frame-major, so a
 //! per-joint linear map over all frames is one [`matmul`].
 
-use crate::files::weights::{BatchNorm, StGcn, StGcnBlock, BATCH_NORM_EPS};
+use crate::files::weights::{BatchNorm, StGcn, StGcnBlock};
 use crate::float::kernels::matmul;
 use crate::tensor::{Clip, Matrix};
 
@@ -18,19 +18,7 @@ struct Affine {
 
 impl Affine {
     fn new(bn: &BatchNorm) -> Self {
-        let gamma: Vec<f64> = bn
-            .weight
-            .iter()
-            .zip(&bn.running_var)
-            .map(|(&w, &v)| f64::from(w) / (f64::from(v) + BATCH_NORM_EPS).sqrt())
-            .collect();
-        let beta = bn
-            .bias
-            .iter()
-            .zip(&bn.running_mean)
-            .zip(&gamma)
-            .map(|((&b, &m), &g)| f64::from(b) - f64::from(m) * g)
-            .collect();
+        let (gamma, beta) = bn.inference_affine();
         Self { gamma, beta }
     }
 

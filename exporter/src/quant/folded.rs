@@ -8,7 +8,7 @@
 //! folded into the temporal convolution, whose weight is rearranged to
 //! `[c_out, k_t · c_out]` (frame-major window).
 
-use crate::files::weights::{BatchNorm, GGru, Linear, StGcnBlock, Weights, BATCH_NORM_EPS};
+use crate::files::weights::{GGru, Linear, StGcnBlock, Weights};
 use crate::files::Config;
 
 /// A dense layer `y = W x + b`, `W` `[out][in]` row-major.
@@ -107,24 +107,6 @@ impl FGGru {
     }
 }
 
-/// BatchNorm at inference: `γ`, `β`.
-fn bn_affine(bn: &BatchNorm) -> (Vec<f64>, Vec<f64>) {
-    let gamma: Vec<f64> = bn
-        .weight
-        .iter()
-        .zip(&bn.running_var)
-        .map(|(&w, &v)| f64::from(w) / (f64::from(v) + BATCH_NORM_EPS).sqrt())
-        .collect();
-    let beta = bn
-        .bias
-        .iter()
-        .zip(&bn.running_mean)
-        .zip(&gamma)
-        .map(|((&b, &m), &g)| f64::from(b) - f64::from(m) * g)
-        .collect();
-    (gamma, beta)
-}
-
 /// One encoder block, folded.
 #[derive(Clone, Debug)]
 pub struct FBlock {
@@ -157,8 +139,8 @@ impl FBlock {
             w,
             b: b.b.iter().map(|&v| f64::from(v)).collect(),
         };
-        let (gamma, beta) = bn_affine(&b.bn1);
-        let (g2, b2) = bn_affine(&b.bn2);
+        let (gamma, beta) = b.bn1.inference_affine();
+        let (g2, b2) = b.bn2.inference_affine();
         let mut tw = vec![0.0; c * k * c];
         for o in 0..c {
             for i in 0..c {
