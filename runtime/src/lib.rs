@@ -17,6 +17,8 @@
 //!   `docs/SAMPLER.md` and the layout of the latents it fills
 //!   ([`sampler::LatentLayout`]). A seed names the same latents in the
 //!   PyTorch reference, the exporter's float path and this runtime.
+//! - [`pacing`]: [`pacing::Paced`], one of A's frames per tick through
+//!   `embedded-hal`'s `DelayNs`.
 //!
 //! # Features
 //!
@@ -34,6 +36,7 @@ pub mod format;
 pub mod kernels;
 pub mod layers;
 pub mod model;
+pub mod pacing;
 pub mod sampler;
 pub mod tasks;
 
