@@ -586,20 +586,7 @@ pub fn read_f32_tensors(
                 found,
             });
         }
-        let values: Vec<f32> = view
-            .data()
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
-        if let Some(index) = values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::BadValue {
-                path: path.to_owned(),
-                key: key.to_owned(),
-                index,
-                value: values[index],
-                rule: "every value must be finite",
-            });
-        }
+        let values = crate::files::finite_f32_values(path, key, view.data())?;
         out.push((found, values));
     }
     Ok(out)

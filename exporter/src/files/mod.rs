@@ -13,6 +13,8 @@ pub mod weights;
 
 mod tensor_file;
 
+pub(crate) use tensor_file::finite_f32_values;
+
 use std::path::{Path, PathBuf};
 
 pub use config::Config;

@@ -104,23 +104,7 @@ impl TensorView<'_> {
                 found: view.shape().to_vec(),
             });
         }
-        // safetensors has checked that the byte length matches shape and
-        // dtype; `chunks_exact` would drop a ragged tail in any case.
-        let values: Vec<f32> = view
-            .data()
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
-        if let Some(index) = values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::BadValue {
-                path: self.path.to_owned(),
-                key: key.to_owned(),
-                index,
-                value: values[index],
-                rule: "every value must be finite",
-            });
-        }
-        Ok(values)
+        finite_f32_values(self.path, key, view.data())
     }
 
     /// A vector `[n]`.
@@ -166,4 +150,25 @@ impl TensorView<'_> {
         let data = self.f32(key, &[frames, joints, 3])?;
         Clip::from_vec(frames, joints, data)
     }
+}
+
+/// Decodes little-endian `f32` tensor bytes of `key` in `path`, rejecting any
+/// non-finite value with [`Error::BadValue`]. safetensors has checked that the
+/// byte length matches shape and dtype; `chunks_exact` would drop a ragged
+/// tail in any case.
+pub(crate) fn finite_f32_values(path: &Path, key: &str, data: &[u8]) -> Result<Vec<f32>> {
+    let values: Vec<f32> = data
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+        return Err(Error::BadValue {
+            path: path.to_owned(),
+            key: key.to_owned(),
+            index,
+            value: values[index],
+            rule: "every value must be finite",
+        });
+    }
+    Ok(values)
 }
