@@ -61,16 +61,28 @@ def load_inference_weights(model, path):
     assert not inf, inf
 
 
+def _uniform_scales():
+    """s ↦ B_s of a uniform scaling: zero-length bones have no scale to change and stay at 1,
+    as in the training data."""
+    pairs, _, parents = data.load_pairs()
+    nonzero = data.bone_lengths(pairs["handshake"][1][0].astype(np.float64), parents) > 1e-6
+    return lambda s: np.where(nonzero, s, 1.0).astype(np.float32)
+
+
+def _adapt_case(ds, prefix, tpl, label, lat, seed):
+    """An adaptation case whose B motion is the dataset's InteractionMesh solve for `label`."""
+    idx = [i for i in range(len(ds["template"])) if ds["template"][i] == tpl and ds["label"][i] == label]
+    assert len(idx) == 1, (tpl, label)
+    tag = "zero" if lat == "zero" else f"seed{seed}"
+    return (f"{prefix}adapt-{tpl}-{label.replace(' ', '')}-{tag}", "adapt", tpl, lat, seed,
+            f"B motion solved for {label}", idx[0])
+
+
 def trace_cases(ds):
     """The golden cases: (name, task, template, latents, seed, scale words, b_s or dataset index)."""
     J = 25
     cases = []
-    # zero-length bones have no scale to change: they stay at 1, as in the training data
-    pairs, _, parents = data.load_pairs()
-    nonzero = data.bone_lengths(pairs["handshake"][1][0].astype(np.float64), parents) > 1e-6
-
-    def uni(s):
-        return np.where(nonzero, s, 1.0).astype(np.float32)
+    uni = _uniform_scales()
 
     def bone(b, s):
         v = np.ones(J - 1, dtype=np.float32)
@@ -103,11 +115,7 @@ def trace_cases(ds):
                                   ("handshake", "uniform 1.20", "seeded", 32), ("handshake", "bone Head 0.75", "zero", None),
                                   ("highfive", "uniform 0.85", "zero", None), ("highfive", "bone LeftForeArm 1.25", "seeded", 33),
                                   ("stumble", "uniform 1.15", "zero", None), ("stumble", "bone Spine1 0.80", "seeded", 34)):
-        idx = [i for i in range(len(ds["template"])) if ds["template"][i] == tpl and ds["label"][i] == label]
-        assert len(idx) == 1, (tpl, label)
-        tag = "zero" if lat == "zero" else f"seed{seed}"
-        cases.append((f"adapt-{tpl}-{label.replace(' ', '')}-{tag}", "adapt", tpl, lat, seed,
-                      f"B motion solved for {label}", idx[0]))
+        cases.append(_adapt_case(ds, "", tpl, label, lat, seed))
     return cases
 
 
@@ -115,25 +123,20 @@ def calibration_cases(ds):
     """Inputs for the exporter's calibration, disjoint from the golden cases of `trace_cases`:
     other scales, seeds and adapted motions, so the golden tests measure inputs that
     calibration never saw."""
-    pairs, _, parents = data.load_pairs()
-    nonzero = data.bone_lengths(pairs["handshake"][1][0].astype(np.float64), parents) > 1e-6
+    uni = _uniform_scales()
     cases = []
     for k, tpl in enumerate(data.PAIRS):
         for s in (0.7, 0.8, 0.95, 1.05, 1.2):
             cases.append((f"cal-retarget-{tpl}-u{s:.2f}-zero", "retarget", tpl, "zero", None,
-                          f"uniform {s:.2f}", np.where(nonzero, s, 1.0).astype(np.float32)))
+                          f"uniform {s:.2f}", uni(s)))
         seed = 500 + k
         s = (0.85, 1.15, 1.0, 0.9)[k]
         cases.append((f"cal-retarget-{tpl}-u{s:.2f}-seed{seed}", "retarget", tpl, "seeded", seed,
-                      f"uniform {s:.2f}", np.where(nonzero, s, 1.0).astype(np.float32)))
+                      f"uniform {s:.2f}", uni(s)))
         cases.append((f"cal-generate-{tpl}-seed{600 + k}", "generate", tpl, "seeded", 600 + k,
                       "from the prior", None))
         for label, lat, seed in (("uniform 0.90", "zero", None), ("bone RightForeArm 0.80", "seeded", 700 + k)):
-            idx = [i for i in range(len(ds["template"])) if ds["template"][i] == tpl and ds["label"][i] == label]
-            assert len(idx) == 1, (tpl, label)
-            tag = "zero" if lat == "zero" else f"seed{seed}"
-            cases.append((f"cal-adapt-{tpl}-{label.replace(' ', '')}-{tag}", "adapt", tpl, lat, seed,
-                          f"B motion solved for {label}", idx[0]))
+            cases.append(_adapt_case(ds, "cal-", tpl, label, lat, seed))
     return cases
 
 
@@ -216,7 +219,7 @@ def scale_response(model, cfg, templates):
 SCALE_HEADING = "## Does B follow B_s? (shipped model, zero latents, uniform scales)"
 
 
-def baseline_rows(cfg, ds, splits):
+def baseline_rows(cfg, ds, splits, templates):
     """E_r / E_b / JPD of the unchanged template against the same test targets."""
     parents = cfg["parents"]
     rows = []
@@ -224,7 +227,7 @@ def baseline_rows(cfg, ds, splits):
         er, eb, jpd = [], [], []
         for i in test:
             qa_t, qb_t = (np.asarray(ds[k][i], dtype=np.float64) for k in ("q_a", "q_b"))
-            qa_h, qb_h = (np.asarray(x, dtype=np.float64) for x in data.load_pairs()[0][ds["template"][i]])
+            qa_h, qb_h = (np.asarray(x, dtype=np.float64) for x in templates[ds["template"][i]])
             er.append(0.5 * (np.linalg.norm(qa_h - qa_t, axis=-1).mean() + np.linalg.norm(qb_h - qb_t, axis=-1).mean()))
             la, lb = data.bone_lengths(qa_t[0], parents), data.bone_lengths(qb_t[0], parents)
             nz = la > 1e-6
@@ -247,7 +250,7 @@ def scale_section(model, cfg, templates, ds, splits):
         lines.append(f"| {tpl} | " + " | ".join(f"{r:.3f}" for r in ratios) + " |")
     lines += ["", "For scale, the unchanged template (no retargeting at all) scores against the "
               "same test targets:", "", "| split | E_r (mm) | E_b (mm) | JPD (mm) |", "|---|---|---|---|"]
-    return lines + baseline_rows(cfg, ds, splits) + [""]
+    return lines + baseline_rows(cfg, ds, splits, templates) + [""]
 
 
 def refresh_scale_section(path, model, cfg, templates, ds, splits):

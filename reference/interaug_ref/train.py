@@ -60,6 +60,20 @@ def _probe(model, cfg, templates):
     return "bone ratio " + ", ".join(out)
 
 
+def _step(model, opt, ds, ids, templates, parents):
+    """One Adam step on the clips `ids`; returns the loss."""
+    b_s, qa_hat, qb_hat, qa, qb = _tensors(ds, ids, templates)
+    l, _ = loss(model.forward_train(b_s, qa_hat, qb_hat, qa, qb), b_s, qa, qb, parents)
+    opt.zero_grad()
+    l.backward()
+    # clip per top-level module: a global norm would let the large early KL
+    # gradients of the encoders shrink the decoders' steps to nothing
+    for sub in model.children():
+        torch.nn.utils.clip_grad_norm_(sub.parameters(), 5.0)
+    opt.step()
+    return float(l)
+
+
 def train(cfg, ds, templates, train_idx, epochs, budget_s, seed=0, log=print):
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -75,30 +89,14 @@ def train(cfg, ds, templates, train_idx, epochs, budget_s, seed=0, log=print):
         # the template (most clips change one bone a little) and are slow to leave it
         model.train()
         for ids in _batches(uniform_idx, ds, 32, rng):
-            b_s, qa_hat, qb_hat, qa, qb = _tensors(ds, ids, templates)
-            l, _ = loss(model.forward_train(b_s, qa_hat, qb_hat, qa, qb), b_s, qa, qb, parents)
-            opt.zero_grad()
-            l.backward()
-            for sub in model.children():
-                torch.nn.utils.clip_grad_norm_(sub.parameters(), 5.0)
-            opt.step()
+            _step(model, opt, ds, ids, templates, parents)
         log(f"[{cfg['name']}] warm-up {ep + 1}/{WARMUP_EPOCHS} ({time.time() - t0:.0f} s); "
             f"{_probe(model, cfg, templates)}")
     for ep in range(epochs):
         model.train()
         tot, nb = 0.0, 0
         for ids in _batches(train_idx, ds, 32, rng):
-            b_s, qa_hat, qb_hat, qa, qb = _tensors(ds, ids, templates)
-            out = model.forward_train(b_s, qa_hat, qb_hat, qa, qb)
-            l, parts = loss(out, b_s, qa, qb, parents)
-            opt.zero_grad()
-            l.backward()
-            # clip per top-level module: a global norm would let the large early KL
-            # gradients of the encoders shrink the decoders' steps to nothing
-            for sub in model.children():
-                torch.nn.utils.clip_grad_norm_(sub.parameters(), 5.0)
-            opt.step()
-            tot += float(l)
+            tot += _step(model, opt, ds, ids, templates, parents)
             nb += 1
         done = ep + 1
         history.append(tot / max(nb, 1))
