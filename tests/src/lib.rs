@@ -1,6 +1,6 @@
 //! Shared helpers of interaug's golden and file-error tests (`tests/*.rs`).
 //!
-//! - [`fixtures_dir`] and [`model_dirs`] find the model folders under
+//! - [`fixtures_dir`], [`model_dirs`] and [`traced_model_dirs`] find the model folders under
 //!   `fixtures/` (or under `$INTERAUG_FIXTURES` when set).
 //! - [`TempDir`] is a self-deleting scratch folder.
 //! - [`rewrite_safetensors`] copies a safetensors file with tensors dropped,
@@ -35,6 +35,14 @@ pub fn model_dirs() -> Vec<PathBuf> {
         .collect();
     dirs.sort();
     dirs
+}
+
+/// The model folders that hold golden traces (`traces.safetensors`).
+pub fn traced_model_dirs() -> Vec<PathBuf> {
+    model_dirs()
+        .into_iter()
+        .filter(|d| interaug_exporter::files::ModelDir::has_traces(d))
+        .collect()
 }
 
 /// The first model folder, for tests that need any one; panics with a clear

@@ -9,7 +9,7 @@
 
 use interaug_exporter::files::{LatentSource, ModelDir, TraceCase};
 use interaug_exporter::float::{FloatModel, Latents, Output, RolloutTrace, Task};
-use interaug_tests::{fixtures_dir, max_abs_diff, model_dirs};
+use interaug_tests::{fixtures_dir, max_abs_diff, traced_model_dirs};
 
 /// Max abs error allowed on every compared tensor.
 const TOLERANCE: f32 = 1e-5;
@@ -86,10 +86,7 @@ fn compare_case(ours: &Output, case: &TraceCase) -> Vec<Compared> {
 
 #[test]
 fn float_path_matches_every_trace_case() {
-    let dirs: Vec<_> = model_dirs()
-        .into_iter()
-        .filter(|d| ModelDir::has_traces(d))
-        .collect();
+    let dirs = traced_model_dirs();
     assert!(
         !dirs.is_empty(),
         "no model folder with traces.safetensors under {}: the golden test has nothing to check",
@@ -153,10 +150,7 @@ fn err_of(compared: &[Compared], key: &str) -> f32 {
 
 #[test]
 fn seeded_cases_store_exactly_the_sampler_latents() {
-    let dirs: Vec<_> = model_dirs()
-        .into_iter()
-        .filter(|d| ModelDir::has_traces(d))
-        .collect();
+    let dirs = traced_model_dirs();
     assert!(
         !dirs.is_empty(),
         "no traced model under {}",

@@ -25,7 +25,7 @@ use interaug_exporter::quant::{self, folded::Folded};
 use interaug_runtime::error::{Capacity, Error, Module, Section, Where};
 use interaug_runtime::format::{self, crc32, HEADER_LEN};
 use interaug_runtime::Model;
-use interaug_tests::model_dirs;
+use interaug_tests::traced_model_dirs;
 
 /// One exported model and its verify report.
 struct Exported {
@@ -35,9 +35,9 @@ struct Exported {
 }
 
 fn traced_models() -> Vec<PathBuf> {
-    model_dirs()
+    traced_model_dirs()
         .into_iter()
-        .filter(|d| ModelDir::has_traces(d) && d.join(WEIGHTS_FILE).is_file())
+        .filter(|d| d.join(WEIGHTS_FILE).is_file())
         .collect()
 }
 
