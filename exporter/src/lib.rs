@@ -27,6 +27,7 @@
 pub mod error;
 pub mod files;
 pub mod float;
+pub mod golden;
 pub mod host;
 pub mod metrics;
 pub mod quant;

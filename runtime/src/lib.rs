@@ -17,6 +17,8 @@
 //!   `docs/SAMPLER.md` and the layout of the latents it fills
 //!   ([`sampler::LatentLayout`]). A seed names the same latents in the
 //!   PyTorch reference, the exporter's float path and this runtime.
+//! - [`digest`]: [`digest::Digest`], a sink that hashes a task's outputs
+//!   (the host and the firmware compare these).
 //! - [`pacing`]: [`pacing::Paced`], one of A's frames per tick through
 //!   `embedded-hal`'s `DelayNs`.
 //!
@@ -30,6 +32,7 @@
 #![deny(missing_docs)]
 
 pub mod activation;
+pub mod digest;
 pub mod error;
 pub mod fixed;
 pub mod format;

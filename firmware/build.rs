@@ -1,0 +1,79 @@
+//! Picks the board's memory map for the target, checks that the golden
+//! files exist, and computes the workspace capacity the embedded models need
+//! (with the runtime's own `Sizes`, so the static is exactly as large as the
+//! largest embedded model requires).
+use std::env;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use interaug_runtime::format::{self, Sizes};
+
+fn memory_x(target: &str) -> &'static str {
+    if target.starts_with("thumbv8m") {
+        // mps3-an547 (Cortex-M55): 512 KB ITCM for code, 512 KB DTCM.
+        "MEMORY\n{\n  FLASH : ORIGIN = 0x10000000, LENGTH = 512K\n  RAM : ORIGIN = 0x30000000, LENGTH = 512K\n}\n"
+    } else {
+        // mps2-an386 (Cortex-M4F) and mps2-an500 (Cortex-M7): 4 MB each.
+        "MEMORY\n{\n  FLASH : ORIGIN = 0x00000000, LENGTH = 4M\n  RAM : ORIGIN = 0x20000000, LENGTH = 4M\n}\n"
+    }
+}
+
+fn need(path: &Path) -> Vec<u8> {
+    println!("cargo:rerun-if-changed={}", path.display());
+    match fs::read(path) {
+        Ok(b) => b,
+        Err(e) => {
+            println!(
+                "cargo:warning={} is missing ({e}); run firmware/run.sh (or `interaug export` + `interaug golden`, see firmware/README.md) first",
+                path.display()
+            );
+            std::process::exit(1);
+        }
+    }
+}
+
+fn main() {
+    let out = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
+    let target = env::var("TARGET").unwrap_or_default();
+    fs::write(out.join("memory.x"), memory_x(&target)).expect("write memory.x");
+    println!("cargo:rustc-link-search={}", out.display());
+    println!("cargo:rerun-if-changed=build.rs");
+
+    // The blobs and cases to embed: `golden/` unless INTERAUG_GOLDEN_DIR
+    // names another folder (run.sh uses one for its negative control).
+    println!("cargo:rerun-if-env-changed=INTERAUG_GOLDEN_DIR");
+    let manifest =
+        PathBuf::from(env::var_os("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
+    let golden = match env::var_os("INTERAUG_GOLDEN_DIR") {
+        Some(d) => manifest.join(d),
+        None => manifest.join("golden"),
+    };
+    println!("cargo:rustc-env=INTERAUG_GOLDEN_DIR={}", golden.display());
+    let golden = golden.as_path();
+    let mut models = vec!["cmu25-small"];
+    if env::var_os("CARGO_FEATURE_PAPER").is_some() {
+        models.push("cmu25-paper");
+    }
+    let (mut n16, mut n32) = (0usize, 0usize);
+    for m in &models {
+        let blob = need(&golden.join(format!("{m}.postcard")));
+        need(&golden.join(format!("{m}.cases")));
+        let (config, _) = match format::parse(&blob) {
+            Ok(v) => v,
+            Err(e) => {
+                println!("cargo:warning=golden/{m}.postcard does not load: {e}");
+                std::process::exit(1);
+            }
+        };
+        let s = Sizes::of(&config);
+        n16 = n16.max(s.workspace_i16());
+        n32 = n32.max(s.workspace_i32());
+    }
+    fs::write(
+        out.join("capacity.rs"),
+        format!(
+            "/// `i16` words of the workspace (the largest embedded model's need).\npub const N16: usize = {n16};\n/// `i32` words of the workspace.\npub const N32: usize = {n32};\n"
+        ),
+    )
+    .expect("write capacity.rs");
+}

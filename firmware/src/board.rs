@@ -1,0 +1,197 @@
+//! The QEMU-specific side: exit codes, HardFault and panic handlers, stack
+//! painting, a SysTick `DelayNs` and the CMSDK UART of the MPS2 boards.
+//! On a real board these come from its HAL; nothing in
+//! [`crate::io`] or the runtime depends on them.
+
+use core::panic::PanicInfo;
+use core::ptr;
+
+use cortex_m_rt::{exception, ExceptionFrame};
+
+/// Ends the program: semihosting `SYS_EXIT_EXTENDED` (0x20) with
+/// `ADP_Stopped_ApplicationExit` and `code`; QEMU exits with `code`.
+pub fn exit(code: u32) -> ! {
+    let block = [0x20026u32, code];
+    // SAFETY: a semihosting call with a valid two-word parameter block.
+    unsafe {
+        cortex_m_semihosting::syscall(0x20, &block);
+    }
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+/// Writes a NUL-terminated message to the host console (`SYS_WRITE0`),
+/// with no formatting and so no panic path.
+pub fn write0(msg: &core::ffi::CStr) {
+    // SAFETY: SYS_WRITE0 reads the NUL-terminated string at the pointer.
+    unsafe {
+        cortex_m_semihosting::syscall1(0x04, msg.as_ptr() as usize);
+    }
+}
+
+#[exception]
+unsafe fn HardFault(_ef: &ExceptionFrame) -> ! {
+    write0(c"interaug firmware: HardFault\n");
+    exit(3)
+}
+
+/// The panic handler of the normal build: log and exit 101.
+#[cfg(not(feature = "link-check"))]
+#[panic_handler]
+fn panic(info: &PanicInfo) -> ! {
+    defmt::error!("panic: {}", defmt::Display2Format(info));
+    exit(101)
+}
+
+/// The panic handler of the `link-check` build: it calls a symbol that is
+/// defined nowhere, so the firmware links only if the linker removed every
+/// path that could reach a panic (see firmware/README.md, "No panic paths").
+#[cfg(feature = "link-check")]
+#[panic_handler]
+fn panic(_info: &PanicInfo) -> ! {
+    extern "C" {
+        fn interaug_panic_path_is_reachable() -> !;
+    }
+    // SAFETY: never runs: the build fails to link if this is reachable.
+    unsafe { interaug_panic_path_is_reachable() }
+}
+
+extern "C" {
+    static mut __sheap: u32;
+    static _stack_start: u32;
+}
+
+const PAINT: u32 = 0x5EED_F00D;
+
+fn stack_bounds() -> (*mut u32, usize) {
+    let lo = ptr::addr_of_mut!(__sheap);
+    let hi = ptr::addr_of!(_stack_start) as usize;
+    (lo, hi)
+}
+
+/// Fills the free stack (from the end of the statics up to 256 bytes below
+/// the current stack pointer) with a pattern; [`stack_used`] later finds
+/// the deepest word overwritten.
+pub fn paint_stack() {
+    let (lo, _) = stack_bounds();
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut p = lo;
+    while (p as usize) + 256 < sp {
+        // SAFETY: [__sheap, sp - 256) is RAM no live object uses.
+        unsafe {
+            ptr::write_volatile(p, PAINT);
+            p = p.add(1);
+        }
+    }
+}
+
+/// Bytes of stack used since [`paint_stack`]: from the top of RAM down to
+/// the deepest word that no longer holds the pattern.
+pub fn stack_used() -> usize {
+    let (lo, hi) = stack_bounds();
+    let mut p = lo;
+    while (p as usize) < hi {
+        // SAFETY: reads RAM between the statics and the stack top.
+        let v = unsafe { ptr::read_volatile(p) };
+        if v != PAINT {
+            break;
+        }
+        // SAFETY: stays below the stack top (checked above).
+        p = unsafe { p.add(1) };
+    }
+    hi - p as usize
+}
+
+/// Bytes of RAM from the start of the statics to the top of the stack.
+pub fn stack_region() -> usize {
+    let (lo, hi) = stack_bounds();
+    hi - lo as usize
+}
+
+/// `embedded_hal::delay::DelayNs` on the SysTick counter, clocked by the
+/// core clock `hz` (QEMU's MPS2 boards: 25 MHz).
+pub struct SysTickDelay {
+    syst: cortex_m::peripheral::SYST,
+    hz: u32,
+}
+
+impl SysTickDelay {
+    /// Takes the SysTick peripheral.
+    pub fn new(mut syst: cortex_m::peripheral::SYST, hz: u32) -> Self {
+        syst.set_clock_source(cortex_m::peripheral::syst::SystClkSource::Core);
+        syst.disable_interrupt();
+        Self { syst, hz }
+    }
+}
+
+impl embedded_hal::delay::DelayNs for SysTickDelay {
+    fn delay_ns(&mut self, ns: u32) {
+        // Ticks, rounded up, in chunks of the 24-bit reload range.
+        let mut ticks = (u64::from(ns) * u64::from(self.hz)).div_ceil(1_000_000_000);
+        while ticks > 0 {
+            let chunk = ticks.min(0x00FF_FFFF) as u32;
+            self.syst.set_reload(chunk.max(2) - 1);
+            self.syst.clear_current();
+            self.syst.enable_counter();
+            while !self.syst.has_wrapped() {}
+            self.syst.disable_counter();
+            ticks -= u64::from(chunk);
+        }
+    }
+}
+
+/// The CMSDK APB UART of the MPS2 boards (UART0 at `0x4000_4000` on
+/// `mps2-an386`/`an500`), transmit only, as an `embedded_io::Write`.
+pub struct CmsdkUart {
+    base: usize,
+}
+
+/// The UART cannot fail.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoError {}
+
+impl embedded_io::Error for NoError {
+    fn kind(&self) -> embedded_io::ErrorKind {
+        match *self {}
+    }
+}
+
+impl CmsdkUart {
+    /// UART0 of `mps2-an386` / `mps2-an500`.
+    pub const UART0: usize = 0x4000_4000;
+
+    /// Enables transmit on the UART at `base`.
+    ///
+    /// # Safety
+    /// `base` must be a CMSDK APB UART that nothing else drives.
+    pub unsafe fn new(base: usize) -> Self {
+        // SAFETY: caller's guarantee; BAUDDIV (0x10) then CTRL.TXEN (0x08).
+        unsafe {
+            ptr::write_volatile((base + 0x10) as *mut u32, 16);
+            ptr::write_volatile((base + 0x08) as *mut u32, 1);
+        }
+        Self { base }
+    }
+}
+
+impl embedded_io::ErrorType for CmsdkUart {
+    type Error = NoError;
+}
+
+impl embedded_io::Write for CmsdkUart {
+    fn write(&mut self, buf: &[u8]) -> Result<usize, NoError> {
+        for &b in buf {
+            // SAFETY: registers of the UART this value owns: wait while
+            // STATE.TXFULL (0x04 bit 0), then DATA (0x00).
+            unsafe {
+                while ptr::read_volatile((self.base + 0x04) as *const u32) & 1 != 0 {}
+                ptr::write_volatile(self.base as *mut u32, u32::from(b));
+            }
+        }
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> Result<(), NoError> {
+        Ok(())
+    }
+}
