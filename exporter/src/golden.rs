@@ -170,11 +170,11 @@ pub fn case(
 /// The cases to embed: all trace cases, or, when `per_task` is given, at
 /// most that many of each task, those on the shortest templates first
 /// (`frames_of` gives a template's frame count), kept in trace order.
-pub fn select<'t>(
-    traces: &'t Traces,
+pub fn select(
+    traces: &Traces,
     per_task: Option<usize>,
     frames_of: impl Fn(&str) -> usize,
-) -> Vec<&'t TraceCase> {
+) -> Vec<&TraceCase> {
     let Some(n) = per_task else {
         return traces.cases.iter().collect();
     };

@@ -20,17 +20,27 @@
 //! - [`metrics`]: `E_r`, `E_b`, `JPD`.
 //! - [`tensor`]: the owned [`Matrix`](tensor::Matrix) and
 //!   [`Clip`](tensor::Clip) types.
+//! - [`export`]: the export pipeline (calibrate → quantize → blob) and
+//!   verification with progress; [`progress`]: the progress lines on stderr.
+//! - [`demo`]: `interaug demo`; [`render`]: GIF animations, contact sheets
+//!   and plots; [`motion_io`]: CSV and `.npy` motion files
+//!   (`docs/MOTION_FORMATS.md`).
 //!
 //! The binary `interaug` is a thin command line over this library.
 #![deny(missing_docs)]
 
+pub mod demo;
 pub mod error;
+pub mod export;
 pub mod files;
 pub mod float;
 pub mod golden;
 pub mod host;
 pub mod metrics;
+pub mod motion_io;
+pub mod progress;
 pub mod quant;
+pub mod render;
 pub mod tensor;
 
 pub use error::{Error, Result};

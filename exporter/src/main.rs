@@ -1,19 +1,25 @@
 //! `interaug`: the exporter's command line.
 //!
 //! ```text
+//! interaug demo [--model DIR] [--out DIR] [--template NAME] [--scales X,Y] [--seed N]
 //! interaug float <model-dir> --task generate|retarget|adapt --template NAME [--seed N] [--scale X]
 //! interaug export <model-dir> -o <blob> [--traces FILE] [--int16 PREFIX,...]
 //! interaug inspect <blob> [--json]
-//! interaug run <blob> --task T --template NAME [--seed N | --latents F] [--scale X | --scales F] [--motion-b F] --out F
+//! interaug run <blob> --task T --template NAME [--seed N | --latents F] [--scale X | --scales F] [--motion-b F] [--out F] [--csv F] [--npy DIR] [--c3d F]
 //! interaug verify <blob> --traces <traces.safetensors> [--json]
 //! ```
 //!
-//! `float` runs one task of the float path and prints a short summary;
-//! `export` calibrates, folds and quantizes a model folder into a blob;
-//! `inspect` describes a blob; `verify` runs the fixed-point runtime on
-//! every trace case and reports the accuracy against the float traces.
+//! `demo` exports the shipped model, runs all three tasks on the float path
+//! and the fixed-point runtime, prints how they compare and writes
+//! renderings and motion files; `float` runs one task of the float path and
+//! prints a short summary; `export` calibrates, folds and quantizes a model
+//! folder into a blob; `inspect` describes a blob; `run` runs one task of
+//! the runtime and writes the motion; `verify` runs the runtime on every
+//! trace case and reports the accuracy against the float traces.
+//!
+//! Each command's body is one function below; `main` only dispatches.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -21,11 +27,22 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use interaug_exporter::files::ModelDir;
 use interaug_exporter::float::{FloatModel, Latents, Output};
+use interaug_exporter::progress::Progress;
 use interaug_exporter::tensor::Clip;
 use interaug_exporter::{metrics, Error};
 
+/// The model `interaug demo` uses without `--model`.
+const DEMO_MODEL: &str = "fixtures/cmu25-small";
+/// The folder `interaug demo` writes to without `--out`.
+const DEMO_OUT: &str = "target/demo";
+
 #[derive(Parser, Debug)]
-#[command(name = "interaug", version, about = "interaug model tools")]
+#[command(
+    name = "interaug",
+    version,
+    about = "interaug model tools: export a model into a blob, run and check the fixed-point runtime",
+    after_help = "Example (from a fresh clone, no flags):\n  cargo run --release -p interaug-exporter -- demo\n\nEvery command has --help with an example."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -33,7 +50,36 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Export the shipped model, run all three tasks in float and fixed
+    /// point, print the comparison and write renderings and motions.
+    #[command(
+        after_help = "Examples:\n  interaug demo\n  interaug demo --template stumble --scales 0.75,1.25 --out target/demo-stumble\n\nWrites into --out: the blob, report.json (the table's numbers), error_over_time.png and, per case, animation.gif, contact_sheet.png and {fixed,float}/{motion.csv,motion.c3d,q_A.npy,q_B.npy,b_s.npy} (docs/MOTION_FORMATS.md)."
+    )]
+    Demo {
+        /// The model folder [default: fixtures/cmu25-small, from the current
+        /// folder or the source tree].
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// The output folder (created).
+        #[arg(long, default_value = DEMO_OUT)]
+        out: PathBuf,
+        /// The template to run.
+        #[arg(long, default_value = "handshake")]
+        template: String,
+        /// B's uniform scales for retargeting and adaptation.
+        #[arg(long, value_delimiter = ',', default_value = "0.8,1.2")]
+        scales: Vec<f32>,
+        /// The sampler seed of the generation case.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// GIF: draw every N-th frame (1: all, at the model's frame rate).
+        #[arg(long, default_value_t = 1)]
+        gif_step: usize,
+    },
     /// Run one task of the f32 float path and print a summary.
+    #[command(
+        after_help = "Example:\n  interaug float fixtures/cmu25-small --task retarget --template pull --scale 1.2"
+    )]
     Float {
         /// A model folder (config.json, weights.safetensors, templates.safetensors).
         model_dir: PathBuf,
@@ -53,6 +99,9 @@ enum Command {
         scale: Option<f32>,
     },
     /// Calibrate, fold and quantize a model folder into a blob.
+    #[command(
+        after_help = "Examples:\n  interaug export fixtures/cmu25-small -o target/cmu25-small.postcard\n  interaug export fixtures/cmu25-paper -o target/paper-int8.postcard --int16 none"
+    )]
     Export {
         /// A model folder (config.json, weights.safetensors, templates.safetensors).
         model_dir: PathBuf,
@@ -72,6 +121,9 @@ enum Command {
         int16: Vec<String>,
     },
     /// Run one task of the fixed-point runtime (on the host) from a blob.
+    #[command(
+        after_help = "Examples:\n  interaug run target/cmu25-small.postcard --task retarget --template pull --scale 1.2 --out motion.safetensors\n  interaug run target/cmu25-small.postcard --task generate --template handshake --seed 3 --csv motion.csv --config fixtures/cmu25-small/config.json --npy motion/\n\nAt least one of --out, --csv, --npy, --c3d. Positions are f32 metres, y up (C3D: millimetres); docs/MOTION_FORMATS.md."
+    )]
     Run {
         /// The blob.
         blob: PathBuf,
@@ -98,9 +150,26 @@ enum Command {
         motion_b: Option<PathBuf>,
         /// Output safetensors: `q_A`, `q_B` (T × J × 3), `b_s` (J − 1).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
+        /// Output CSV: one row per character and frame (`character,frame,time_s`,
+        /// then x,y,z of each joint).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Output folder for NumPy files: `q_A.npy`, `q_B.npy` (T × J × 3)
+        /// and `b_s.npy` (J − 1), f32.
+        #[arg(long)]
+        npy: Option<PathBuf>,
+        /// Output C3D: A's and B's joints as labelled points (`A_Hips`, …),
+        /// float, millimetres, y up.
+        #[arg(long)]
+        c3d: Option<PathBuf>,
+        /// A model's config.json, to name the CSV columns and C3D points by joint
+        /// (`Hips.x`, …); without it they are `j0.x`, ….
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Describe a blob: format version, sizes, tensors, templates, flash, RAM.
+    #[command(after_help = "Example:\n  interaug inspect target/cmu25-small.postcard --json")]
     Inspect {
         /// The blob.
         blob: PathBuf,
@@ -109,6 +178,9 @@ enum Command {
         json: bool,
     },
     /// Run the fixed-point runtime on every trace case and compare.
+    #[command(
+        after_help = "Example:\n  interaug verify target/cmu25-small.postcard --traces fixtures/cmu25-small/traces.safetensors"
+    )]
     Verify {
         /// The blob.
         blob: PathBuf,
@@ -128,6 +200,17 @@ enum TaskArg {
     Adapt,
 }
 
+impl TaskArg {
+    fn task(self) -> interaug_exporter::float::Task {
+        use interaug_exporter::float::Task;
+        match self {
+            TaskArg::Generate => Task::Generate,
+            TaskArg::Retarget => Task::Retarget,
+            TaskArg::Adapt => Task::Adapt,
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
@@ -142,6 +225,14 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
+        Command::Demo {
+            model,
+            out,
+            template,
+            scales,
+            seed,
+            gif_step,
+        } => demo(model, out, template, scales, seed, gif_step),
         Command::Float {
             model_dir,
             task,
@@ -154,7 +245,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             out,
             traces,
             int16,
-        } => export(&model_dir, &out, traces.as_deref(), int16),
+        } => export(&model_dir, &out, traces.as_deref(), &int16),
         Command::Inspect { blob, json } => inspect(&blob, json),
         Command::Run {
             blob,
@@ -166,6 +257,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             scales,
             motion_b,
             out,
+            csv,
+            npy,
+            c3d,
+            config,
         } => run_blob(RunArgs {
             blob,
             task,
@@ -176,68 +271,165 @@ fn run(cli: Cli) -> Result<(), Error> {
             scales,
             motion_b,
             out,
+            csv,
+            npy,
+            c3d,
+            config,
         }),
         Command::Verify { blob, traces, json } => verify(&blob, &traces, json),
     }
 }
 
-fn export(
-    dir: &std::path::Path,
-    out: &std::path::Path,
-    traces: Option<&std::path::Path>,
-    int16: Vec<String>,
+/// `--model`, or the shipped default from the current folder or, failing
+/// that, from the source tree this binary was built from.
+fn demo_model(model: Option<PathBuf>) -> Result<PathBuf, Error> {
+    if let Some(m) = model {
+        return Ok(m);
+    }
+    let here = PathBuf::from(DEMO_MODEL);
+    let source = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(DEMO_MODEL);
+    [here, source]
+        .into_iter()
+        .find(|p| p.join(interaug_exporter::files::CONFIG_FILE).is_file())
+        .map(|p| {
+            if p.is_relative() {
+                p
+            } else {
+                std::fs::canonicalize(&p).unwrap_or(p)
+            }
+        })
+        .ok_or_else(|| Error::BadInput {
+            what: "--model",
+            expected: format!(
+                "a model folder ({DEMO_MODEL} in the current folder or in the source tree at {})",
+                env!("CARGO_MANIFEST_DIR")
+            ),
+            found: "none there".into(),
+        })
+}
+
+fn demo(
+    model: Option<PathBuf>,
+    out: PathBuf,
+    template: String,
+    scales: Vec<f32>,
+    seed: u64,
+    gif_step: usize,
 ) -> Result<(), Error> {
+    use interaug_exporter::demo;
+    let model_dir = demo_model(model)?;
+    let shown = |v: &[f32]| {
+        v.iter()
+            .map(|s| format!("{s:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "interaug demo: model {}, template {template}, B scales {}, generation seed {seed}",
+        model_dir.display(),
+        shown(&scales)
+    );
+    println!(
+        "output folder: {}",
+        std::path::absolute(&out)
+            .unwrap_or_else(|_| out.clone())
+            .display()
+    );
+    let r = demo::run(&demo::Options {
+        model_dir,
+        out_dir: out,
+        template,
+        scales,
+        seed,
+        gif_step,
+        progress: true,
+    })?;
+    println!(
+        "exported {}: {} bytes flash, {} bytes workspace RAM; 16-bit layers: {}",
+        r.blob.display(),
+        r.flash_bytes,
+        r.workspace_bytes,
+        r.int16.join(", ")
+    );
+    if let Some((n, w)) = &r.golden {
+        println!(
+            "golden traces ({n} cases, fixed point against float): worst E_r {:.3} mm, max joint error {:.3} mm, ΔE_b {:.3} mm, ΔJPD {:.3} mm, B_s {:.1e}",
+            w.e_r_mm, w.max_err_mm, w.delta_e_b_mm, w.delta_jpd_mm, w.b_s_max_abs
+        );
+    }
+    println!();
+    print!("{}", demo::table(&r));
+    println!();
+    println!("E_r A, E_r B, max: fixed point against float, mean and largest joint position difference (mm).");
+    println!("E_b B: B's bone lengths against the template's × B_s (mm). JPD: contact-pair distances against the template's (mm).");
+    println!("B scale: asked (mean B_s) and reached (mean bone length ÷ template length, over all frames).");
+    println!("Key contact pair: {}.", r.contact.1);
+    println!();
+    println!("files in {}:", r.out_dir.display());
+    println!("  {:<44} the blob (runtime/FORMAT.md)", file_name(&r.blob));
+    println!(
+        "  {:<44} error over time per task, and the contact distance",
+        file_name(&r.plot)
+    );
+    println!("  {:<44} the numbers above", "report.json");
+    for c in &r.cases {
+        println!(
+            "  {:<44} animation.gif, contact_sheet.png, {{fixed,float}}/{{motion.csv,motion.c3d,q_A.npy,q_B.npy{}}}",
+            format!("{}/", file_name(&c.dir)),
+            if c.task == "adapt" { "" } else { ",b_s.npy" }
+        );
+    }
+    println!("done in {:.1} s", r.seconds);
+    Ok(())
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name().map_or_else(
+        || p.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+fn export(dir: &Path, out: &Path, traces: Option<&Path>, int16: &[String]) -> Result<(), Error> {
+    use interaug_exporter::export::{self, Int16};
     use interaug_exporter::files::{Traces, CALIBRATION_FILE};
-    use interaug_exporter::quant::{self, folded::Folded, Policy};
+    use interaug_exporter::quant;
     let model = ModelDir::load(dir)?;
     let traces_path = traces.map_or_else(|| dir.join(CALIBRATION_FILE), |p| p.to_owned());
     let traces = Traces::load(&traces_path, &model.config, &model.templates)?;
-    let folded = Folded::new(&model.config, &model.weights);
-    let started = Instant::now();
-    let ranges = quant::calibrate(&model, &folded, &traces, |i, n| {
-        let w = 30;
-        let done = i * w / n.max(1);
-        eprint!(
-            "\rcalibrating [{}{}] {i}/{n} cases",
-            "#".repeat(done),
-            " ".repeat(w - done)
-        );
-    });
-    eprintln!(" ({:.1} s)", started.elapsed().as_secs_f64());
-    let (q, blob) = if int16.is_empty() || int16.iter().any(|p| p == "auto") {
-        let auto = quant::quantize_auto(&model, &folded, &ranges, &traces, |added, bytes, w| {
+    let policy = Int16::from_args(int16);
+    let e = export::export(
+        &model,
+        &traces,
+        &policy,
+        out,
+        Progress::new("calibrating", traces.cases.len(), "cases"),
+        |t| {
+            let w = &t.worst;
             eprintln!(
-                "policy {added:<12} {bytes:>8} bytes: worst E_r {:.4} mm, max {:.4} mm, ΔE_b {:.4} mm, ΔJPD {:.4} mm, B_s {:.2e}",
-                w.e_r_mm, w.max_err_mm, w.delta_e_b_mm, w.delta_jpd_mm, w.b_s_max_abs
+                "policy {:<12} {:>8} bytes: worst E_r {:.4} mm, max {:.4} mm, ΔE_b {:.4} mm, ΔJPD {:.4} mm, B_s {:.2e}",
+                t.added, t.bytes, w.e_r_mm, w.max_err_mm, w.delta_e_b_mm, w.delta_jpd_mm, w.b_s_max_abs
             );
-        })?;
-        eprintln!("int16 layers: {}", auto.policy.int16.join(", "));
-        if !quant::BOUNDS.met(&auto.report.worst, 1.0) {
-            eprintln!("warning: even with these int16 layers the accuracy bounds are not met");
-        }
-        (auto.quantized, auto.blob)
-    } else {
-        let policy = if int16.iter().any(|p| p == "none") {
-            Policy::all_int8()
-        } else {
-            Policy { int16 }
-        };
-        let q = quant::quantize(&model, &folded, ranges, &policy)?;
-        let blob = q.to_blob()?;
-        (q, blob)
-    };
-    print!("{}", q.table());
-    // The runtime's own loader must accept what we wrote.
-    interaug_exporter::host::load(&blob, out)?;
-    std::fs::write(out, &blob).map_err(|source| Error::Io {
-        path: out.to_owned(),
-        source,
-    })?;
-    let s = q.sizes();
+        },
+    )?;
+    if policy.is_auto() {
+        eprintln!("int16 layers: {}", e.int16.join(", "));
+    }
+    if e.bounds_met == Some(false) {
+        eprintln!(
+            "warning: even with these int16 layers the accuracy bounds ({:?}) are not met",
+            quant::BOUNDS
+        );
+    }
+    print!("{}", e.quantized.table());
+    export::write_blob(out, &e.blob)?;
+    let s = e.quantized.sizes();
     println!(
         "wrote {} ({} bytes flash); workspace {} bytes RAM ({} i16 + {} i32 words)",
         out.display(),
-        blob.len(),
+        e.blob.len(),
         s.workspace_bytes(),
         s.workspace_i16(),
         s.workspace_i32()
@@ -254,21 +446,40 @@ struct RunArgs {
     scale: Option<f32>,
     scales: Option<PathBuf>,
     motion_b: Option<PathBuf>,
-    out: PathBuf,
+    out: Option<PathBuf>,
+    csv: Option<PathBuf>,
+    npy: Option<PathBuf>,
+    c3d: Option<PathBuf>,
+    config: Option<PathBuf>,
 }
 
 fn run_blob(a: RunArgs) -> Result<(), Error> {
     use interaug_exporter::float::Task;
     use interaug_exporter::host::{self, HostLatents};
+    use interaug_exporter::motion_io;
+    if a.out.is_none() && a.csv.is_none() && a.npy.is_none() && a.c3d.is_none() {
+        return Err(Error::BadInput {
+            what: "output",
+            expected: "at least one of --out, --csv, --npy, --c3d".into(),
+            found: "none".into(),
+        });
+    }
+    let names = match &a.config {
+        Some(path) => interaug_exporter::files::Config::load(path)?.joint_names,
+        None => Vec::new(),
+    };
     let bytes = host::read_blob(&a.blob)?;
     let model = host::load(&bytes, &a.blob)?;
     let s = model.sizes();
     let (j, d_h, d_z) = (s.joints, s.hidden, s.skeleton_latent);
-    let task = match a.task {
-        TaskArg::Generate => Task::Generate,
-        TaskArg::Retarget => Task::Retarget,
-        TaskArg::Adapt => Task::Adapt,
-    };
+    if !names.is_empty() && names.len() != j {
+        return Err(Error::BadInput {
+            what: "--config",
+            expected: format!("a config with {j} joints, like the blob"),
+            found: format!("{} joint names", names.len()),
+        });
+    }
+    let task = a.task.task();
     let latents = match (&a.latents, a.seed) {
         (Some(path), _) => {
             let mut t = host::read_f32_tensors(
@@ -337,14 +548,29 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
         q_b.as_ref(),
         &latents,
     )?;
-    host::write_output(&a.out, &out)?;
-    println!(
-        "wrote {}: q_A [{}, {j}, 3], q_B [{}, {j}, 3]{}",
-        a.out.display(),
+    let shapes = format!(
+        "q_A [{}, {j}, 3], q_B [{}, {j}, 3]{}",
         out.q_a.frames(),
         out.q_b.frames(),
         if out.b_s.is_some() { ", b_s" } else { "" }
     );
+    if let Some(path) = &a.out {
+        host::write_output(path, &out)?;
+        println!("wrote {}: {shapes}", path.display());
+    }
+    if let Some(path) = &a.csv {
+        motion_io::write_csv(path, &out.q_a, &out.q_b, &names, model.config().fps)?;
+        println!("wrote {}: {shapes}", path.display());
+    }
+    if let Some(path) = &a.c3d {
+        motion_io::write_c3d(path, &out.q_a, &out.q_b, &names, model.config().fps)?;
+        println!("wrote {}: {} points", path.display(), 2 * j);
+    }
+    if let Some(dir) = &a.npy {
+        let files = motion_io::write_npy_dir(dir, &out)?;
+        let list: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+        println!("wrote {}", list.join(", "));
+    }
     Ok(())
 }
 
@@ -421,7 +647,12 @@ fn verify(path: &std::path::Path, traces: &std::path::Path, json: bool) -> Resul
     let dir = traces.parent().unwrap_or(std::path::Path::new("."));
     let md = ModelDir::load(dir)?;
     let tr = Traces::load(traces, &md.config, &md.templates)?;
-    let r = host::verify(&model, &md, &tr)?;
+    let r = interaug_exporter::export::verify_traces(
+        &model,
+        &md,
+        &tr,
+        Progress::new("verifying", tr.cases.len(), "cases"),
+    )?;
     if json {
         println!("{}", json_string(&r)?);
         return Ok(());
@@ -486,7 +717,7 @@ fn float(
             float_model.retarget(tpl, &b_s, &latents, 0)?
         }
         TaskArg::Adapt => {
-            let q_b = scale_about_root(&tpl.q_b, scale)?;
+            let q_b = interaug_exporter::demo::scale_about_root(&tpl.q_b, scale)?;
             float_model.adapt(tpl, &q_b, &latents, 0)?
         }
     };
@@ -558,20 +789,4 @@ fn summarize(
         out.c_b.cols()
     );
     Ok(())
-}
-
-/// `q'[t][j] = root[t] + scale · (q[t][j] − root[t])`: every bone scaled by
-/// `scale`, the root trajectory kept.
-fn scale_about_root(q: &Clip, scale: f32) -> Result<Clip, Error> {
-    let mut data = Vec::with_capacity(q.data().len());
-    for t in 0..q.frames() {
-        let root = q.position(t, 0);
-        for j in 0..q.joints() {
-            let p = q.position(t, j);
-            for k in 0..3 {
-                data.push(root[k] + scale * (p[k] - root[k]));
-            }
-        }
-    }
-    Clip::from_vec(q.frames(), q.joints(), data)
 }

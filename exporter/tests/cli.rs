@@ -45,7 +45,10 @@ fn export_inspect_verify_run() {
 
     let inspect: serde_json::Value =
         serde_json::from_str(&ok(&interaug(&["inspect", b, "--json"]))).unwrap();
-    assert_eq!(inspect["format_version"], 1);
+    assert_eq!(
+        inspect["format_version"],
+        interaug_runtime::format::FORMAT_VERSION
+    );
     assert_eq!(inspect["joints"], 25);
     assert_eq!(
         inspect["flash_bytes"].as_u64().unwrap(),
@@ -144,5 +147,396 @@ fn export_inspect_verify_run() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("newer"));
     let bad = interaug(&["inspect", tmp.join("missing").to_str().unwrap()]);
     assert!(!bad.status.success());
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// Reads a `.npy` file (format 1.x, `<f4`, C order): its shape and values.
+fn read_npy(path: &Path) -> (Vec<usize>, Vec<f32>) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[..6], b"\x93NUMPY", "{}", path.display());
+    assert_eq!(b[6], 1, "format version");
+    let hl = usize::from(u16::from_le_bytes([b[8], b[9]]));
+    assert_eq!((10 + hl) % 64, 0, "header padded to 64 bytes");
+    let header = std::str::from_utf8(&b[10..10 + hl]).unwrap();
+    assert!(header.contains("'descr': '<f4'"), "{header}");
+    assert!(header.contains("'fortran_order': False"), "{header}");
+    let shape_text = header
+        .split("'shape': (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .unwrap();
+    let shape: Vec<usize> = shape_text
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().unwrap())
+        .collect();
+    let data: Vec<f32> = b[10 + hl..]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    assert_eq!(data.len(), shape.iter().product::<usize>());
+    (shape, data)
+}
+
+/// One CSV row: character, frame, the coordinates.
+type Row = (String, usize, Vec<f32>);
+
+/// The header and rows of a motion CSV.
+fn read_csv(path: &Path) -> (Vec<String>, Vec<Row>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), header.len(), "{l}");
+            let values = f[3..].iter().map(|v| v.parse::<f32>().unwrap()).collect();
+            (f[0].to_owned(), f[1].parse().unwrap(), values)
+        })
+        .collect();
+    (header, rows)
+}
+
+fn safetensors_f32(path: &Path, key: &str) -> (Vec<usize>, Vec<f32>) {
+    let bytes = std::fs::read(path).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let v = st.tensor(key).unwrap();
+    let data = v
+        .data()
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
+    (v.shape().to_vec(), data)
+}
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let tmp = std::env::temp_dir().join(format!("interaug-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    tmp
+}
+
+#[test]
+fn every_command_has_help_with_an_example() {
+    let top = ok(&interaug(&["--help"]));
+    assert!(top.contains("Example") && top.contains("demo"), "{top}");
+    for cmd in ["demo", "float", "export", "run", "inspect", "verify"] {
+        let help = ok(&interaug(&[cmd, "--help"]));
+        assert!(help.contains("Example"), "{cmd} --help:\n{help}");
+        assert!(
+            help.contains(&format!("interaug {cmd} ")),
+            "{cmd} --help shows no command line:\n{help}"
+        );
+    }
+}
+
+#[test]
+fn run_writes_csv_npy_and_c3d_with_the_same_numbers_as_safetensors() {
+    let Some(dir) = fixture() else {
+        panic!("fixtures/cmu25-small is needed");
+    };
+    let tmp = tmp_dir("formats");
+    let blob = tmp.join("small.postcard");
+    let b = blob.to_str().unwrap();
+    let out = ok(&interaug(&[
+        "export",
+        dir.to_str().unwrap(),
+        "-o",
+        b,
+        "--int16",
+        "none",
+    ]));
+    assert!(out.contains("wrote"), "{out}");
+
+    let st = tmp.join("m.safetensors");
+    let csv = tmp.join("m.csv");
+    let npy = tmp.join("npy");
+    let c3d = tmp.join("m.c3d");
+    let config = dir.join("config.json");
+    let printed = ok(&interaug(&[
+        "run",
+        b,
+        "--task",
+        "retarget",
+        "--template",
+        "highfive",
+        "--scale",
+        "0.9",
+        "--out",
+        st.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--npy",
+        npy.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "--c3d",
+        c3d.to_str().unwrap(),
+    ]));
+    assert!(printed.contains("q_A.npy"), "{printed}");
+
+    let (shape_a, q_a) = safetensors_f32(&st, "q_A");
+    let (shape_b, q_b) = safetensors_f32(&st, "q_B");
+    let (_, b_s) = safetensors_f32(&st, "b_s");
+    assert_eq!(shape_a[1..], [25, 3]);
+    // .npy: the same shapes and bit-identical values.
+    assert_eq!(
+        read_npy(&npy.join("q_A.npy")),
+        (shape_a.clone(), q_a.clone())
+    );
+    assert_eq!(
+        read_npy(&npy.join("q_B.npy")),
+        (shape_b.clone(), q_b.clone())
+    );
+    assert_eq!(read_npy(&npy.join("b_s.npy")), (vec![24], b_s.clone()));
+    assert!(b_s.iter().all(|&v| (v - 0.9).abs() < 1e-3), "{b_s:?}");
+
+    // CSV: joint-named columns, A's frames then B's, values that parse back
+    // to the same f32.
+    let (header, rows) = read_csv(&csv);
+    assert_eq!(header[..4], ["character", "frame", "time_s", "Hips.x"]);
+    assert_eq!(header.len(), 3 + 25 * 3);
+    assert!(header.contains(&"RightHand.z".to_owned()));
+    let (t_a, t_b) = (shape_a[0], shape_b[0]);
+    assert_eq!(rows.len(), t_a + t_b);
+    for (i, (who, t, v)) in rows.iter().enumerate() {
+        let (want_who, frame, src) = if i < t_a {
+            ("A", i, &q_a)
+        } else {
+            ("B", i - t_a, &q_b)
+        };
+        assert_eq!((who.as_str(), *t), (want_who, frame));
+        assert_eq!(v[..], src[75 * frame..75 * (frame + 1)], "row {i}");
+    }
+
+    // C3D: 2 · 25 labelled points in mm, float data, the same frames.
+    let c = std::fs::read(&c3d).unwrap();
+    assert_eq!(c.len() % 512, 0);
+    assert_eq!((c[0], c[1]), (2, 0x50));
+    let word = |i: usize| u16::from_le_bytes([c[2 * i - 2], c[2 * i - 1]]);
+    let float = |at: usize| f32::from_le_bytes(c[at..at + 4].try_into().unwrap());
+    assert_eq!(word(2), 50, "points");
+    assert_eq!((word(4), word(5)), (1, t_a as u16), "first and last frame");
+    assert!(float(12) < 0.0, "negative scale: float data");
+    assert_eq!(float(20), 30.0, "frame rate");
+    assert_eq!(c[512 + 3], 84, "Intel processor type");
+    let params = String::from_utf8_lossy(&c[512..512 * usize::from(word(9) - 1)]);
+    for needle in ["POINT", "LABELS", "A_Hips", "B_RightHand", "mm", "ANALOG"] {
+        assert!(
+            params.contains(needle),
+            "{needle} missing from the C3D parameters"
+        );
+    }
+    let data = 512 * usize::from(word(9) - 1);
+    for t in [0, t_a - 1] {
+        for (k, src) in [(0, &q_a), (25, &q_b)] {
+            for jt in 0..25 {
+                let at = data + ((t * 50 + k + jt) * 4) * 4;
+                for axis in 0..3 {
+                    let want = 1000.0 * src[75 * t + 3 * jt + axis];
+                    assert_eq!(float(at + 4 * axis), want, "frame {t} point {}", k + jt);
+                }
+                assert_eq!(float(at + 12), 0.0, "residual: valid");
+            }
+        }
+    }
+
+    // Without --config the columns are numbered.
+    let csv2 = tmp.join("n.csv");
+    ok(&interaug(&[
+        "run",
+        b,
+        "--task",
+        "generate",
+        "--template",
+        "pull",
+        "--csv",
+        csv2.to_str().unwrap(),
+    ]));
+    assert_eq!(read_csv(&csv2).0[3], "j0.x");
+
+    // No output at all is an error naming the options.
+    let bad = interaug(&["run", b, "--task", "generate", "--template", "pull"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--out"));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn export_and_verify_show_progress() {
+    let Some(dir) = fixture() else {
+        panic!("fixtures/cmu25-small is needed");
+    };
+    let tmp = tmp_dir("progress");
+    let blob = tmp.join("p.postcard");
+    let e = interaug(&[
+        "export",
+        dir.to_str().unwrap(),
+        "-o",
+        blob.to_str().unwrap(),
+        "--int16",
+        "none",
+    ]);
+    ok(&e);
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(err.contains("calibrating ["), "{err}");
+    assert!(err.contains("36/36 cases"), "{err}");
+    let v = interaug(&[
+        "verify",
+        blob.to_str().unwrap(),
+        "--traces",
+        dir.join("traces.safetensors").to_str().unwrap(),
+    ]);
+    ok(&v);
+    let err = String::from_utf8_lossy(&v.stderr);
+    assert!(
+        err.contains("verifying [") && err.contains("44/44 cases"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
+    assert_eq!(&b[12..16], b"IHDR");
+    let be = |i: usize| u32::from_be_bytes(b[i..i + 4].try_into().unwrap());
+    (be(16), be(20))
+}
+
+#[test]
+fn demo_writes_what_it_names_and_its_numbers_match_its_files() {
+    use interaug_exporter::{metrics, tensor::Clip};
+    let Some(dir) = fixture() else {
+        panic!("fixtures/cmu25-small is needed");
+    };
+    let tmp = tmp_dir("demo");
+    let out_dir = tmp.join("demo");
+    let o = interaug(&[
+        "demo",
+        "--model",
+        dir.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--template",
+        "highfive",
+        "--scales",
+        "0.9",
+        "--gif-step",
+        "2",
+    ]);
+    let stdout = ok(&o);
+    assert!(stdout.contains("output folder:"), "{stdout}");
+    assert!(stdout.contains("golden traces (44 cases"), "{stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap())
+            .unwrap();
+    let cases = report["cases"].as_array().unwrap();
+    let names: Vec<&str> = cases.iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "highfive-generate-seed1",
+            "highfive-retarget-b0.90",
+            "highfive-adapt-b0.90"
+        ]
+    );
+    assert!(out_dir.join("cmu25-small.postcard").is_file());
+    assert!(stdout.contains("cmu25-small.postcard"));
+    let (w, h) = png_size(&out_dir.join("error_over_time.png"));
+    assert!(w >= 800 && h >= 400, "{w}×{h}");
+
+    let md = interaug_exporter::files::ModelDir::load(&dir).unwrap();
+    let parents = &md.config.parents;
+    let clip = |p: PathBuf| {
+        let (shape, data) = read_npy(&p);
+        Clip::from_vec(shape[0], shape[1], data).unwrap()
+    };
+    for (c, name) in cases.iter().zip(&names) {
+        assert!(
+            stdout.contains(&format!("{name}/")),
+            "{name} not listed:\n{stdout}"
+        );
+        let case = out_dir.join(name);
+        // The animation: 960 × 420, one GIF frame per second clip frame.
+        let file = std::fs::File::open(case.join("animation.gif")).unwrap();
+        let mut opts = gif::DecodeOptions::new();
+        opts.set_color_output(gif::ColorOutput::Indexed);
+        let mut dec = opts.read_info(file).unwrap();
+        assert_eq!((dec.width(), dec.height()), (960, 420));
+        let mut frames = 0;
+        while dec.read_next_frame().unwrap().is_some() {
+            frames += 1;
+        }
+        let t = c["frames"].as_u64().unwrap() as usize;
+        assert_eq!(frames, t.div_ceil(2), "{name}");
+        let (sw, sh) = png_size(&case.join("contact_sheet.png"));
+        assert!(sw > sh && sh > 300, "{sw}×{sh}");
+
+        // The table's numbers are those of the files written.
+        let fixed_a = clip(case.join("fixed/q_A.npy"));
+        let float_a = clip(case.join("float/q_A.npy"));
+        let fixed_b = clip(case.join("fixed/q_B.npy"));
+        let float_b = clip(case.join("float/q_B.npy"));
+        assert_eq!(fixed_a.frames(), t);
+        let e_r_a = 1e3 * metrics::e_r(&fixed_a, &float_a).unwrap();
+        let e_r_b = 1e3 * metrics::e_r(&fixed_b, &float_b).unwrap();
+        assert!(
+            (c["e_r_a_mm"].as_f64().unwrap() - e_r_a).abs() < 1e-9,
+            "{name}"
+        );
+        assert!(
+            (c["e_r_b_mm"].as_f64().unwrap() - e_r_b).abs() < 1e-9,
+            "{name}"
+        );
+        // Fixed point close to float, but not identical (it is a different
+        // computation: a table of zeros would fail here).
+        assert!(e_r_a > 0.0 && e_r_a < 1.0, "{name}: E_r A {e_r_a} mm");
+        for what in ["fixed", "float"] {
+            let c = std::fs::read(case.join(what).join("motion.c3d")).unwrap();
+            assert_eq!((c[0], c[1], c[512 + 3]), (2, 0x50, 84), "{name} {what}");
+        }
+        let (_, rows) = read_csv(&case.join("fixed/motion.csv"));
+        assert_eq!(rows.len(), fixed_a.frames() + fixed_b.frames());
+        assert_eq!(rows[0].2[..], fixed_a.frame(0)[..]);
+
+        // B's bone scale reached: recomputed from the files.
+        let tpl = md.templates.get("highfive").unwrap();
+        let base = metrics::bone_lengths(&tpl.q_b, 0, parents).unwrap();
+        let (mut sum, mut n) = (0.0, 0);
+        for t in 0..fixed_b.frames() {
+            let lens = metrics::bone_lengths(&fixed_b, t, parents).unwrap();
+            for (l, b) in lens.iter().zip(&base) {
+                if *b >= metrics::ZERO_BONE {
+                    sum += l / b;
+                    n += 1;
+                }
+            }
+        }
+        let reached = c["b_scale_reached"][1].as_f64().unwrap();
+        assert!((reached - sum / n as f64).abs() < 1e-9, "{name}: {reached}");
+        match c["task"].as_str().unwrap() {
+            // B is the given motion, scaled by exactly 0.9 (up to the
+            // runtime's position rounding).
+            "adapt" => {
+                assert!((reached - 0.9).abs() < 1e-3, "{name}: {reached}");
+                assert!(!case.join("fixed/b_s.npy").exists());
+            }
+            task => {
+                let (_, b_s) = read_npy(&case.join("fixed/b_s.npy"));
+                assert_eq!(b_s.len(), 24, "{task}");
+                let asked = c["b_scale_requested"].as_f64().unwrap();
+                if task == "retarget" {
+                    assert!((asked - 0.9).abs() < 1e-6, "{asked}");
+                }
+            }
+        }
+    }
     let _ = std::fs::remove_dir_all(&tmp);
 }
