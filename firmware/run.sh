@@ -49,6 +49,19 @@ step_build() {
     # The no-panic link check: links only if no panic path remains (README.md).
     "${fw_cargo[@]}" build --release --features paper,link-check --bin nopanic
     echo "no-panic link check: $elf/nopanic linked, so no panic path remains in the code it calls"
+    # The check must be able to fail: one deliberate out-of-bounds index must break the link.
+    if "${fw_cargo[@]}" build --release --features paper,link-check-canary --bin nopanic >target/canary.log 2>&1; then
+        echo "no-panic link check: the canary build linked, so the check cannot see panic paths" >&2
+        return 1
+    fi
+    if ! grep -q interaug_panic_path_is_reachable target/canary.log; then
+        echo "no-panic link check: the canary build failed for another reason:" >&2
+        tail -20 target/canary.log >&2
+        return 1
+    fi
+    echo "no-panic link check: the canary (one out-of-bounds index) fails to link, as it must"
+    # Leave the real link-checked ELF in place.
+    "${fw_cargo[@]}" build --release --features paper,link-check --bin nopanic
 }
 
 step_m4() { ./qemu.sh mps2-an386 cortex-m4 "$elf/golden"; }

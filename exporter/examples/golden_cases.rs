@@ -58,9 +58,9 @@ fn write(
         cases.push(golden::case(&model, &mut ws, tc)?);
     }
     let file = golden::encode(&cases, model.header().crc, model.sizes().joints)?;
-    std::fs::write(out, file).map_err(|source| interaug_exporter::Error::Io {
+    std::fs::write(out, file).map_err(|source| interaug_exporter::Error::Write {
         path: out.to_owned(),
-        source,
+        detail: source.to_string(),
     })?;
     Ok(cases.len())
 }

@@ -21,6 +21,16 @@ pub enum Error {
         source: std::io::Error,
     },
 
+    /// An output file could not be written (folder missing or read-only,
+    /// disk full, an encoder failed).
+    #[error("cannot write {}: {detail}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        detail: String,
+    },
+
     /// A JSON file (or JSON inside a file) did not parse into what was
     /// expected: bad syntax, a missing field, a wrong type.
     #[error("{}: {what} is not valid: {source}", path.display())]

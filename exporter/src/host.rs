@@ -631,8 +631,8 @@ pub fn write_output(path: &Path, out: &RunOutput) -> Result<()> {
         ));
     }
     let data = safetensors::serialize(views, None).map_err(bad)?;
-    std::fs::write(path, data).map_err(|source| Error::Io {
+    std::fs::write(path, data).map_err(|source| Error::Write {
         path: path.to_owned(),
-        source,
+        detail: source.to_string(),
     })
 }

@@ -25,10 +25,9 @@ use crate::tensor::Clip;
 
 /// An error for a file that could not be written.
 pub(crate) fn write_error(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::BadInput {
-        what: "output file",
-        expected: "a path that can be written".into(),
-        found: format!("{}: {e}", path.display()),
+    Error::Write {
+        path: path.to_owned(),
+        detail: e.to_string(),
     }
 }
 

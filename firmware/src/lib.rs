@@ -23,7 +23,25 @@ pub mod io;
 
 // The defmt global logger: frames go out through semihosting; decode them
 // with `defmt-print -e <elf>`.
+#[cfg(not(feature = "link-check"))]
 use defmt_semihosting as _;
+
+/// The `link-check` build logs nothing: defmt's linker script keeps a global
+/// logger in every image, and the semihosting one asserts against re-entry
+/// (a panic path of the log backend, not of the code under check), so the
+/// link check runs with this logger that discards every frame.
+#[cfg(feature = "link-check")]
+#[defmt::global_logger]
+struct Discard;
+
+#[cfg(feature = "link-check")]
+// SAFETY: every method does nothing, so no state can be shared or torn.
+unsafe impl defmt::Logger for Discard {
+    fn acquire() {}
+    unsafe fn flush() {}
+    unsafe fn release() {}
+    unsafe fn write(_bytes: &[u8]) {}
+}
 
 include!(concat!(env!("OUT_DIR"), "/capacity.rs"));
 

@@ -800,7 +800,7 @@ pub fn validate(
         )?;
         length(at, tpl.q_a.len(), frames * s.joints * 6)?;
         length(at, tpl.q_b.len(), frames * s.joints * 6)?;
-        if tpl.name.is_empty() || t.templates[..i].iter().any(|o| o.name == tpl.name) {
+        if tpl.name.is_empty() || t.templates.iter().take(i).any(|o| o.name == tpl.name) {
             return Err(Error::BadSize {
                 field: Field::Templates,
                 value: i as u32,

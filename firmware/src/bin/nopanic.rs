@@ -19,6 +19,13 @@ fn main() -> ! {
     // SAFETY: the only reference to the workspace, taken once here.
     let ws = unsafe { &mut *core::ptr::addr_of_mut!(WORKSPACE) };
     let mut failed = false;
+    #[cfg(feature = "link-check-canary")]
+    {
+        // A bounds check the optimiser cannot remove: this build must not link.
+        let table = [1u8, 2, 3, 4];
+        let i = core::hint::black_box(table.len() + 1);
+        failed = table[i] == 0;
+    }
     for m in embedded() {
         let Ok(model) = FwModel::from_blob(m.blob) else {
             write0(c"nopanic: blob rejected\n");
