@@ -184,10 +184,18 @@ impl Requant {
     /// `< 2³¹` the unrounded value is below `|acc| · 2^-shift` in magnitude,
     /// so `|acc| ≤ 2^(30 + shift)` is sufficient for the result not to
     /// saturate; the kernels then saturate `y` to `i16` anyway.
+    ///
+    /// The common case, `|acc| < 2³¹` with a right shift below 64, is
+    /// computed in `i64` (`|acc · multiplier| ≤ 2⁶²`): the same integer as
+    /// the `i128` path, which takes every other case.
     #[inline]
     pub const fn apply(self, acc: i64) -> i32 {
-        let prod = acc as i128 * self.multiplier as i128;
         let s = 31 + self.shift as i32;
+        if acc == acc as i32 as i64 && s >= 0 && s < 64 {
+            let prod = acc * self.multiplier as i64;
+            return saturate_i32(round_shift_i64(prod, s as u32));
+        }
+        let prod = acc as i128 * self.multiplier as i128;
         let y = if s >= 0 {
             round_shift_i128(prod, s as u32)
         } else {

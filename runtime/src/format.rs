@@ -24,12 +24,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Capacity, Error, Field, Module, Section, Where};
 use crate::fixed::Requant;
+use crate::kernels::{OUT_BLOCK, SMALL_INPUTS};
 
 /// The first four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"IAUG";
 
 /// The format version this runtime writes and the newest it reads.
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
+
+/// The oldest format version this runtime reads. Version 1 stored `i8`
+/// weights in natural order and declared the larger version-1 workspace;
+/// re-export such a blob.
+pub const OLDEST_VERSION: u16 = 2;
 
 /// Bytes of the fixed header.
 pub const HEADER_LEN: usize = 16;
@@ -58,15 +64,24 @@ pub const H_FRAC: u8 = 12;
 /// Fraction bits of the gate pre-activations (Q4.11).
 pub const GATE_FRAC: u8 = 11;
 
-/// Output channels per pass of the runtime's chunked linear layer; the
-/// workspace holds one `[J, LINEAR_CHUNK]` tile.
+/// Channels per chunk of the G-GRU step: the gates, the state update and
+/// the head's second layer run on `LINEAR_CHUNK` output channels of all
+/// joints at a time, so the workspace holds four `[J, LINEAR_CHUNK]` tiles
+/// instead of three more `[J, d_h]` buffers.
 pub const LINEAR_CHUNK: usize = 16;
+
+/// `[J, LINEAR_CHUNK]` tiles of the G-GRU step (`r`, `u`, two temporaries).
+pub const GATE_TILES: usize = 4;
+
+/// `i16` words of one `i64` partial sum in the workspace (the head's `Δ`
+/// accumulators).
+pub const ACC_WORDS: usize = 4;
 
 /// Widths of MLP2's hidden layers (MODEL.md §1).
 pub const MLP2_WIDTHS: [u16; 3] = [128, 64, 32];
 
 /// Number of `i16` workspace regions ([`Sizes::regions_i16`]).
-pub const REGIONS: usize = 17;
+pub const REGIONS: usize = 16;
 
 /// Bytes of one stored [`Requant`]: `multiplier` (i32 LE), `shift` (i8).
 pub const REQUANT_BYTES: usize = 5;
@@ -112,7 +127,9 @@ pub struct Linear<'a> {
     pub inputs: u16,
     /// Fraction bits of the output (its requant maps to this format).
     pub out_frac: u8,
-    /// `W`, `[outputs, inputs]`, row-major.
+    /// `W`, `[outputs, inputs]`, row-major; `i8` rows in the packed
+    /// group order of [`crate::kernels`] (`runtime/FORMAT.md`), `i16` in
+    /// natural order.
     pub weight: &'a [u8],
     /// `b`, `[outputs]` `i32` LE, in accumulator units.
     pub bias: &'a [u8],
@@ -319,29 +336,49 @@ impl Sizes {
         3usize.max(self.condition)
     }
 
+    /// The widest input of any linear layer: the kernel scratch holds one
+    /// widened weight row of it.
+    pub fn widest_input(&self) -> usize {
+        let (h, c, k) = (self.hidden, self.condition, self.kernel);
+        let mlp2 = self.skeleton_latent.max(usize::from(MLP2_WIDTHS[0]));
+        h.max(mlp2)
+            .max(self.x_width())
+            .max(2 * self.block_input_max())
+            .max(k * c)
+    }
+
+    /// `i16` words of the kernel scratch: one widened weight row of the
+    /// widest layer, or the `[inputs, OUT_BLOCK]` transposed block of the
+    /// G-GRUs' input layers when they have at most
+    /// [`crate::kernels::SMALL_INPUTS`] inputs (`crate::layers`).
+    pub fn kernel_scratch(&self) -> usize {
+        let x = self.x_width();
+        let block = if x <= SMALL_INPUTS { OUT_BLOCK * x } else { 0 };
+        self.widest_input().max(block)
+    }
+
     /// The `i16` workspace regions, in arena order (`runtime/FORMAT.md`,
-    /// "Workspace"): see [`crate::model`] for their use.
+    /// "Workspace"): see [`crate::tasks`] for their use.
     pub fn regions_i16(&self) -> [usize; REGIONS] {
         let (j, h, c, k) = (self.joints, self.hidden, self.condition, self.kernel);
         let ci = self.block_input_max();
         [
             j * h,                                // 0 h: the hidden state
-            j * h,                                // 1 g: A·H, later x_c(X)
-            j * h,                                // 2 a: r, head 1
-            j * h,                                // 3 b: u, head 2
-            j * h,                                // 4 c: candidate
-            j * self.x_width(),                   // 5 x: X
-            j * 3,                                // 6 delta
-            j * j,                                // 7 adjacency (decoded)
-            j * LINEAR_CHUNK,                     // 8 linear tile
-            j * 3,                                // 9 frame: the emitted frame
-            self.skeleton_latent + 128 + 64 + 32, // 10 mlp2 activations
-            j,                                    // 11 s / B_s (per joint)
-            self.blocks * k * j * c,              // 12 encoder rings
-            j * ci.max(c),                        // 13 encoder frame in/out
-            j * 2 * ci,                           // 14 [A_n X | X]
-            j * (k * c).max(ci),                  // 15 tconv window, A_n·X
-            j * j,                                // 16 A_n (decoded)
+            j * h,                                // 1 g: A·H, later head 1
+            GATE_TILES * j * LINEAR_CHUNK,        // 2 gate / head-2 tiles
+            j * self.x_width(),                   // 3 x: X
+            j * 3,                                // 4 delta
+            ACC_WORDS * j * 3,                    // 5 delta partial sums
+            j * j,                                // 6 adjacency (decoded)
+            self.kernel_scratch(),                // 7 kernel scratch
+            j * 3,                                // 8 frame: the emitted frame
+            self.skeleton_latent + 128 + 64 + 32, // 9 mlp2 activations
+            j,                                    // 10 s / B_s (per joint)
+            self.blocks * k * j * c,              // 11 encoder rings
+            j * ci.max(c),                        // 12 encoder frame in/out
+            j * 2 * ci,                           // 13 [A_n X | X]
+            j * (k * c).max(ci),                  // 14 tconv window, A_n·X
+            j * j,                                // 15 A_n (decoded)
         ]
     }
 
@@ -481,7 +518,7 @@ pub fn parse_with_header(blob: &[u8]) -> Result<(Header, ConfigRecord<'_>, Tenso
             supported: FORMAT_VERSION,
         });
     }
-    if version == 0 {
+    if version < OLDEST_VERSION {
         return Err(Error::UnsupportedVersion { found: version });
     }
     let reserved = read_u16(head, 6);
@@ -899,15 +936,17 @@ mod tests {
         assert_eq!(parse(&b), Err(Error::BadMagic { found: [0; 4] }));
         b[..4].copy_from_slice(&MAGIC);
         assert_eq!(parse(&b), Err(Error::UnsupportedVersion { found: 0 }));
-        b[4] = 2;
+        b[4] = 3;
         assert_eq!(
             parse(&b),
             Err(Error::NewerVersion {
-                found: 2,
-                supported: 1
+                found: 3,
+                supported: 2
             })
         );
         b[4] = 1;
+        assert_eq!(parse(&b), Err(Error::UnsupportedVersion { found: 1 }));
+        b[4] = 2;
         b[6] = 1;
         assert_eq!(parse(&b), Err(Error::Reserved { found: 1 }));
         b[6] = 0;

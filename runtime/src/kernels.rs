@@ -1,5 +1,5 @@
-//! Integer matrix kernels: linear layers with `i8` or `i16` weights applied to
-//! all joints at once, and the graph adjacency product.
+//! Integer matrix kernels: the packed `i8` weight layout, the exact dot
+//! products of the linear layers, and the graph adjacency product.
 //!
 //! # Common contract
 //!
@@ -7,230 +7,303 @@
 //! - **Lengths are validated once by the caller** (the model loader). The
 //!   kernels derive their dimensions from the slices as documented on each
 //!   function and stay safe if the lengths disagree anyway: they then process
-//!   the common prefix (whole rows, whole output channels) and leave the rest
-//!   of `out` untouched. They never index out of bounds and never panic.
-//! - Accumulation is exact (no wrap-around) within the stated width bounds;
-//!   the one rounding step is [`Requant::apply`] (round half up, see
-//!   [`crate::fixed`]), followed by saturation to `i16`. So each output is
-//!   within 0.5 LSB of the exact real value
-//!   `clamp((Σ x·w + b) · requant.to_f64())`, and the tests hold the kernels
-//!   to an `i128` model bit for bit.
+//!   the common prefix and leave the rest of the output untouched. They never
+//!   index out of bounds and never panic.
+//! - Accumulation is exact (no wrap-around) within the stated bounds, so
+//!   any summation order gives the same integer; the one rounding step of a
+//!   layer is [`crate::fixed::Requant::apply`] (`crate::layers`).
 //! - Activations are symmetric (no zero points), matrices row-major.
+//!
+//! # How a linear layer runs
+//!
+//! A layer `y[r][o] = Σₖ x[r][k] · w[o][k]` over `rows` joints is computed
+//! one weight row at a time: the row is **widened once** into an `i16`
+//! scratch row in natural order ([`unpack_i8_row`] for `i8` weights,
+//! [`decode_i16_row`] for `i16` weights), and that widened row then serves
+//! every joint ([`dot_w8`], [`dot_w16`]). So each weight is read from the
+//! blob (flash) and unpacked once per layer call, however many joints there
+//! are, and the inner loop is a plain `i16 × i16` dot product of two
+//! contiguous rows, which LLVM vectorises (`pmaddwd` on x86-64, see
+//! `BENCHMARKS.md`).
+//!
+//! # The packed `i8` layout (blob format 2)
+//!
+//! An `i8` weight row of `d_in` inputs is stored in groups of four: inputs
+//! `4g .. 4g + 4` as the bytes `w[4g], w[4g+2], w[4g+1], w[4g+3]`; the last
+//! `d_in mod 4` weights follow in natural order. Read as one little-endian
+//! 32-bit word per group, the Cortex-M4 `SXTB16` instruction (bytes 0 and
+//! 2, sign-extended into the two halfwords) yields the pair
+//! `(w[4g], w[4g+1])`, and `SXTB16` with `ROR #8` the pair
+//! `(w[4g+2], w[4g+3])`: exactly the pairs that line up with the two words
+//! of one `LDRD` of the activations `x[4g .. 4g+4]` for two `SMLAD`s.
+//! [`unpack_i8_row`] is that computation in portable Rust (one group → two
+//! `i16` pairs in natural order), [`pack_i8_row`] the exporter's side, and
+//! [`packed_index`] the position of any single weight. `i16` weights are
+//! stored in natural order (little endian).
 
-use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
+use crate::fixed::{round_shift_i64, saturate_i16_i64};
 
-/// Inputs summed in one `i32` partial sum by [`linear_i8`] before widening
+/// Products summed in one `i32` partial sum by [`dot_w8`] before widening
 /// to `i64`.
 ///
-/// `|x · w| ≤ 32768 · 128 = 2²²` for any `i16` × `i8`, so 256 products sum
-/// to at most `2³⁰` and cannot overflow `i32`, even for `x = -32768`,
-/// `w = -128`. (With the exporter's `|w| ≤ 127` and `|x| ≤ 32767` the
-/// `i32` limit would be `⌊(2³¹−1) / (32767 · 127)⌋ = 516` terms; 256 is the
-/// power of two that is safe for every input.)
+/// With widened weights `|w| ≤ 255` (every `i8`, and more) and any `i16`
+/// activation, `|x · w| ≤ 32768 · 255 < 2²³`, so 256 products sum to less
+/// than `2³¹` and cannot overflow `i32`, even for `x = -32768`.
 pub const I8_CHUNK: usize = 256;
 
-/// Rows (joints) that share one pass over a weight row in the register
-/// block of the linear kernels.
-const ROW_BLOCK: usize = 4;
+/// Weights per packed group of the `i8` layout (one 32-bit word).
+pub const PACK_GROUP: usize = 4;
+
+/// Where weight `p` of a group is stored within the group (its own
+/// inverse: `w[4g+1]` and `w[4g+2]` swap places).
+const GROUP_ORDER: [usize; PACK_GROUP] = [0, 2, 1, 3];
 
 /// Channels of the adjacency kernel's accumulator block.
 const CHANNEL_BLOCK: usize = 16;
 
-/// The weight types of the linear kernels and their accumulation rules.
-trait Weight: Copy {
-    /// `Σ w[k] · x_r[k]` over the common prefix, for four rows at once.
-    fn dot4(w: &[Self], x: [&[i16]; ROW_BLOCK]) -> [i64; ROW_BLOCK];
-    /// `Σ w[k] · x[k]` over the common prefix.
-    fn dot1(w: &[Self], x: &[i16]) -> i64;
-}
-
-impl Weight for i8 {
-    fn dot4(w: &[i8], x: [&[i16]; ROW_BLOCK]) -> [i64; ROW_BLOCK] {
-        let [x0, x1, x2, x3] = x;
-        let mut total = [0i64; ROW_BLOCK];
-        let chunks = w
-            .chunks(I8_CHUNK)
-            .zip(x0.chunks(I8_CHUNK))
-            .zip(x1.chunks(I8_CHUNK))
-            .zip(x2.chunks(I8_CHUNK))
-            .zip(x3.chunks(I8_CHUNK));
-        for ((((wc, c0), c1), c2), c3) in chunks {
-            // At most I8_CHUNK products of magnitude ≤ 2^22 each: exact.
-            let (mut a0, mut a1, mut a2, mut a3) = (0i32, 0i32, 0i32, 0i32);
-            for ((((&wk, &v0), &v1), &v2), &v3) in wc.iter().zip(c0).zip(c1).zip(c2).zip(c3) {
-                let wk = i32::from(wk);
-                a0 += wk * i32::from(v0);
-                a1 += wk * i32::from(v1);
-                a2 += wk * i32::from(v2);
-                a3 += wk * i32::from(v3);
-            }
-            total[0] = total[0].wrapping_add(i64::from(a0));
-            total[1] = total[1].wrapping_add(i64::from(a1));
-            total[2] = total[2].wrapping_add(i64::from(a2));
-            total[3] = total[3].wrapping_add(i64::from(a3));
-        }
-        total
-    }
-
-    fn dot1(w: &[i8], x: &[i16]) -> i64 {
-        let mut total = 0i64;
-        for (wc, xc) in w.chunks(I8_CHUNK).zip(x.chunks(I8_CHUNK)) {
-            let mut acc = 0i32;
-            for (&wk, &xk) in wc.iter().zip(xc) {
-                acc += i32::from(wk) * i32::from(xk);
-            }
-            total = total.wrapping_add(i64::from(acc));
-        }
-        total
-    }
-}
-
-impl Weight for i16 {
-    fn dot4(w: &[i16], x: [&[i16]; ROW_BLOCK]) -> [i64; ROW_BLOCK] {
-        let [x0, x1, x2, x3] = x;
-        let (mut a0, mut a1, mut a2, mut a3) = (0i64, 0i64, 0i64, 0i64);
-        for ((((&wk, &v0), &v1), &v2), &v3) in w.iter().zip(x0).zip(x1).zip(x2).zip(x3) {
-            // Each product fits i32 (≤ 2^30); the sums are i64.
-            let wk = i32::from(wk);
-            a0 = a0.wrapping_add(i64::from(wk * i32::from(v0)));
-            a1 = a1.wrapping_add(i64::from(wk * i32::from(v1)));
-            a2 = a2.wrapping_add(i64::from(wk * i32::from(v2)));
-            a3 = a3.wrapping_add(i64::from(wk * i32::from(v3)));
-        }
-        [a0, a1, a2, a3]
-    }
-
-    fn dot1(w: &[i16], x: &[i16]) -> i64 {
-        let mut acc = 0i64;
-        for (&wk, &xk) in w.iter().zip(x) {
-            acc = acc.wrapping_add(i64::from(i32::from(wk) * i32::from(xk)));
-        }
-        acc
-    }
-}
-
-/// Requantize one accumulator, saturate to `i16`, optionally clamp at 0.
+/// The byte position, within a packed `i8` row of `d_in` weights, of the
+/// weight of input `k` (`k < d_in`; larger `k` map to themselves).
 #[inline]
-fn finish(acc: i64, requant: Requant, relu: bool) -> i16 {
-    let y = saturate_i16(requant.apply(acc));
-    if relu {
-        y.max(0)
+pub const fn packed_index(k: usize, d_in: usize) -> usize {
+    let grouped = d_in - d_in % PACK_GROUP;
+    if k < grouped {
+        k - k % PACK_GROUP + GROUP_ORDER[k % PACK_GROUP]
     } else {
-        y
+        k
     }
 }
 
-/// Write `value` to `out[index]` if it exists.
+/// Packs one row of `i8` weights from natural order into the blob layout
+/// (the module docs). Processes `min(natural.len(), out.len())` weights as
+/// a row of that length.
+pub fn pack_i8_row(natural: &[i8], out: &mut [u8]) {
+    let d_in = natural.len().min(out.len());
+    for (k, &w) in natural.iter().enumerate().take(d_in) {
+        if let Some(b) = out.get_mut(packed_index(k, d_in)) {
+            *b = w as u8;
+        }
+    }
+}
+
+/// Widens one packed `i8` weight row (the blob layout) into `i16` in
+/// natural order: `out[k] = w[k]`. The row length is
+/// `min(packed.len(), out.len())`.
+///
+/// Per group this is the Cortex-M4 `SXTB16` pair: bytes 0 and 2 of the
+/// group's word are inputs `4g`, `4g + 1`, bytes 1 and 3 inputs `4g + 2`,
+/// `4g + 3`.
+pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
+    let d_in = packed.len().min(out.len());
+    let (packed, out) = (&packed[..d_in], &mut out[..d_in]);
+    let (groups, tail) = packed.as_chunks::<PACK_GROUP>();
+    let (out_groups, out_tail) = out.as_chunks_mut::<PACK_GROUP>();
+    for (o, g) in out_groups.iter_mut().zip(groups) {
+        // SXTB16(word): bytes 0, 2; SXTB16(word, ROR 8): bytes 1, 3.
+        *o = [
+            i16::from(g[0] as i8),
+            i16::from(g[2] as i8),
+            i16::from(g[1] as i8),
+            i16::from(g[3] as i8),
+        ];
+    }
+    for (o, &b) in out_tail.iter_mut().zip(tail) {
+        *o = i16::from(b as i8);
+    }
+}
+
+/// Decodes one row of `i16` little-endian weights: `out[k]` from bytes
+/// `2k, 2k + 1` of `bytes`, for `k < min(bytes.len() / 2, out.len())`.
+pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
+    let (pairs, _) = bytes.as_chunks::<2>();
+    for (o, p) in out.iter_mut().zip(pairs) {
+        *o = i16::from_le_bytes(*p);
+    }
+}
+
+/// `Σₖ w[k] · x[k]` over the common prefix, exact, for widened `i8`
+/// weights (`|w[k]| ≤ 255`, what [`unpack_i8_row`] produces).
+///
+/// Partial sums of [`I8_CHUNK`] = 256 products in `i32` (each product
+/// `< 2²³` in magnitude, so a chunk cannot overflow), widened to `i64`
+/// between chunks: exact for any length the format allows. Outside the
+/// weight bound the partial sums wrap (still no panic).
 #[inline]
-fn store(out: &mut [i16], index: usize, value: i16) {
-    if let Some(y) = out.get_mut(index) {
-        *y = value;
+pub fn dot_w8(w: &[i16], x: &[i16]) -> i64 {
+    if w.len() <= I8_CHUNK {
+        return i64::from(dot_chunk(w, x));
     }
+    let mut total = 0i64;
+    for (wc, xc) in w.chunks(I8_CHUNK).zip(x.chunks(I8_CHUNK)) {
+        total = total.wrapping_add(i64::from(dot_chunk(wc, xc)));
+    }
+    total
 }
 
-/// The shared body of [`linear_i8`] and [`linear_i16`].
-fn linear<W: Weight>(
-    x: &[i16],
-    rows: usize,
-    w: &[W],
-    bias: &[i32],
-    requant: &[Requant],
-    relu: bool,
-    out: &mut [i16],
-) {
-    let (Some(d_in), Some(d_out)) = (x.len().checked_div(rows), out.len().checked_div(rows)) else {
-        return; // rows == 0
-    };
-    // rows · d_in ≤ x.len(): always in range.
-    let Some(x) = x.get(..rows * d_in) else {
-        return;
-    };
-    let channels = bias.iter().zip(requant).take(d_out);
-    if d_in == 0 {
-        // No inputs: every output is its requantized bias.
-        for (o, (&b, &rq)) in channels.enumerate() {
-            for r in 0..rows {
-                store(out, r * d_out + o, finish(i64::from(b), rq, relu));
-            }
-        }
+/// [`dot_w8`] of one widened row `w` (`d_in = w.len()`) with every row of
+/// `x` (`[rows, d_in]`): `sums[r] = Σₖ w[k] · x[r][k]` for
+/// `r < min(rows, sums.len())`: the joint loop of a linear layer.
+pub fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i64]) {
+    let d = w.len();
+    if d == 0 {
+        sums.iter_mut().for_each(|s| *s = 0);
         return;
     }
-    let block_rows = rows - rows % ROW_BLOCK;
-    // Each weight row is read from `w` once and used for all `rows` while
-    // it is hot (ROW_BLOCK rows per pass over it).
-    for (o, (w_row, (&b, &rq))) in w.chunks_exact(d_in).zip(channels).enumerate() {
-        let b = i64::from(b);
-        let blocks = x.chunks_exact(ROW_BLOCK * d_in);
-        let tail = blocks.remainder();
-        for (k, block) in blocks.enumerate() {
-            let mut r = block.chunks_exact(d_in);
-            let (Some(x0), Some(x1), Some(x2), Some(x3)) = (r.next(), r.next(), r.next(), r.next())
-            else {
-                continue;
-            };
-            let acc = W::dot4(w_row, [x0, x1, x2, x3]);
-            for (j, a) in acc.into_iter().enumerate() {
-                let row = k * ROW_BLOCK + j;
-                store(out, row * d_out + o, finish(a.wrapping_add(b), rq, relu));
-            }
-        }
-        for (j, x_row) in tail.chunks_exact(d_in).enumerate() {
-            let a = W::dot1(w_row, x_row);
-            let row = block_rows + j;
-            store(out, row * d_out + o, finish(a.wrapping_add(b), rq, relu));
-        }
+    for (s, xr) in sums.iter_mut().zip(x.chunks_exact(d)) {
+        *s = dot_w8(w, xr);
     }
 }
 
-/// A linear layer with `i8` weights applied to `rows` rows (joints) sharing
-/// the weights: `out[r][o] = sat16(requant[o](Σₖ x[r][k] · w[o][k] + bias[o]))`,
-/// then `max(·, 0)` if `relu`.
-///
-/// Shapes (row-major): `x: [rows, d_in]`, `w: [d_out, d_in]` (PyTorch's
-/// `[out, in]`), `bias: [d_out]` and `requant: [d_out]` per output channel,
-/// `out: [rows, d_out]`, with `d_in = x.len() / rows` and
-/// `d_out = out.len() / rows`. `bias` is in accumulator units
-/// (`s_x · s_w[o]`). With mismatched lengths only the output channels that
-/// have a whole weight row, a bias and a requant are written; `rows = 0` does
-/// nothing.
-///
-/// Numerics: partial sums of [`I8_CHUNK`] = 256 products in `i32` (exact for
-/// every `i8`/`i16` value), widened to `i64` between chunks; exact for
-/// `d_in < 2⁴¹`. Then one [`Requant::apply`] (round half up) and saturation
-/// to `i16`: the output is within 0.5 LSB of
-/// `clamp((Σ x·w + b) · requant[o].to_f64(), -32768, 32767)`.
-///
-/// Loop order: the weight matrix is streamed once; each weight row is used
-/// for all rows, four rows per pass over it.
-pub fn linear_i8(
-    x: &[i16],
-    rows: usize,
-    w: &[i8],
-    bias: &[i32],
-    requant: &[Requant],
-    relu: bool,
-    out: &mut [i16],
-) {
-    linear(x, rows, w, bias, requant, relu, out);
+/// [`dot_rows_w8`] with [`dot_w16`] (any `i16` weights).
+pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
+    let d = w.len();
+    if d == 0 {
+        sums.iter_mut().for_each(|s| *s = 0);
+        return;
+    }
+    for (s, xr) in sums.iter_mut().zip(x.chunks_exact(d)) {
+        *s = dot_w16(w, xr);
+    }
 }
 
-/// [`linear_i8`] with `i16` weights, for layers the exporter keeps at 16
-/// bits: the same shapes, bias units, prefix rule and loop order.
+/// One `i32` partial sum of [`dot_w8`] (at most [`I8_CHUNK`] products).
 ///
-/// Numerics: each product fits `i32` (`≤ 2³⁰`), the sum is `i64`, exact for
-/// `d_in ≤ 2³³`; then one [`Requant::apply`] and saturation to `i16`, within
-/// 0.5 LSB of the exact real value. `bias` stays `i32` (in the finer units
-/// of 16-bit weights it covers a correspondingly smaller real range).
-pub fn linear_i16(
-    x: &[i16],
-    rows: usize,
-    w: &[i16],
-    bias: &[i32],
-    requant: &[Requant],
-    relu: bool,
-    out: &mut [i16],
-) {
-    linear(x, rows, w, bias, requant, relu, out);
+/// Kept out of line: as the whole body of a function this reduction is
+/// vectorised by LLVM as `pmaddwd` on x86-64; inlined into a loop over
+/// rows it is vectorised differently (`vpmovsxwd` + `vpmulld`, about half
+/// as fast).
+#[cfg(not(any(
+    all(target_arch = "arm", not(target_feature = "neon")),
+    target_feature = "avx512bw"
+)))]
+#[inline(never)]
+fn dot_chunk(w: &[i16], x: &[i16]) -> i32 {
+    let mut acc = 0i32;
+    for (&a, &b) in w.iter().zip(x) {
+        // |a · b| < 2^23 (and ≤ 2^30 for any i16): no overflow.
+        acc = acc.wrapping_add(i32::from(a) * i32::from(b));
+    }
+    acc
+}
+
+/// [`dot_chunk`] for x86-64 builds with AVX-512BW (`-C target-cpu=native`
+/// on such a machine): the same sum written as 16 lanes of pairs of
+/// adjacent products, which LLVM turns into one full-width `vpmaddwd zmm`
+/// (32 products) per 64 input bytes, about twice the plain loop's rate. The
+/// second use of each pair sum (`seen`, kept alive by `black_box`) stops
+/// LLVM from re-associating `acc + (p0 + p1)` into `(acc + p0) + p1`,
+/// which would hide the `vpmaddwd` pattern.
+#[cfg(all(not(target_arch = "arm"), target_feature = "avx512bw"))]
+#[inline(never)]
+fn dot_chunk(w: &[i16], x: &[i16]) -> i32 {
+    const LANES: usize = 16;
+    let (wc, _) = w.as_chunks::<{ 2 * LANES }>();
+    let (xc, _) = x.as_chunks::<{ 2 * LANES }>();
+    let mut acc = [0i32; LANES];
+    let mut seen = [0i32; LANES];
+    for (a, b) in wc.iter().zip(xc) {
+        let mut p = [0i32; LANES];
+        for (i, p) in p.iter_mut().enumerate() {
+            *p = (i32::from(a[2 * i]) * i32::from(b[2 * i]))
+                .wrapping_add(i32::from(a[2 * i + 1]) * i32::from(b[2 * i + 1]));
+        }
+        for ((s, v), &p) in acc.iter_mut().zip(seen.iter_mut()).zip(&p) {
+            *s = s.wrapping_add(p);
+            *v |= p;
+        }
+    }
+    core::hint::black_box(seen);
+    let mut total = acc.iter().fold(0i32, |t, &v| t.wrapping_add(v));
+    let done = 2 * LANES * wc.len().min(xc.len());
+    let (wt, xt) = (w.get(done..).unwrap_or(&[]), x.get(done..).unwrap_or(&[]));
+    for (&a, &b) in wt.iter().zip(xt) {
+        total = total.wrapping_add(i32::from(a) * i32::from(b));
+    }
+    total
+}
+
+/// [`dot_chunk`] for 32-bit Arm without MVE (Cortex-M4/M7): the same sum
+/// taken as pairs of adjacent products, the form LLVM turns into one
+/// 32-bit load per operand and one `SMLAD` per pair (about 2.25
+/// instructions per MAC instead of 3 for the plain loop). With vector
+/// units (MVE on Cortex-M55, which Rust reports as `target_feature =
+/// "neon"`) the plain loop is kept: LLVM vectorises it.
+#[cfg(all(target_arch = "arm", not(target_feature = "neon")))]
+#[inline(never)]
+fn dot_chunk(w: &[i16], x: &[i16]) -> i32 {
+    let (wp, wt) = w.as_chunks::<2>();
+    let (xp, xt) = x.as_chunks::<2>();
+    let mut acc = 0i32;
+    for (a, b) in wp.iter().zip(xp) {
+        let p = i32::from(a[0]) * i32::from(b[0]) + i32::from(a[1]) * i32::from(b[1]);
+        acc = acc.wrapping_add(p);
+    }
+    if wp.len() <= xp.len() {
+        for (&a, &b) in wt.iter().zip(x.get(2 * wp.len()..).unwrap_or(&[])) {
+            acc = acc.wrapping_add(i32::from(a) * i32::from(b));
+        }
+    } else {
+        for (&a, &b) in w.get(2 * xp.len()..).unwrap_or(&[]).iter().zip(xt) {
+            acc = acc.wrapping_add(i32::from(a) * i32::from(b));
+        }
+    }
+    acc
+}
+
+/// Outputs of one block of [`block_dot_w8`] / [`block_dot_w16`].
+pub const OUT_BLOCK: usize = 16;
+
+/// Inputs up to which a layer runs output-blocked ([`block_dot_w8`])
+/// rather than row by row ([`dot_w8`]) in `crate::layers`.
+pub const SMALL_INPUTS: usize = 32;
+
+/// `OUT_BLOCK` dot products at once for layers with few inputs: `tile[k]`
+/// holds input `k`'s widened weights of `OUT_BLOCK` outputs (the
+/// transposed block, `|w| ≤ 255` as for [`dot_w8`]), `x` one input row;
+/// returns `Σₖ tile[k][o] · x[k]` for each `o` over the common prefix,
+/// exact (`i32` lanes per [`I8_CHUNK`] inputs, then `i64`). The output
+/// channels are the vector lanes, so there is no horizontal sum and no
+/// short inner loop: the form for `d_in` of a few dozen (the G-GRUs'
+/// `x_*` layers, `d_in = 10` and `d_c + 9`).
+pub fn block_dot_w8(tile: &[[i16; OUT_BLOCK]], x: &[i16]) -> [i64; OUT_BLOCK] {
+    let mut total = [0i64; OUT_BLOCK];
+    for (tc, xc) in tile.chunks(I8_CHUNK).zip(x.chunks(I8_CHUNK)) {
+        let mut acc = [0i32; OUT_BLOCK];
+        for (t, &xk) in tc.iter().zip(xc) {
+            let xk = i32::from(xk);
+            for (a, &w) in acc.iter_mut().zip(t) {
+                *a = a.wrapping_add(i32::from(w) * xk);
+            }
+        }
+        for (s, &a) in total.iter_mut().zip(&acc) {
+            *s = s.wrapping_add(i64::from(a));
+        }
+    }
+    total
+}
+
+/// [`block_dot_w8`] for any `i16` weights: products in `i32`, sums in
+/// `i64`, exact.
+pub fn block_dot_w16(tile: &[[i16; OUT_BLOCK]], x: &[i16]) -> [i64; OUT_BLOCK] {
+    let mut acc = [0i64; OUT_BLOCK];
+    for (t, &xk) in tile.iter().zip(x) {
+        let xk = i32::from(xk);
+        for (a, &w) in acc.iter_mut().zip(t) {
+            *a = a.wrapping_add(i64::from(i32::from(w) * xk));
+        }
+    }
+    acc
+}
+
+/// `Σₖ w[k] · x[k]` over the common prefix, exact, for any `i16` weights:
+/// each product fits `i32` (`|w · x| ≤ 2³⁰`), the sum is `i64` (exact for
+/// lengths below `2³³`).
+#[inline]
+pub fn dot_w16(w: &[i16], x: &[i16]) -> i64 {
+    let mut acc = 0i64;
+    for (&a, &b) in w.iter().zip(x) {
+        acc = acc.wrapping_add(i64::from(i32::from(a) * i32::from(b)));
+    }
+    acc
 }
 
 /// The graph adjacency applied to all channels at once:
@@ -244,6 +317,11 @@ pub fn linear_i16(
 /// 0.5 LSB of the exact value before saturation. With mismatched lengths
 /// only whole rows present in `a`, `h` and `out` are used; `joints = 0` or
 /// `d = 0` does nothing. Zero entries of `a` are skipped.
+///
+/// Each output row accumulates 16 channels at a time over
+/// the non-zero entries of its row of `a`; a row whose `Σⱼ |a[i][j]|` is
+/// below `2¹⁶` (then `|Σⱼ a · h| < 2³¹`) is summed in `i32`, any other in
+/// `i64`: the same exact integer either way.
 pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out: &mut [i16]) {
     let Some(d) = h.len().checked_div(joints) else {
         return;
@@ -251,28 +329,86 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
     if d == 0 {
         return;
     }
+    let Some(h) = h.get(..joints * d) else {
+        return;
+    };
     for (a_row, out_row) in a
         .chunks_exact(joints)
         .zip(out.chunks_exact_mut(d))
         .take(joints)
     {
-        for (b, out_block) in out_row.chunks_mut(CHANNEL_BLOCK).enumerate() {
-            let c0 = b * CHANNEL_BLOCK;
-            let mut acc = [0i64; CHANNEL_BLOCK];
-            for (&aij, h_row) in a_row.iter().zip(h.chunks_exact(d)) {
-                if aij == 0 {
-                    continue;
-                }
-                let aij = i32::from(aij);
-                let h_block = h_row.get(c0..).unwrap_or(&[]);
-                for (s, &hv) in acc.iter_mut().zip(h_block) {
-                    *s = s.wrapping_add(i64::from(aij * i32::from(hv)));
-                }
+        let l1: u32 = a_row.iter().map(|&v| u32::from(v.unsigned_abs())).sum();
+        if l1 < 1 << 16 {
+            adjacency_row::<i32>(a_row, h, d, frac_bits, out_row);
+        } else {
+            adjacency_row::<i64>(a_row, h, d, frac_bits, out_row);
+        }
+    }
+}
+
+/// An accumulator type of [`matmul_adjacency`].
+trait Acc: Copy + Default {
+    fn mac(self, a: i32, h: i16) -> Self;
+    fn wide(self) -> i64;
+}
+
+impl Acc for i32 {
+    #[inline]
+    fn mac(self, a: i32, h: i16) -> Self {
+        self.wrapping_add(a * i32::from(h))
+    }
+    #[inline]
+    fn wide(self) -> i64 {
+        i64::from(self)
+    }
+}
+
+impl Acc for i64 {
+    #[inline]
+    fn mac(self, a: i32, h: i16) -> Self {
+        self.wrapping_add(i64::from(a * i32::from(h)))
+    }
+    #[inline]
+    fn wide(self) -> i64 {
+        self
+    }
+}
+
+/// One output row of [`matmul_adjacency`]; `h` is `[joints, d]`.
+#[inline]
+fn adjacency_row<T: Acc>(a_row: &[i16], h: &[i16], d: usize, frac_bits: u32, out_row: &mut [i16]) {
+    let (blocks, tail) = out_row.as_chunks_mut::<CHANNEL_BLOCK>();
+    for (b, out_block) in blocks.iter_mut().enumerate() {
+        let c0 = b * CHANNEL_BLOCK;
+        let mut acc = [T::default(); CHANNEL_BLOCK];
+        for (&aij, h_row) in a_row.iter().zip(h.chunks_exact(d)) {
+            if aij == 0 {
+                continue;
             }
-            for (y, &s) in out_block.iter_mut().zip(&acc) {
-                *y = saturate_i16_i64(round_shift_i64(s, frac_bits));
+            let aij = i32::from(aij);
+            let Some(hb) = h_row
+                .get(c0..c0 + CHANNEL_BLOCK)
+                .and_then(|s| <&[i16; CHANNEL_BLOCK]>::try_from(s).ok())
+            else {
+                continue;
+            };
+            for (s, &hv) in acc.iter_mut().zip(hb) {
+                *s = s.mac(aij, hv);
             }
         }
+        for (y, &s) in out_block.iter_mut().zip(&acc) {
+            *y = saturate_i16_i64(round_shift_i64(s.wide(), frac_bits));
+        }
+    }
+    let c0 = blocks.len() * CHANNEL_BLOCK;
+    for (c, y) in tail.iter_mut().enumerate() {
+        let mut s = T::default();
+        for (&aij, h_row) in a_row.iter().zip(h.chunks_exact(d)) {
+            if let Some(&hv) = h_row.get(c0 + c) {
+                s = s.mac(i32::from(aij), hv);
+            }
+        }
+        *y = saturate_i16_i64(round_shift_i64(s.wide(), frac_bits));
     }
 }
 
@@ -311,11 +447,6 @@ mod tests {
                 _ => (self.next() >> 56) as u8 as i8,
             }
         }
-        fn scale(&mut self) -> f64 {
-            // Log-uniform in [2^-30, 2^0).
-            let e = -(self.below(30) as i32) - 1;
-            (1.0 + (self.next() >> 11) as f64 / (1u64 << 53) as f64) * 2f64.powi(e)
-        }
     }
 
     /// ⌊(v + 2^(s-1)) / 2^s⌋ with exact division.
@@ -327,200 +458,140 @@ mod tests {
         (v + d / 2).div_euclid(d)
     }
 
-    /// The i128 model of one output.
-    fn model(sum: i128, bias: i32, rq: Requant, relu: bool) -> i16 {
-        let y = round_ref(
-            (sum + i128::from(bias)) * i128::from(rq.multiplier),
-            31 + i32::from(rq.shift),
+    #[test]
+    fn packed_layout_hand_vectors() {
+        // d_in = 6: one group of four, then a natural tail of two.
+        let w: [i8; 6] = [1, 2, 3, 4, -5, -6];
+        let mut p = [0u8; 6];
+        pack_i8_row(&w, &mut p);
+        assert_eq!(p, [1, 3, 2, 4, (-5i8) as u8, (-6i8) as u8]);
+        // The word's bytes 0, 2 are inputs 0, 1; bytes 1, 3 inputs 2, 3
+        // (SXTB16 and SXTB16 ROR 8).
+        let word = u32::from_le_bytes([p[0], p[1], p[2], p[3]]);
+        let lo = [(word & 0xFF) as u8 as i8, ((word >> 16) & 0xFF) as u8 as i8];
+        let hi = [((word >> 8) & 0xFF) as u8 as i8, (word >> 24) as u8 as i8];
+        assert_eq!((lo, hi), ([1, 2], [3, 4]));
+        let mut back = [0i16; 6];
+        unpack_i8_row(&p, &mut back);
+        assert_eq!(back, [1, 2, 3, 4, -5, -6]);
+        assert_eq!(
+            (0..6).map(|k| packed_index(k, 6)).collect::<Vec<_>>(),
+            [0, 2, 1, 3, 4, 5]
         );
-        let y = y.clamp(-32768, 32767) as i16;
-        if relu {
-            y.max(0)
-        } else {
-            y
+        // Fewer than four weights: all natural.
+        assert_eq!(packed_index(1, 3), 1);
+        assert_eq!(packed_index(9, 6), 9);
+    }
+
+    #[test]
+    fn pack_unpack_round_trip_random() {
+        let mut rng = Rng(21);
+        for _ in 0..200 {
+            let d = rng.below(40) as usize;
+            let w: Vec<i8> = (0..d).map(|_| rng.i8()).collect();
+            let mut p = vec![0u8; d];
+            pack_i8_row(&w, &mut p);
+            for (k, &v) in w.iter().enumerate() {
+                assert_eq!(p[packed_index(k, d)] as i8, v);
+            }
+            let mut back = vec![0i16; d];
+            unpack_i8_row(&p, &mut back);
+            assert!(back.iter().zip(&w).all(|(&a, &b)| a == i16::from(b)));
         }
     }
 
     #[test]
-    fn linear_i8_hand_vectors() {
-        // rows = 2, d_in = 3, d_out = 2, scale 1.
-        let x = [1, 2, 3, -4, 5, -6];
-        let w = [1, 0, -1, 2, 3, 4];
-        let bias = [10, -100];
-        let rq = [Requant::IDENTITY; 2];
-        let mut out = [0i16; 4];
-        linear_i8(&x, 2, &w, &bias, &rq, false, &mut out);
-        // row 0: 1-3+10 = 8, 2+6+12-100 = -80; row 1: -4+6+10 = 12, -8+15-24-100 = -117.
-        assert_eq!(out, [8, -80, 12, -117]);
-        linear_i8(&x, 2, &w, &bias, &rq, true, &mut out);
-        assert_eq!(out, [8, 0, 12, 0]);
-        // Scale 1/2: ties round up (8/2 = 4, -117/2 = -58.5 → -58).
-        let half = [Requant::new(1 << 30, 0); 2];
-        linear_i8(&x, 2, &w, &bias, &half, false, &mut out);
-        assert_eq!(out, [4, -40, 6, -58]);
-        // Saturation.
-        let big = [Requant::new(1 << 30, -12); 2]; // × 2048
-        linear_i8(&x, 2, &w, &bias, &big, false, &mut out);
-        assert_eq!(out, [16384, -32768, 24576, -32768]);
+    fn decode_i16_row_is_little_endian() {
+        let mut out = [0i16; 3];
+        decode_i16_row(&[0x34, 0x12, 0xFF, 0xFF, 0x00], &mut out);
+        assert_eq!(out, [0x1234, -1, 0]);
     }
 
+    /// All-maximum inputs: the `i32` limit of `i8 × i16` products is 516
+    /// terms, so 1024 would wrap in a plain `i32` accumulator.
     #[test]
-    fn linear_i16_hand_vectors() {
-        let x = [1000, -2000, 3000];
-        let w = [30000, 20000, -10000];
-        let bias = [7];
-        let rq = [Requant::from_f64(1.0 / 65536.0).unwrap()];
-        let mut out = [0i16; 1];
-        linear_i16(&x, 1, &w, &bias, &rq, false, &mut out);
-        // (3e7 - 4e7 - 3e7 + 7) / 65536 = -610.35 → -610.
-        assert_eq!(out, [-610]);
-    }
-
-    /// All-maximum inputs: the i32 limit is 516 terms, so d_in = 1024 would
-    /// wrap in a plain i32 accumulator.
-    #[test]
-    fn linear_i8_adversarial_all_max() {
-        for d_in in [256usize, 516, 517, 1024] {
+    fn dot_w8_adversarial_all_max() {
+        for d in [255usize, 256, 257, 516, 517, 1024] {
             for (xv, wv) in [
-                (32767i16, 127i8),
+                (32767i16, 127i16),
                 (-32768, -128),
                 (32767, -128),
                 (-32768, 127),
             ] {
-                let rows = 5;
-                let x = vec![xv; rows * d_in];
-                let w = vec![wv; 2 * d_in];
-                let bias = [12_345, -12_345];
-                let exact = d_in as i128 * i128::from(xv) * i128::from(wv);
-                let scale = 1.0 / (exact.unsigned_abs() as f64 / 30000.0);
-                let rq = [Requant::from_f64(scale).unwrap(); 2];
-                let mut out = vec![0i16; rows * 2];
-                linear_i8(&x, rows, &w, &bias, &rq, false, &mut out);
-                for r in 0..rows {
-                    for o in 0..2 {
-                        let want = model(exact, bias[o], rq[o], false);
-                        assert_eq!(out[r * 2 + o], want, "d_in {d_in} x {xv} w {wv}");
-                        // Not saturated: the test exercises the accumulator.
-                        assert!(want.unsigned_abs() < 32767, "{want}");
-                    }
-                }
-                if d_in > 516 {
-                    assert!(exact.abs() > i128::from(i32::MAX));
-                }
+                let x = vec![xv; d];
+                let w = vec![wv; d];
+                let exact = d as i128 * i128::from(xv) * i128::from(wv);
+                assert_eq!(i128::from(dot_w8(&w, &x)), exact, "d {d} x {xv} w {wv}");
             }
+        }
+        // The bound of the doc: |w| = 255 with x = -32768 over 256 terms.
+        let (x, w) = (vec![-32768i16; 256], vec![-255i16; 256]);
+        assert_eq!(dot_w8(&w, &x), 256 * 255 * 32768);
+    }
+
+    #[test]
+    fn dot_w16_adversarial_all_max() {
+        for d in [1usize, 256, 1024] {
+            let x = vec![i16::MIN; d];
+            let w = vec![i16::MIN; d];
+            assert_eq!(i128::from(dot_w16(&w, &x)), d as i128 * (1 << 30));
         }
     }
 
     #[test]
-    fn linear_i16_adversarial_all_max() {
-        for d_in in [256usize, 1024] {
-            let x = vec![i16::MIN; 3 * d_in];
-            let w = vec![i16::MIN; d_in];
-            let exact = d_in as i128 * (1 << 30);
-            let rq = [Requant::from_f64(20000.0 / exact as f64).unwrap()];
-            let mut out = [0i16; 3];
-            linear_i16(&x, 3, &w, &[-5], &rq, false, &mut out);
-            assert_eq!(out, [model(exact, -5, rq[0], false); 3]);
-            assert_eq!(out[0], 20000);
-        }
-    }
-
-    /// The signature shared by [`linear_i8`] and [`linear_i16`].
-    type LinearFn<W> = fn(&[i16], usize, &[W], &[i32], &[Requant], bool, &mut [i16]);
-
-    fn check_linear_random<W: Copy + Into<i128>>(
-        seed: u64,
-        draw: fn(&mut Rng) -> W,
-        kernel: LinearFn<W>,
-    ) {
-        let mut rng = Rng(seed);
-        let mut worst = 0.0f64;
-        for case in 0..400 {
-            let rows = 1 + rng.below(9) as usize;
-            let d_in = match rng.below(4) {
-                0 => 1 + rng.below(8) as usize,
-                1 => 500 + rng.below(100) as usize,
+    fn dots_random_vs_i128() {
+        let mut rng = Rng(22);
+        for case in 0..500 {
+            let d = match rng.below(3) {
+                0 => rng.below(9) as usize,
+                1 => 250 + rng.below(600) as usize,
                 _ => rng.below(300) as usize,
             };
-            let d_out = 1 + rng.below(6) as usize;
-            let relu = rng.below(2) == 0;
-            let x: Vec<i16> = (0..rows * d_in).map(|_| rng.i16()).collect();
-            let w: Vec<W> = (0..d_out * d_in).map(|_| draw(&mut rng)).collect();
-            let bias: Vec<i32> = (0..d_out)
-                .map(|_| (rng.next() as i32) >> rng.below(32))
+            let x: Vec<i16> = (0..d).map(|_| rng.i16()).collect();
+            let w8: Vec<i16> = (0..d).map(|_| i16::from(rng.i8())).collect();
+            let w16: Vec<i16> = (0..d).map(|_| rng.i16()).collect();
+            let exact = |w: &[i16]| -> i128 {
+                w.iter()
+                    .zip(&x)
+                    .map(|(&a, &b)| i128::from(a) * i128::from(b))
+                    .sum()
+            };
+            assert_eq!(i128::from(dot_w8(&w8, &x)), exact(&w8), "case {case}");
+            assert_eq!(i128::from(dot_w16(&w16, &x)), exact(&w16), "case {case}");
+            // Common prefix on a length mismatch.
+            let cut = d / 2;
+            assert_eq!(i128::from(dot_w8(&w8[..cut], &x)), exact(&w8[..cut]));
+        }
+    }
+
+    #[test]
+    fn block_dots_random_vs_i128() {
+        let mut rng = Rng(23);
+        for case in 0..200 {
+            let d = match rng.below(3) {
+                0 => rng.below(9) as usize,
+                1 => 250 + rng.below(300) as usize,
+                _ => rng.below(40) as usize,
+            };
+            let x: Vec<i16> = (0..d).map(|_| rng.i16()).collect();
+            let t8: Vec<[i16; OUT_BLOCK]> = (0..d)
+                .map(|_| core::array::from_fn(|_| i16::from(rng.i8())))
                 .collect();
-            let rq: Vec<Requant> = (0..d_out)
-                .map(|_| Requant::from_f64(rng.scale()).unwrap())
+            let t16: Vec<[i16; OUT_BLOCK]> = (0..d)
+                .map(|_| core::array::from_fn(|_| rng.i16()))
                 .collect();
-            let mut out = vec![0i16; rows * d_out];
-            kernel(&x, rows, &w, &bias, &rq, relu, &mut out);
-            for r in 0..rows {
-                for o in 0..d_out {
-                    let sum: i128 = (0..d_in)
-                        .map(|k| i128::from(x[r * d_in + k]) * w[o * d_in + k].into())
-                        .sum();
-                    let got = out[r * d_out + o];
-                    assert_eq!(
-                        got,
-                        model(sum, bias[o], rq[o], relu),
-                        "case {case} r {r} o {o}"
-                    );
-                    // The f64 model: within 0.5 LSB of the clamped real value.
-                    let real = (sum + i128::from(bias[o])) as f64 * rq[o].to_f64();
-                    let lo = if relu { 0.0 } else { -32768.0 };
-                    let err = (f64::from(got) - real.clamp(lo, 32767.0)).abs();
-                    worst = worst.max(err);
-                    assert!(err <= 0.5 + 1e-9, "case {case}: {got} vs {real}");
-                }
+            let exact = |t: &[[i16; OUT_BLOCK]], o: usize| -> i128 {
+                t.iter()
+                    .zip(&x)
+                    .map(|(w, &v)| i128::from(w[o]) * i128::from(v))
+                    .sum()
+            };
+            let (a8, a16) = (block_dot_w8(&t8, &x), block_dot_w16(&t16, &x));
+            for o in 0..OUT_BLOCK {
+                assert_eq!(i128::from(a8[o]), exact(&t8, o), "case {case} o {o}");
+                assert_eq!(i128::from(a16[o]), exact(&t16, o), "case {case} o {o}");
             }
         }
-        assert!(worst <= 0.5 + 1e-9);
-    }
-
-    #[test]
-    fn linear_i8_random_vs_models() {
-        check_linear_random(11, Rng::i8, linear_i8);
-    }
-
-    #[test]
-    fn linear_i16_random_vs_models() {
-        check_linear_random(12, Rng::i16, linear_i16);
-    }
-
-    #[test]
-    fn linear_mismatched_lengths_use_common_prefix() {
-        let rq = [Requant::IDENTITY; 3];
-        let x = [1, 2, 3, 4, 5, 6]; // rows 2, d_in 3
-        let w = [1, 1, 1, 2, 2, 2, 3, 3, 3];
-        // Short weights: only channel 0 has a whole row.
-        let mut out = [99i16; 6];
-        linear_i8(&x, 2, &w[..5], &[0; 3], &rq, false, &mut out);
-        assert_eq!(out, [6, 99, 99, 15, 99, 99]);
-        // Short bias / requant.
-        let mut out = [99i16; 6];
-        linear_i8(&x, 2, &w, &[0, 0], &rq, false, &mut out);
-        assert_eq!(out, [6, 12, 99, 15, 30, 99]);
-        let mut out = [99i16; 6];
-        linear_i8(&x, 2, &w, &[0; 3], &rq[..1], false, &mut out);
-        assert_eq!(out, [6, 99, 99, 15, 99, 99]);
-        // Extra x beyond rows · d_in (7 / 2 = 3) is ignored.
-        let x7 = [1, 2, 3, 4, 5, 6, 7];
-        let mut out = [99i16; 6];
-        linear_i8(&x7, 2, &w, &[0; 3], &rq, false, &mut out);
-        assert_eq!(out, [6, 12, 18, 15, 30, 45]);
-        // Long bias and requant: only d_out = out.len() / rows channels.
-        let mut out = [99i16; 4];
-        linear_i8(&x, 2, &w, &[0; 3], &rq, false, &mut out);
-        assert_eq!(out, [6, 12, 15, 30]);
-        // rows = 0, empty slices, d_in = 0 (bias only).
-        linear_i8(&x, 0, &w, &[0; 3], &rq, false, &mut out);
-        linear_i8(&[], 3, &[], &[], &[], false, &mut []);
-        let mut out = [99i16; 4];
-        linear_i8(&[], 2, &[], &[5, -7], &rq, false, &mut out);
-        assert_eq!(out, [5, -7, 5, -7]);
-        let mut out = [99i16; 4];
-        linear_i16(&[1], 2, &[1, 1], &[5, -7], &rq, true, &mut out);
-        assert_eq!(out, [5, 0, 5, 0]);
     }
 
     #[test]
@@ -543,12 +614,18 @@ mod tests {
     #[test]
     fn adjacency_random_vs_model() {
         let mut rng = Rng(13);
-        for case in 0..300 {
+        for case in 0..400 {
             let j = 1 + rng.below(26) as usize;
-            let d = 1 + rng.below(40) as usize;
+            let d = 1 + rng.below(70) as usize;
             let frac = rng.below(16) as u32;
+            // Small entries (the i32 path) in some cases, full range in others.
+            let small = rng.below(2) == 0;
             let a: Vec<i16> = (0..j * j)
-                .map(|_| if rng.below(3) == 0 { 0 } else { rng.i16() })
+                .map(|_| match (rng.below(3), small) {
+                    (0, _) => 0,
+                    (_, true) => rng.i16() >> 11,
+                    (_, false) => rng.i16(),
+                })
                 .collect();
             let h: Vec<i16> = (0..j * d).map(|_| rng.i16()).collect();
             let mut out = vec![0i16; j * d];
@@ -562,6 +639,23 @@ mod tests {
                     assert_eq!(out[r * d + c], want, "case {case} r {r} c {c}");
                 }
             }
+        }
+    }
+
+    /// The `i32` path at its bound: a row with `Σ|a| = 2¹⁶ − 1` and all
+    /// `h = -32768` sums to `-(2¹⁶ − 1) · 2¹⁵`, inside `i32`; one unit more
+    /// takes the `i64` path. Both are exact.
+    #[test]
+    fn adjacency_i32_bound() {
+        for extra in [0i16, 1] {
+            // J = 3, d = 2; only row 0 of a is non-zero.
+            let a = [32767, 32767, 1 + extra, 0, 0, 0, 0, 0, 0];
+            let h = [i16::MIN; 3 * 2];
+            let mut out = [0i16; 6];
+            matmul_adjacency(&a, 3, &h, 16, &mut out);
+            let sum = -(65535 + i128::from(extra)) * 32768;
+            let want = round_ref(sum, 16) as i16;
+            assert_eq!(out, [want, want, 0, 0, 0, 0], "extra {extra}");
         }
     }
 

@@ -1,80 +1,315 @@
 //! Blob layers on top of [`crate::kernels`]: a linear layer read straight
-//! from its blob record, the BN1 affine, format conversions.
+//! from its blob record (all outputs, a range of outputs, or partial sums
+//! over a range of inputs), the BN1 affine, format conversions.
 //!
 //! Numerics are those of the kernels: exact integer accumulation, one
 //! [`Requant::apply`] (round half up), saturation to `i16`.
+//!
+//! Every linear layer here widens each weight row it uses once into the
+//! caller's `scratch` (one row, `inputs` words, see
+//! [`crate::format::Sizes::regions_i16`]) and applies it to all `rows`
+//! (joints) before moving to the next row.
 
 use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
-use crate::format::{read_i16, read_i32, Affine, Linear, LINEAR_CHUNK};
-use crate::kernels::linear_i8;
+use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
+use crate::kernels::{
+    block_dot_w16, block_dot_w8, decode_i16_row, dot_rows_w16, dot_rows_w8, dot_w16, dot_w8,
+    packed_index, unpack_i8_row, OUT_BLOCK, SMALL_INPUTS,
+};
+
+/// Requantize one accumulator (bias included), saturate to `i16`,
+/// optionally clamp at 0.
+#[inline]
+fn requantize(acc: i64, requant: Requant, relu: bool) -> i16 {
+    let y = saturate_i16(requant.apply(acc));
+    if relu {
+        y.max(0)
+    } else {
+        y
+    }
+}
+
+/// Widens inputs `k0 .. k0 + w.len()` of weight row `o` of `l` into `w`
+/// (natural order, `i16`). Returns how many were written (fewer only if
+/// the record is shorter than its shape says, which the loader rules out).
+fn widen(l: &Linear<'_>, o: usize, k0: usize, w: &mut [i16]) -> usize {
+    let d_in = usize::from(l.inputs);
+    let n = w.len().min(d_in.saturating_sub(k0));
+    let w = &mut w[..n];
+    if l.bits == 16 {
+        let at = 2 * (o * d_in + k0);
+        match l.weight.get(at..at + 2 * n) {
+            Some(bytes) => decode_i16_row(bytes, w),
+            None => return 0,
+        }
+    } else {
+        let Some(row) = l.weight.get(o * d_in..(o + 1) * d_in) else {
+            return 0;
+        };
+        if k0 == 0 && n == d_in {
+            unpack_i8_row(row, w);
+        } else {
+            for (k, v) in w.iter_mut().enumerate() {
+                *v = row
+                    .get(packed_index(k0 + k, d_in))
+                    .map_or(0, |&b| i16::from(b as i8));
+            }
+        }
+    }
+    n
+}
+
+/// The exact dot product of a widened row of `l` with one input row.
+#[inline]
+fn dot(l: &Linear<'_>, w: &[i16], x: &[i16]) -> i64 {
+    if l.bits == 16 {
+        dot_w16(w, x)
+    } else {
+        dot_w8(w, x)
+    }
+}
 
 /// `y = W x + b` of a blob layer for `rows` rows of `x` (`[rows, inputs]`)
-/// into `out` (`[rows, outputs]`), optional relu.
-///
-/// 8-bit layers run [`linear_i8`] on [`LINEAR_CHUNK`] output channels at a
-/// time (each weight row still serves all rows; `tile` holds one
-/// `[rows, LINEAR_CHUNK]` result); 16-bit layers decode their weights
-/// while accumulating in `i64`. Lengths were validated by the loader;
-/// mismatches only shorten the work (never a panic).
+/// into `out` (`[rows, outputs]`), optional relu. `scratch` holds one
+/// widened weight row (`inputs` words). Lengths were validated by the
+/// loader; mismatches only shorten the work (never a panic).
 pub fn linear(
     l: &Linear<'_>,
     x: &[i16],
     rows: usize,
     relu: bool,
     out: &mut [i16],
-    tile: &mut [i16],
+    scratch: &mut [i16],
+) {
+    let d_out = usize::from(l.outputs);
+    linear_range(l, x, rows, 0, d_out, relu, out, d_out, scratch);
+}
+
+/// Outputs `o0 .. o0 + n` of a blob layer for `rows` rows of `x`
+/// (`[rows, inputs]`): `out[r · stride + (o − o0)] = sat16(requant[o](Σₖ
+/// x[r][k] · w[o][k] + b[o]))`, then `max(·, 0)` if `relu`. With
+/// `o0 = 0, n = outputs, stride = outputs` this is [`linear`]; a chunk of
+/// outputs into a `[rows, n]` tile is `stride = n`.
+///
+/// `scratch` holds one widened weight row (`inputs` words). A layer with at
+/// most [`SMALL_INPUTS`] inputs whose `[inputs, OUT_BLOCK]` transposed
+/// block fits `scratch` runs output-blocked instead ([`block_dot_w8`]),
+/// the same exact sums.
+#[allow(clippy::too_many_arguments)]
+pub fn linear_range(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    n: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
 ) {
     let d_in = usize::from(l.inputs);
-    let d_out = usize::from(l.outputs);
-    if l.bits == 16 {
-        linear_wide(l, x, rows, relu, out);
-        return;
-    }
-    let w_all: &[i8] = bytemuck::cast_slice(l.weight);
-    let mut o0 = 0;
-    while o0 < d_out {
-        let n = LINEAR_CHUNK.min(d_out - o0);
-        let mut bias = [0i32; LINEAR_CHUNK];
-        let mut rq = [Requant::IDENTITY; LINEAR_CHUNK];
-        for k in 0..n {
-            bias[k] = l.bias(o0 + k);
-            rq[k] = l.requant(o0 + k);
-        }
-        let w = w_all.get(o0 * d_in..(o0 + n) * d_in).unwrap_or(&[]);
-        let Some(t) = tile.get_mut(..rows * n) else {
-            return;
-        };
-        linear_i8(x, rows, w, &bias[..n], &rq[..n], relu, t);
-        for r in 0..rows {
-            let src = t.get(r * n..(r + 1) * n).unwrap_or(&[]);
-            if let Some(dst) = out.get_mut(r * d_out + o0..r * d_out + o0 + n) {
-                dst.copy_from_slice(src);
+    let end = o0.saturating_add(n).min(usize::from(l.outputs));
+    if d_in == 0 {
+        // No inputs: every row is the requantized bias.
+        for o in o0..end {
+            let y = requantize(i64::from(l.bias(o)), l.requant(o), relu);
+            for r in 0..rows {
+                if let Some(dst) = out.get_mut(r * stride + (o - o0)) {
+                    *dst = y;
+                }
             }
         }
-        o0 += n;
+        return;
+    }
+    if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in {
+        blocked(l, x, rows, o0, end, relu, out, stride, scratch);
+        return;
+    }
+    let Some(w) = scratch.get_mut(..d_in) else {
+        return;
+    };
+    let mut sums = [0i64; SUMS];
+    let mut ys = [0i16; SUMS];
+    for o in o0..end {
+        if widen(l, o, 0, w) < d_in {
+            return;
+        }
+        let b = i64::from(l.bias(o));
+        let rq = l.requant(o);
+        // The widened row serves every row of x, [SUMS] at a time: the dot
+        // products first, then their requantization.
+        let mut r0 = 0;
+        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+            let m = (xs.len() / d_in).min(rows.saturating_sub(r0)).min(SUMS);
+            let (sums, ys) = (&mut sums[..m], &mut ys[..m]);
+            if l.bits == 16 {
+                dot_rows_w16(w, xs, sums);
+            } else {
+                dot_rows_w8(w, xs, sums);
+            }
+            requantize_block(sums, b, rq, relu, ys);
+            for (k, &y) in ys.iter().enumerate() {
+                if let Some(dst) = out.get_mut((r0 + k) * stride + (o - o0)) {
+                    *dst = y;
+                }
+            }
+            r0 += m;
+        }
     }
 }
 
-fn linear_wide(l: &Linear<'_>, x: &[i16], rows: usize, relu: bool, out: &mut [i16]) {
+/// `ys[i] = requantize(sums[i] + b)` for one output channel. When every
+/// sum fits `i32` and the right shift is in `[1, 62]` (the normal case),
+/// this is `(v · m + 2^(s−1)) >> s` in `i64` without branches, the same
+/// integer as [`Requant::apply`] (which handles every other case).
+fn requantize_block(sums: &[i64], b: i64, rq: Requant, relu: bool, ys: &mut [i16]) {
+    let s = 31 + i32::from(rq.shift);
+    let fits = sums.iter().fold(true, |ok, &v| {
+        ok & (v.wrapping_add(b) == v.wrapping_add(b) as i32 as i64)
+    });
+    if fits && (1..=62).contains(&s) {
+        let (m, s) = (i64::from(rq.multiplier), s as u32);
+        let half = 1i64 << (s - 1);
+        let lo = if relu { 0 } else { i64::from(i16::MIN) };
+        for (y, &v) in ys.iter_mut().zip(sums) {
+            // |v| < 2^31, |m| ≤ 2^31: |v · m| ≤ 2^62, plus 2^61 fits.
+            let r = (v.wrapping_add(b) * m + half) >> s;
+            *y = r.clamp(lo, i64::from(i16::MAX)) as i16;
+        }
+    } else {
+        for (y, &v) in ys.iter_mut().zip(sums) {
+            *y = requantize(v.wrapping_add(b), rq, relu);
+        }
+    }
+}
+
+/// Rows whose dot products [`linear_range`] forms before requantizing them.
+const SUMS: usize = 32;
+
+/// The output-blocked path of [`linear_range`] for outputs `o0 .. end`:
+/// [`OUT_BLOCK`] weight rows widened into a transposed block in `scratch`,
+/// then every row of `x` against the whole block.
+#[allow(clippy::too_many_arguments)]
+fn blocked(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
     let d_in = usize::from(l.inputs);
+    let (tile, _) = scratch.as_chunks_mut::<OUT_BLOCK>();
+    let Some(tile) = tile.get_mut(..d_in) else {
+        return;
+    };
+    let mut ob = o0;
+    while ob < end {
+        let nb = OUT_BLOCK.min(end - ob);
+        let mut bias = [0i64; OUT_BLOCK];
+        let mut rq = [Requant::IDENTITY; OUT_BLOCK];
+        let mut row = [0i16; SMALL_INPUTS];
+        let row = row.get_mut(..d_in).unwrap_or(&mut []);
+        for i in 0..OUT_BLOCK {
+            if i < nb {
+                if widen(l, ob + i, 0, row) < d_in {
+                    return;
+                }
+                bias[i] = i64::from(l.bias(ob + i));
+                rq[i] = l.requant(ob + i);
+            } else {
+                row.iter_mut().for_each(|v| *v = 0);
+            }
+            for (t, &v) in tile.iter_mut().zip(row.iter()) {
+                if let Some(t) = t.get_mut(i) {
+                    *t = v;
+                }
+            }
+        }
+        for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
+            let sums = if l.bits == 16 {
+                block_dot_w16(tile, xr)
+            } else {
+                block_dot_w8(tile, xr)
+            };
+            for (i, &s) in sums.iter().enumerate().take(nb) {
+                if let Some(dst) = out.get_mut(r * stride + (ob - o0) + i) {
+                    *dst = requantize(s.wrapping_add(bias[i]), rq[i], relu);
+                }
+            }
+        }
+        ob += nb;
+    }
+}
+
+/// The `i64` partial sum `i` of an accumulator buffer (four `i16` words,
+/// least significant first; 0 past the end).
+#[inline]
+pub fn acc_get(acc: &[i16], i: usize) -> i64 {
+    let Some(w) = acc.get(ACC_WORDS * i..ACC_WORDS * (i + 1)) else {
+        return 0;
+    };
+    w.iter()
+        .rev()
+        .fold(0u64, |v, &h| (v << 16) | u64::from(h as u16)) as i64
+}
+
+/// Stores `v` as partial sum `i` of an accumulator buffer.
+#[inline]
+pub fn acc_set(acc: &mut [i16], i: usize, v: i64) {
+    if let Some(w) = acc.get_mut(ACC_WORDS * i..ACC_WORDS * (i + 1)) {
+        for (k, h) in w.iter_mut().enumerate() {
+            *h = (v >> (16 * k)) as u16 as i16;
+        }
+    }
+}
+
+/// Adds to `acc` (`[rows, outputs]` partial sums, [`ACC_WORDS`] words
+/// each) the contribution of inputs `k0 .. k0 + nk` of every output:
+/// `acc[r][o] += Σ_{k < nk} w[o][k0 + k] · x[r][k]`, `x: [rows, nk]`.
+/// Start from zeros, add every input range once, then [`finish`]: the
+/// result is the layer's exact sum whatever the split. `scratch` holds
+/// `nk` widened weights.
+pub fn accumulate(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    k0: usize,
+    nk: usize,
+    acc: &mut [i16],
+    scratch: &mut [i16],
+) {
+    let d_out = usize::from(l.outputs);
+    let Some(w) = scratch.get_mut(..nk) else {
+        return;
+    };
+    if nk == 0 {
+        return;
+    }
+    for o in 0..d_out {
+        let n = widen(l, o, k0, w);
+        let w = w.get(..n).unwrap_or(&[]);
+        for (r, xr) in x.chunks_exact(nk).take(rows).enumerate() {
+            let i = r * d_out + o;
+            acc_set(acc, i, acc_get(acc, i).wrapping_add(dot(l, w, xr)));
+        }
+    }
+}
+
+/// `out[r][o] = sat16(requant[o](acc[r][o] + b[o]))` (relu if asked) for
+/// the partial sums of [`accumulate`].
+pub fn finish(l: &Linear<'_>, acc: &[i16], rows: usize, relu: bool, out: &mut [i16]) {
     let d_out = usize::from(l.outputs);
     for o in 0..d_out {
         let b = i64::from(l.bias(o));
         let rq = l.requant(o);
-        let w = l
-            .weight
-            .get(2 * o * d_in..2 * (o + 1) * d_in)
-            .unwrap_or(&[]);
         for r in 0..rows {
-            let xr = x.get(r * d_in..(r + 1) * d_in).unwrap_or(&[]);
-            let mut acc = 0i64;
-            for (wk, &xk) in w.chunks_exact(2).zip(xr) {
-                let wk = i16::from_le_bytes([wk[0], wk[1]]);
-                acc = acc.wrapping_add(i64::from(i32::from(wk) * i32::from(xk)));
-            }
-            let y = saturate_i16(rq.apply(acc.wrapping_add(b)));
-            if let Some(dst) = out.get_mut(r * d_out + o) {
-                *dst = if relu { y.max(0) } else { y };
+            let i = r * d_out + o;
+            if let Some(dst) = out.get_mut(i) {
+                *dst = requantize(acc_get(acc, i).wrapping_add(b), rq, relu);
             }
         }
     }
@@ -117,7 +352,296 @@ pub fn decode_i16(src: &[u8], dst: &mut [i16]) {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
+    use crate::format::REQUANT_BYTES;
+    use crate::kernels::pack_i8_row;
+    use std::vec;
+    use std::vec::Vec;
+
+    /// Test-only SplitMix64 stream.
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+        fn below(&mut self, n: u64) -> u64 {
+            self.next() % n
+        }
+        fn i16(&mut self) -> i16 {
+            match self.below(8) {
+                0 => i16::MAX,
+                1 => i16::MIN,
+                _ => (self.next() >> 48) as u16 as i16 >> self.below(12),
+            }
+        }
+        fn i8(&mut self) -> i8 {
+            match self.below(8) {
+                0 => i8::MAX,
+                1 => i8::MIN,
+                _ => (self.next() >> 56) as u8 as i8,
+            }
+        }
+        fn scale(&mut self) -> f64 {
+            // Log-uniform in [2^-30, 2^0).
+            let e = -(self.below(30) as i32) - 1;
+            (1.0 + (self.next() >> 11) as f64 / (1u64 << 53) as f64) * 2f64.powi(e)
+        }
+    }
+
+    /// ⌊(v + 2^(s-1)) / 2^s⌋ with exact division.
+    fn round_ref(v: i128, s: i32) -> i128 {
+        if s <= 0 {
+            return v << (-s);
+        }
+        let d = 1i128 << s;
+        (v + d / 2).div_euclid(d)
+    }
+
+    /// The i128 model of one output.
+    fn model(sum: i128, bias: i32, rq: Requant, relu: bool) -> i16 {
+        let y = round_ref(
+            (sum + i128::from(bias)) * i128::from(rq.multiplier),
+            31 + i32::from(rq.shift),
+        );
+        let y = y.clamp(-32768, 32767) as i16;
+        if relu {
+            y.max(0)
+        } else {
+            y
+        }
+    }
+
+    /// An owned layer in the blob layout, with its natural-order weights.
+    struct Layer {
+        bits: u8,
+        o: usize,
+        i: usize,
+        natural: Vec<i32>,
+        w: Vec<u8>,
+        b: Vec<u8>,
+        rq: Vec<u8>,
+        bias: Vec<i32>,
+        requant: Vec<Requant>,
+    }
+
+    impl Layer {
+        fn random(rng: &mut Rng, bits: u8, o: usize, i: usize) -> Self {
+            let natural: Vec<i32> = (0..o * i)
+                .map(|_| {
+                    if bits == 16 {
+                        i32::from(rng.i16())
+                    } else {
+                        i32::from(rng.i8())
+                    }
+                })
+                .collect();
+            let mut w = Vec::new();
+            for row in natural.chunks(i.max(1)).take(o) {
+                if bits == 16 {
+                    w.extend(row.iter().flat_map(|&v| (v as i16).to_le_bytes()));
+                } else {
+                    let nat: Vec<i8> = row.iter().map(|&v| v as i8).collect();
+                    let mut p = vec![0u8; i];
+                    pack_i8_row(&nat, &mut p);
+                    w.extend_from_slice(&p);
+                }
+            }
+            let bias: Vec<i32> = (0..o)
+                .map(|_| (rng.next() as i32) >> rng.below(32))
+                .collect();
+            let requant: Vec<Requant> = (0..o)
+                .map(|_| Requant::from_f64(rng.scale()).unwrap())
+                .collect();
+            let mut rq = Vec::new();
+            for r in &requant {
+                rq.extend_from_slice(&r.multiplier.to_le_bytes());
+                rq.push(r.shift as u8);
+            }
+            Self {
+                bits,
+                o,
+                i,
+                natural,
+                w,
+                b: bias.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                rq,
+                bias,
+                requant,
+            }
+        }
+
+        fn rec(&self) -> Linear<'_> {
+            assert_eq!(self.rq.len(), REQUANT_BYTES * self.o);
+            Linear {
+                bits: self.bits,
+                outputs: self.o as u16,
+                inputs: self.i as u16,
+                out_frac: 0,
+                weight: &self.w,
+                bias: &self.b,
+                requant: &self.rq,
+            }
+        }
+
+        /// The exact sum of output `o` for input row `x`.
+        fn sum(&self, o: usize, x: &[i16]) -> i128 {
+            (0..self.i)
+                .map(|k| i128::from(x[k]) * i128::from(self.natural[o * self.i + k]))
+                .sum()
+        }
+    }
+
+    #[test]
+    fn linear_hand_vectors() {
+        // rows = 2, d_in = 3, d_out = 2, scale 1; natural weights
+        // [[1, 0, -1], [2, 3, 4]] (fewer than four inputs: stored as is).
+        let x = [1, 2, 3, -4, 5, -6];
+        let w = [1u8, 0, (-1i8) as u8, 2, 3, 4];
+        let b: Vec<u8> = [10i32, -100].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let one = [0u8, 0, 0, 0x40, 0xFF]; // 2^30 · 2^-30
+        let rq: Vec<u8> = one.iter().chain(&one).copied().collect();
+        let l = Linear {
+            bits: 8,
+            outputs: 2,
+            inputs: 3,
+            out_frac: 0,
+            weight: &w,
+            bias: &b,
+            requant: &rq,
+        };
+        let mut out = [0i16; 4];
+        let mut scratch = [0i16; 3];
+        linear(&l, &x, 2, false, &mut out, &mut scratch);
+        // row 0: 1-3+10 = 8, 2+6+12-100 = -80; row 1: -4+6+10 = 12, -8+15-24-100 = -117.
+        assert_eq!(out, [8, -80, 12, -117]);
+        linear(&l, &x, 2, true, &mut out, &mut scratch);
+        assert_eq!(out, [8, 0, 12, 0]);
+        // Output 1 only, into a [2, 1] tile.
+        let mut tile = [0i16; 2];
+        linear_range(&l, &x, 2, 1, 1, false, &mut tile, 1, &mut scratch);
+        assert_eq!(tile, [-80, -117]);
+    }
+
+    /// The blob layers against the i128 model on random shapes: rows not a
+    /// multiple of anything, `d_in` not a multiple of 4, `d_in > 256`, both
+    /// weight widths, whole layers, output ranges and input splits.
+    #[test]
+    fn layers_random_vs_model() {
+        let mut rng = Rng(31);
+        for case in 0..300 {
+            let bits = if rng.below(2) == 0 { 8 } else { 16 };
+            let rows = 1 + rng.below(70) as usize;
+            let d_in = match rng.below(5) {
+                0 => 1 + rng.below(8) as usize,
+                1 => 250 + rng.below(300) as usize,
+                2 => 1 + rng.below(SMALL_INPUTS as u64) as usize,
+                _ => 1 + rng.below(300) as usize,
+            };
+            let d_out = 1 + rng.below(20) as usize;
+            let relu = rng.below(2) == 0;
+            let l = Layer::random(&mut rng, bits, d_out, d_in);
+            let x: Vec<i16> = (0..rows * d_in).map(|_| rng.i16()).collect();
+            let want = |r: usize, o: usize| {
+                model(
+                    l.sum(o, &x[r * d_in..(r + 1) * d_in]),
+                    l.bias[o],
+                    l.requant[o],
+                    relu,
+                )
+            };
+            // One row of scratch (the dot path), and room for the
+            // output-blocked path of small layers.
+            let mut scratch = vec![0i16; d_in];
+            let mut out = vec![0i16; rows * d_out];
+            linear(&l.rec(), &x, rows, relu, &mut out, &mut scratch);
+            for r in 0..rows {
+                for o in 0..d_out {
+                    assert_eq!(out[r * d_out + o], want(r, o), "case {case} r {r} o {o}");
+                }
+            }
+            let mut big = vec![0i16; OUT_BLOCK * d_in];
+            let mut out_b = vec![0i16; rows * d_out];
+            linear(&l.rec(), &x, rows, relu, &mut out_b, &mut big);
+            assert_eq!(out_b, out, "case {case} blocked (d_in {d_in})");
+            // A range of outputs into a tile.
+            let o0 = rng.below(d_out as u64) as usize;
+            let n = 1 + rng.below((d_out - o0) as u64) as usize;
+            let mut tile = vec![0i16; rows * n];
+            linear_range(&l.rec(), &x, rows, o0, n, relu, &mut tile, n, &mut scratch);
+            for r in 0..rows {
+                for k in 0..n {
+                    assert_eq!(tile[r * n + k], want(r, o0 + k), "case {case} range");
+                }
+            }
+            // The inputs split at a random point (any alignment), summed
+            // through the accumulator buffer.
+            let cut = rng.below(d_in as u64 + 1) as usize;
+            let mut acc = vec![0i16; ACC_WORDS * rows * d_out];
+            for (k0, nk) in [(0, cut), (cut, d_in - cut)] {
+                let part: Vec<i16> = (0..rows)
+                    .flat_map(|r| x[r * d_in + k0..r * d_in + k0 + nk].iter().copied())
+                    .collect();
+                accumulate(&l.rec(), &part, rows, k0, nk, &mut acc, &mut scratch);
+            }
+            let mut out2 = vec![0i16; rows * d_out];
+            finish(&l.rec(), &acc, rows, relu, &mut out2);
+            assert_eq!(out2, out, "case {case} split at {cut}");
+        }
+    }
+
+    #[test]
+    fn linear_mismatched_lengths_never_panic() {
+        let mut rng = Rng(5);
+        let l = Layer::random(&mut rng, 8, 3, 5);
+        let x = [1i16; 10];
+        // Scratch too short: nothing written.
+        let mut out = [99i16; 6];
+        linear(&l.rec(), &x, 2, false, &mut out, &mut [0; 4]);
+        assert_eq!(out, [99; 6]);
+        // Short output: the prefix.
+        let mut out = [99i16; 4];
+        linear(&l.rec(), &x, 2, false, &mut out, &mut [0; 5]);
+        let mut full = [0i16; 6];
+        linear(&l.rec(), &x, 2, false, &mut full, &mut [0; 5]);
+        assert_eq!(out, full[..4]);
+        // Short x: only whole rows.
+        let mut out = [99i16; 6];
+        linear(&l.rec(), &x[..7], 2, false, &mut out, &mut [0; 5]);
+        assert_eq!(out[..3], full[..3]);
+        assert_eq!(out[3..], [99; 3]);
+        // Truncated weights: stops at the first incomplete row.
+        let mut short = l.rec();
+        short.weight = &l.w[..7];
+        let mut out = [99i16; 6];
+        linear(&short, &x, 2, false, &mut out, &mut [0; 5]);
+        assert_eq!(out, [full[0], 99, 99, full[3], 99, 99]);
+        // Ranges past the end, zero rows, empty everything.
+        linear_range(&l.rec(), &x, 2, 2, 10, false, &mut out, 3, &mut [0; 5]);
+        linear(&l.rec(), &x, 0, false, &mut out, &mut [0; 5]);
+        accumulate(&l.rec(), &x, 2, 4, 3, &mut [0; 3], &mut [0; 5]);
+        finish(&l.rec(), &[], 2, false, &mut []);
+    }
+
+    #[test]
+    fn acc_words_round_trip() {
+        let mut acc = [0i16; 3 * ACC_WORDS];
+        for (i, v) in [i64::MIN, -1, 0x0123_4567_89AB_CDEF]
+            .into_iter()
+            .enumerate()
+        {
+            acc_set(&mut acc, i, v);
+        }
+        assert_eq!(acc_get(&acc, 0), i64::MIN);
+        assert_eq!(acc_get(&acc, 1), -1);
+        assert_eq!(acc_get(&acc, 2), 0x0123_4567_89AB_CDEF);
+        assert_eq!(acc_get(&acc, 3), 0);
+        acc_set(&mut acc, 3, 5); // past the end: ignored
+    }
 
     #[test]
     fn convert_rounds_half_up_and_saturates() {
@@ -126,40 +650,5 @@ mod tests {
         assert_eq!(convert(3, 0, 2), 12);
         assert_eq!(convert(20000, 0, 2), i16::MAX);
         assert_eq!(convert(-7, 4, 4), -7);
-    }
-
-    #[test]
-    fn chunked_linear_matches_one_pass() {
-        // 40 outputs (3 chunks), 5 inputs, 3 rows.
-        let (o, i, rows) = (40usize, 5usize, 3usize);
-        let w: [u8; 200] = core::array::from_fn(|k| ((k * 37 + 11) % 251) as u8);
-        let bias: [u8; 160] = core::array::from_fn(|k| if k % 4 == 0 { (k / 4) as u8 } else { 0 });
-        let rq_one = [0u8, 0, 0, 0x40, 0xF9]; // 2^30 · 2^-(31-7) = 64
-        let mut rq = [0u8; 200];
-        for c in 0..o {
-            rq[5 * c..5 * c + 5].copy_from_slice(&rq_one);
-        }
-        let l = Linear {
-            bits: 8,
-            outputs: o as u16,
-            inputs: i as u16,
-            out_frac: 0,
-            weight: &w,
-            bias: &bias,
-            requant: &rq,
-        };
-        let x: [i16; 15] = core::array::from_fn(|k| k as i16 * 3 - 20);
-        let mut out = [0i16; 120];
-        let mut tile = [0i16; 3 * LINEAR_CHUNK];
-        linear(&l, &x, rows, false, &mut out, &mut tile);
-        for r in 0..rows {
-            for c in 0..o {
-                let mut acc = i64::from(c as i32);
-                for k in 0..i {
-                    acc += i64::from(w[c * i + k] as i8) * i64::from(x[r * i + k]);
-                }
-                assert_eq!(out[r * o + c], saturate_i16((acc * 64) as i32), "{r} {c}");
-            }
-        }
     }
 }

@@ -19,11 +19,16 @@
 //!
 //! # Accumulator widths (no overflow for any width the format allows)
 //!
-//! - `i8` layers: [`crate::kernels::linear_i8`], `i32` partial sums of 256
-//!   products (`≤ 2³⁰`), widened to `i64`: exact for any `d_in`.
-//! - `i16` layers: each product `≤ 2³⁰` in `i32`, summed in `i64`: exact for
-//!   `d_in < 2³³` (the format allows 1024).
-//! - `A·H`: products `≤ 2³⁰` summed in `i64` ([`matmul_adjacency`]).
+//! - `i8` layers: [`crate::kernels::dot_w8`], `i32` partial sums of 256
+//!   products (`< 2³¹`), widened to `i64`: exact for any `d_in`.
+//! - `i16` layers: each product `≤ 2³⁰` in `i32`, summed in `i64`
+//!   ([`crate::kernels::dot_w16`]): exact for `d_in < 2³³` (the format
+//!   allows 1024).
+//! - The head's last layer by chunks of [`LINEAR_CHUNK`] inputs: each
+//!   chunk's exact sum added into an `i64` per output
+//!   ([`crate::layers::accumulate`]), one requantization at the end.
+//! - `A·H`: products `≤ 2³⁰` summed in `i32` when a row's `Σ|a|` is below
+//!   `2¹⁶`, else in `i64` ([`matmul_adjacency`]).
 //! - BN1: `|x · mult + offset| ≤ 2¹⁵ · 2³¹ + 2³¹ < 2⁴⁷` in `i64`.
 //! - `H'`: `|8 · u · H| + |(2¹⁵ − u) · c| ≤ 2³⁴` in `i64`.
 //! - The mean's running sum is `i32` (saturating): `|y| ≤ 2¹⁵` per output
@@ -44,9 +49,11 @@
 
 use crate::activation::{sigmoid_q11, tanh_q11};
 use crate::fixed::{round_shift_i64, saturate_i16_i64};
-use crate::format::{read_i16, GGru, Sizes, Template, GATE_FRAC, H_FRAC, MAX_BLOCKS, REGIONS};
+use crate::format::{
+    read_i16, GGru, Linear, Sizes, Template, GATE_FRAC, H_FRAC, LINEAR_CHUNK, MAX_BLOCKS, REGIONS,
+};
 use crate::kernels::matmul_adjacency;
-use crate::layers::{affine_relu, convert, decode_i16, linear};
+use crate::layers::{accumulate, affine_relu, convert, decode_i16, finish, linear, linear_range};
 use crate::model::{Model, Workspace};
 use crate::sampler::LatentLayout;
 
@@ -151,13 +158,12 @@ impl core::error::Error for TaskError {}
 struct Regions<'w> {
     h: &'w mut [i16],
     g: &'w mut [i16],
-    a: &'w mut [i16],
-    b: &'w mut [i16],
-    c: &'w mut [i16],
+    tiles: &'w mut [i16],
     x: &'w mut [i16],
     delta: &'w mut [i16],
+    delta_acc: &'w mut [i16],
     adj: &'w mut [i16],
-    tile: &'w mut [i16],
+    scratch: &'w mut [i16],
     frame: &'w mut [i16],
     mlp: &'w mut [i16],
     s: &'w mut [i16],
@@ -170,11 +176,29 @@ struct Regions<'w> {
 }
 
 fn take<'w, T>(rest: &mut &'w mut [T], n: usize) -> &'w mut [T] {
-    let all = core::mem::take(rest);
-    let n = n.min(all.len());
-    let (head, tail) = all.split_at_mut(n);
+    let (head, tail) = split(core::mem::take(rest), n);
     *rest = tail;
     head
+}
+
+/// `s` split after `n` elements (all of `s` if it is shorter), with no
+/// panic path.
+fn split<T>(s: &mut [T], n: usize) -> (&mut [T], &mut [T]) {
+    let n = n.min(s.len());
+    s.split_at_mut_checked(n).unwrap_or_default()
+}
+
+/// `X`'s nine position columns of one joint: `q̂⁰`, `q̂^{T−1}` from the
+/// template `q` (`[T, J, 3]` LE), `Δ = 0`.
+fn position_columns(dst: &mut [i16], q: &[u8], frames: usize, joints: usize, joint: usize) {
+    let last = frames.saturating_sub(1) * joints + joint;
+    for (k, v) in dst.iter_mut().enumerate().take(9) {
+        *v = match k {
+            0..=2 => read_i16(q, joint * 3 + k),
+            3..=5 => read_i16(q, last * 3 + k - 3),
+            _ => 0,
+        };
+    }
 }
 
 impl<'w> Regions<'w> {
@@ -182,22 +206,21 @@ impl<'w> Regions<'w> {
         let r: [usize; REGIONS] = s.regions_i16();
         let mut rest = w16;
         let mut t = |i: usize| take(&mut rest, r[i]);
-        let (h, g, a, b, c, x, delta, adj, tile) =
-            (t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7), t(8));
+        let (h, g, tiles, x, delta, delta_acc, adj, scratch) =
+            (t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7));
         let (frame, mlp, sv, rings, enc_frame, cat, window, adj_n) =
-            (t(9), t(10), t(11), t(12), t(13), t(14), t(15), t(16));
+            (t(8), t(9), t(10), t(11), t(12), t(13), t(14), t(15));
         let n32 = s.workspace_i32().min(w32.len());
         let sum = w32.get_mut(..n32).unwrap_or(&mut []);
         Self {
             h,
             g,
-            a,
-            b,
-            c,
+            tiles,
             x,
             delta,
+            delta_acc,
             adj,
-            tile,
+            scratch,
             frame,
             mlp,
             s: sv,
@@ -255,55 +278,85 @@ impl Rollout<'_, '_> {
             let Some(row) = r.x.get_mut(jj * d_in..(jj + 1) * d_in) else {
                 return;
             };
-            for (k, v) in row.iter_mut().take(c).enumerate() {
+            let (conds, positions) = split(row, c);
+            for (k, v) in conds.iter_mut().enumerate() {
                 *v = cond.get(jj * c + k).copied().unwrap_or(0);
             }
-            for k in 0..3 {
-                row[c + k] = read_i16(q, jj * 3 + k);
-                row[c + 3 + k] = read_i16(q, ((frames - 1) * j + jj) * 3 + k);
-                row[c + 6 + k] = 0;
-            }
+            position_columns(positions, q, frames, j, jj);
         }
     }
 
     /// One step: `H ← cell(X, H)`, `Δ ← head(H)`.
+    ///
+    /// `G = A·H` is computed once; then, for [`LINEAR_CHUNK`] output
+    /// channels of all joints at a time, the gates `r`, `u`, `c` of those
+    /// channels go into four `[J, LINEAR_CHUNK]` tiles and `H` is updated
+    /// in place (the update reads `H` only elementwise, and `G` already
+    /// holds what the gates need of the old `H`). The head's first layer
+    /// writes `G`'s buffer; its second runs by channel chunks too, each
+    /// chunk's contribution to `Δ = L_o(·)` summed exactly in `i64`.
     fn step(&self, r: &mut Regions<'_>) {
         let g = self.g;
-        let j = self.j;
-        let n = j * self.d;
+        let (j, d) = (self.j, self.d);
         let shift = u32::from(g.adjacency.frac) + u32::from(H_FRAC) - u32::from(g.g_frac);
         // G = A · H, once per step.
         matmul_adjacency(r.adj, j, r.h, shift, r.g);
-        // r = σ(x_r(X) + h_r'(G)) → a
-        linear(&g.x[0], r.x, j, false, r.a, r.tile);
-        linear(&g.h[0], r.g, j, false, r.b, r.tile);
-        for (a, &b) in r.a.iter_mut().zip(r.b.iter()).take(n) {
-            *a = sigmoid_q11(a.saturating_add(b));
+        let tile = j * LINEAR_CHUNK;
+        let (t0, rest) = split(r.tiles, tile);
+        let (t1, rest) = split(rest, tile);
+        let (t2, t3) = split(rest, tile);
+        let mut o0 = 0;
+        while o0 < d {
+            let n = LINEAR_CHUNK.min(d - o0);
+            let jn = j * n;
+            let lin = |l: &Linear<'_>, x: &[i16], out: &mut [i16], scratch: &mut [i16]| {
+                linear_range(l, x, j, o0, n, false, out, n, scratch);
+            };
+            // r = σ(x_r(X) + h_r'(G)) → t0
+            lin(&g.x[0], r.x, t0, r.scratch);
+            lin(&g.h[0], r.g, t1, r.scratch);
+            for (a, &b) in t0.iter_mut().zip(t1.iter()).take(jn) {
+                *a = sigmoid_q11(a.saturating_add(b));
+            }
+            // u = σ(x_u(X) + h_u'(G)) → t1
+            lin(&g.x[1], r.x, t1, r.scratch);
+            lin(&g.h[1], r.g, t2, r.scratch);
+            for (a, &b) in t1.iter_mut().zip(t2.iter()).take(jn) {
+                *a = sigmoid_q11(a.saturating_add(b));
+            }
+            // c = tanh(x_c(X) + r ⊙ h_c'(G)) → t2
+            lin(&g.h[2], r.g, t2, r.scratch);
+            lin(&g.x[2], r.x, t3, r.scratch);
+            for ((c, &xc), &rr) in t2.iter_mut().zip(t3.iter()).zip(t0.iter()).take(jn) {
+                let rhc = round_shift_i64(i64::from(rr) * i64::from(*c), 15);
+                let pre = saturate_i16_i64(i64::from(xc) + rhc);
+                *c = tanh_q11(pre);
+            }
+            // H' = u ⊙ H + (1 − u) ⊙ c, in place for these channels.
+            for (jj, (u_row, c_row)) in t1.chunks_exact(n).zip(t2.chunks_exact(n)).enumerate() {
+                let Some(h_row) = r.h.get_mut(jj * d + o0..jj * d + o0 + n) else {
+                    break;
+                };
+                for ((h, &u), &c) in h_row.iter_mut().zip(u_row).zip(c_row) {
+                    let u = i64::from(u);
+                    let v = 8 * u * i64::from(*h) + (32768 - u) * i64::from(c);
+                    *h = saturate_i16_i64(round_shift_i64(v, 18));
+                }
+            }
+            o0 += n;
         }
-        // u = σ(x_u(X) + h_u'(G)) → b
-        linear(&g.x[1], r.x, j, false, r.b, r.tile);
-        linear(&g.h[1], r.g, j, false, r.c, r.tile);
-        for (b, &c) in r.b.iter_mut().zip(r.c.iter()).take(n) {
-            *b = sigmoid_q11(b.saturating_add(c));
+        // Δ = L_o(relu(L_2(relu(L_1(H'))))): L_1 into G's buffer, then L_2
+        // by chunks into t0, each chunk's L_o partial sums accumulated.
+        linear(&g.head[0], r.h, j, true, r.g, r.scratch);
+        r.delta_acc.iter_mut().for_each(|v| *v = 0);
+        let mut o0 = 0;
+        while o0 < d {
+            let n = LINEAR_CHUNK.min(d - o0);
+            linear_range(&g.head[1], r.g, j, o0, n, true, t0, n, r.scratch);
+            accumulate(&g.head[2], t0, j, o0, n, r.delta_acc, r.scratch);
+            o0 += n;
         }
-        // hc → c, then xc → g (G is no longer needed).
-        linear(&g.h[2], r.g, j, false, r.c, r.tile);
-        linear(&g.x[2], r.x, j, false, r.g, r.tile);
-        for ((c, &xc), &rr) in r.c.iter_mut().zip(r.g.iter()).zip(r.a.iter()).take(n) {
-            let rhc = round_shift_i64(i64::from(rr) * i64::from(*c), 15);
-            let pre = saturate_i16_i64(i64::from(xc) + rhc);
-            *c = tanh_q11(pre);
-        }
-        // H' = u ⊙ H + (1 − u) ⊙ c
-        for ((h, &u), &c) in r.h.iter_mut().zip(r.b.iter()).zip(r.c.iter()).take(n) {
-            let u = i64::from(u);
-            let v = 8 * u * i64::from(*h) + (32768 - u) * i64::from(c);
-            *h = saturate_i16_i64(round_shift_i64(v, 18));
-        }
-        // Δ = L_o(relu(L_2(relu(L_1(H')))))
-        linear(&g.head[0], r.h, j, true, r.a, r.tile);
-        linear(&g.head[1], r.a, j, true, r.b, r.tile);
-        linear(&g.head[2], r.b, j, false, r.delta, r.tile);
+        finish(&g.head[2], r.delta_acc, j, false, r.delta);
     }
 
     /// After a step: the emitted frame `q̂ᵗ + Δ` into `frame`, and `Δ` into
@@ -364,7 +417,7 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
             self.input(r, b);
             let st = self.stride(b);
             let pad = (self.m.sizes.kernel - 1) / 2;
-            let s = self.state[b];
+            let s = self.state.get(b).copied().unwrap_or_default();
             if s.n_out * st + pad < s.n_in {
                 self.output(r, b);
                 b += 1;
@@ -411,7 +464,7 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
                 }
             }
         }
-        let slot = self.state[b].n_in % k;
+        let slot = self.state.get(b).map_or(0, |s| s.n_in) % k.max(1);
         let ring = (b * k + slot) * j * c;
         let Some(dst) = r.rings.get_mut(ring..ring + j * c) else {
             return;
@@ -422,10 +475,12 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
             j,
             true,
             dst,
-            r.tile,
+            r.scratch,
         );
         affine_relu(&blk.bn1, dst, c);
-        self.state[b].n_in += 1;
+        if let Some(s) = self.state.get_mut(b) {
+            s.n_in += 1;
+        }
     }
 
     /// Output `n_out` of block `b` (TConv over the ring, zero outside the
@@ -438,7 +493,7 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
         };
         let st = self.stride(b);
         let pad = (k - 1) / 2;
-        let s = self.state[b];
+        let s = self.state.get(b).copied().unwrap_or_default();
         for kk in 0..k {
             let ti = (s.n_out * st + kk).checked_sub(pad).filter(|&t| t < s.n_in);
             for jj in 0..j {
@@ -450,7 +505,7 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
                 };
                 match ti {
                     Some(t) => {
-                        let at = (b * k + t % k) * j * c + jj * c;
+                        let at = (b * k + t % k.max(1)) * j * c + jj * c;
                         match r.rings.get(at..at + c) {
                             Some(src) => dst.copy_from_slice(src),
                             None => dst.iter_mut().for_each(|v| *v = 0),
@@ -466,9 +521,11 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
             j,
             false,
             r.enc_frame,
-            r.tile,
+            r.scratch,
         );
-        self.state[b].n_out += 1;
+        if let Some(s) = self.state.get_mut(b) {
+            s.n_out += 1;
+        }
     }
 
     fn accumulate(&mut self, r: &mut Regions<'_>) {
@@ -484,7 +541,11 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
         let blocks = self.m.sizes.blocks;
         for b in 0..blocks {
             let st = self.stride(b);
-            while self.state[b].n_out < self.state[b].n_in.div_ceil(st) {
+            while self
+                .state
+                .get(b)
+                .is_some_and(|s| s.n_out < s.n_in.div_ceil(st))
+            {
                 self.output(r, b);
                 self.feed(r, b + 1);
             }
@@ -528,7 +589,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         let mut r = Regions::new(&mut ws.w16, &mut ws.w32, &self.sizes);
         let sz = self.sizes;
         let m = &self.tensors.mlp2;
-        let (z, rest) = r.mlp.split_at_mut(sz.skeleton_latent.min(r.mlp.len()));
+        let (z, rest) = split(r.mlp, sz.skeleton_latent);
         let layout = self.layout();
         for (i, v) in z.iter_mut().enumerate() {
             *v = match latents {
@@ -537,16 +598,16 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
                 Latents::Given { z_s, .. } => z_s.get(i).copied().unwrap_or(0),
             };
         }
-        let (l0, rest) = rest.split_at_mut(128.min(rest.len()));
-        let (l1, l2) = rest.split_at_mut(64.min(rest.len()));
-        linear(&m.layers[0], z, 1, true, l0, r.tile);
-        linear(&m.layers[1], l0, 1, true, l1, r.tile);
-        linear(&m.layers[2], l1, 1, true, l2, r.tile);
+        let (l0, rest) = split(rest, 128);
+        let (l1, l2) = split(rest, 64);
+        linear(&m.layers[0], z, 1, true, l0, r.scratch);
+        linear(&m.layers[1], l0, 1, true, l1, r.scratch);
+        linear(&m.layers[2], l1, 1, true, l2, r.scratch);
         // B_s into s[1..J].
         let bones = sz.joints - 1;
         {
-            let (_, tail) = r.s.split_at_mut(1.min(r.s.len()));
-            linear(&m.layers[3], l2, 1, false, tail, r.tile);
+            let (_, tail) = split(r.s, 1);
+            linear(&m.layers[3], l2, 1, false, tail, r.scratch);
         }
         let b_frac = m.layers[3].out_frac;
         sink.bone_scales(r.s.get(1..1 + bones).unwrap_or(&[]), b_frac);
@@ -677,7 +738,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         decode_i16(g.adjacency.values, r.adj);
         // Spread c_B into X's rows in place, last element first (each
         // element moves to a higher or equal index).
-        let (j, d_in, c) = (ro.j, ro.d_in, ro.cond);
+        let (j, d_in, c) = (ro.j, ro.d_in, ro.cond.max(1));
         for i in (0..jc).rev() {
             let (jj, k) = (i / c, i % c);
             let v = r.x.get(i).copied().unwrap_or(0);
@@ -688,11 +749,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         let frames = tpl.frames as usize;
         for jj in 0..j {
             if let Some(row) = r.x.get_mut(jj * d_in + c..jj * d_in + c + 9) {
-                for k in 0..3 {
-                    row[k] = read_i16(tpl.q_a, jj * 3 + k);
-                    row[3 + k] = read_i16(tpl.q_a, ((frames - 1) * j + jj) * 3 + k);
-                    row[6 + k] = 0;
-                }
+                position_columns(row, tpl.q_a, frames, j, jj);
             }
         }
         fill_latent(r.h, &latents, &self.layout(), 2);

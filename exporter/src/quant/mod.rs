@@ -12,7 +12,10 @@
 //! 4. Weights: symmetric per output channel, `s[o] = max_i |V[o][i]| / 127`
 //!    (or `/ 32767` at 16 bits) where `V = W · diag(2^−frac_in)` folds the
 //!    input columns' formats into the weights; biases `round(b / s[o])` in
-//!    `i32`; `Requant::from_f64(s[o] · 2^frac_out)` per channel.
+//!    `i32`; `Requant::from_f64(s[o] · 2^frac_out)` per channel. `i8` rows
+//!    are written in the packed group order of the blob
+//!    ([`interaug_runtime::kernels::pack_i8_row`], `runtime/FORMAT.md`),
+//!    `i16` rows in natural order.
 
 pub mod folded;
 
@@ -20,6 +23,7 @@ use std::fmt::Write as _;
 
 use interaug_runtime::fixed::Requant;
 use interaug_runtime::format::{self, ConfigRecord, Sizes, GATE_FRAC, H_FRAC};
+use interaug_runtime::kernels::pack_i8_row;
 
 use crate::error::{Error, Result};
 use crate::files::{ModelDir, Traces};
@@ -114,18 +118,25 @@ pub fn quantize_linear(
         // The bias must fit i32 in accumulator units: coarsen s if needed.
         let s = (vmax / qmax).max(d.b[o].abs() / pow2(30));
         let s = if s > 0.0 { s } else { pow2(-24) };
+        let mut row_i8 = Vec::with_capacity(n_in);
         for (i, &vi) in v.iter().enumerate() {
             let q = (vi / s).round().clamp(-qmax, qmax);
             if bits == 16 {
                 weight.extend_from_slice(&(q as i16).to_le_bytes());
             } else {
-                weight.push(q as i8 as u8);
+                row_i8.push(q as i8);
             }
             let back = q * s * pow2(i32::from(in_fracs[i]));
             let err = (back - row[i]).abs();
             max_err = max_err.max(err);
             sum_sq += err * err;
             max_w = max_w.max(row[i].abs());
+        }
+        if bits != 16 {
+            // The blob's packed group order (runtime/FORMAT.md, "Weights").
+            let mut packed = vec![0u8; n_in];
+            pack_i8_row(&row_i8, &mut packed);
+            weight.extend_from_slice(&packed);
         }
         let b = (d.b[o] / s).round();
         if b.abs() >= 2f64.powi(31) {

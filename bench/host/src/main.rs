@@ -1,0 +1,165 @@
+//! `interaug-hostbench`: times one retargeting (G-GRU1 → ST-GCN3 → G-GRU2)
+//! of the fixed-point runtime from a blob, and of the Rust `f32` path from
+//! the model folder, in this process, and prints the times as JSON.
+//!
+//! ```text
+//! interaug-hostbench --blob B --model-dir D [--template pull] [--scale 1.2] [--runs 9] [--label L]
+//! ```
+//!
+//! Only the task call is timed: the blob and the weights are read and
+//! checked before, and the outputs go to a sink that folds them into a
+//! CRC-32 (printed, so two builds can be checked for the same bits).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use interaug_exporter::files::ModelDir;
+use interaug_exporter::float::{FloatModel, Latents as FloatLatents};
+use interaug_exporter::host::{self, HostModel};
+use interaug_runtime::format::crc32;
+use interaug_runtime::{Character, Latents};
+
+struct Args {
+    blob: PathBuf,
+    model_dir: PathBuf,
+    template: String,
+    scale: f32,
+    runs: usize,
+    label: String,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut a = Args {
+        blob: PathBuf::new(),
+        model_dir: PathBuf::new(),
+        template: "pull".into(),
+        scale: 1.2,
+        runs: 9,
+        label: String::new(),
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let mut v = || it.next().ok_or_else(|| format!("{k} needs a value"));
+        match k.as_str() {
+            "--blob" => a.blob = v()?.into(),
+            "--model-dir" => a.model_dir = v()?.into(),
+            "--template" => a.template = v()?,
+            "--scale" => a.scale = v()?.parse().map_err(|e| format!("--scale: {e}"))?,
+            "--runs" => a.runs = v()?.parse().map_err(|e| format!("--runs: {e}"))?,
+            "--label" => a.label = v()?,
+            _ => return Err(format!("unknown argument {k}")),
+        }
+    }
+    if a.blob.as_os_str().is_empty() || a.model_dir.as_os_str().is_empty() {
+        return Err("usage: interaug-hostbench --blob B --model-dir D [--template T] [--scale S] [--runs N] [--label L]".into());
+    }
+    if a.runs == 0 {
+        return Err("--runs must be at least 1".into());
+    }
+    Ok(a)
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+/// The SIMD features this binary was compiled for.
+fn features() -> Vec<&'static str> {
+    let mut f = Vec::new();
+    if cfg!(target_feature = "sse2") {
+        f.push("sse2");
+    }
+    if cfg!(target_feature = "sse4.1") {
+        f.push("sse4.1");
+    }
+    if cfg!(target_feature = "avx2") {
+        f.push("avx2");
+    }
+    if cfg!(target_feature = "avx512bw") {
+        f.push("avx512bw");
+    }
+    if cfg!(target_feature = "avx512vnni") {
+        f.push("avx512vnni");
+    }
+    f
+}
+
+fn run(a: &Args) -> Result<serde_json::Value, String> {
+    let bytes = host::read_blob(&a.blob).map_err(|e| e.to_string())?;
+    let model: HostModel<'_> = host::load(&bytes, &a.blob).map_err(|e| e.to_string())?;
+    let index = model
+        .template_index(&a.template)
+        .ok_or_else(|| format!("no template {}", a.template))?;
+    let frames = model.template(index).map_or(0, |t| t.frames);
+    let sizes = model.sizes();
+    let frac = model.tensors().ggru1.cond_frac;
+    let b_s = vec![host::to_fixed(a.scale, frac); sizes.joints - 1];
+    let mut ws = host::workspace();
+    let mut fixed_ms = Vec::new();
+    let mut digest = 0u32;
+    for _ in 0..a.runs {
+        let mut bytes_out: Vec<u8> = Vec::with_capacity(2 * 6 * sizes.joints * frames as usize);
+        let mut sink = |_: Character, _: u32, f: &[i16]| {
+            bytes_out.extend(f.iter().flat_map(|v| v.to_le_bytes()));
+        };
+        let t = Instant::now();
+        model
+            .retarget(&mut ws, index, &b_s, frac, Latents::Zero, &mut sink)
+            .map_err(|e| e.to_string())?;
+        fixed_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        digest = crc32(&bytes_out);
+    }
+
+    let dir = ModelDir::load(&a.model_dir).map_err(|e| e.to_string())?;
+    let float = FloatModel::new(&dir.config, &dir.weights);
+    let tpl = dir.templates.get(&a.template).map_err(|e| e.to_string())?;
+    let b_s_f = vec![a.scale; dir.config.joints - 1];
+    let lat = FloatLatents::zero(&dir.config);
+    let mut float_ms = Vec::new();
+    for _ in 0..a.runs.div_ceil(3) {
+        let t = Instant::now();
+        let out = float
+            .retarget(tpl, &b_s_f, &lat, 0)
+            .map_err(|e| e.to_string())?;
+        float_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        std::hint::black_box(out);
+    }
+    Ok(serde_json::json!({
+        "label": a.label,
+        "features": features(),
+        "template": a.template,
+        "frames": frames,
+        "scale": a.scale,
+        "joints": sizes.joints,
+        "hidden": sizes.hidden,
+        "workspace_bytes": sizes.workspace_bytes(),
+        "flash_bytes": bytes.len(),
+        "output_crc32": format!("{digest:#010x}"),
+        "fixed_ms": fixed_ms,
+        "fixed_median_ms": median(&fixed_ms),
+        "fixed_min_ms": fixed_ms.iter().copied().fold(f64::INFINITY, f64::min),
+        "float_ms": float_ms,
+        "float_median_ms": median(&float_ms),
+    }))
+}
+
+fn main() -> ExitCode {
+    match parse().and_then(|a| run(&a)) {
+        Ok(v) => {
+            println!("{v}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
