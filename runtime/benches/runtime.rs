@@ -23,6 +23,7 @@ use interaug_runtime::format::{
 };
 use interaug_runtime::kernels::{dot_w8, matmul_adjacency, pack_i8_row, unpack_i8_row};
 use interaug_runtime::layers::linear_range;
+use interaug_runtime::sampler::{mix, GAMMA};
 use interaug_runtime::{Character, Latents, Model, Workspace};
 
 fn main() {
@@ -45,11 +46,8 @@ struct Rng(u64);
 
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0 = self.0.wrapping_add(GAMMA);
+        mix(self.0)
     }
     /// Uniform in `[-m, m]`.
     fn int(&mut self, m: i64) -> i64 {

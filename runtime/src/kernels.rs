@@ -419,35 +419,7 @@ mod tests {
     use std::vec;
     use std::vec::Vec;
 
-    /// Test-only SplitMix64 stream.
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-        fn below(&mut self, n: u64) -> u64 {
-            self.next() % n
-        }
-        fn i16(&mut self) -> i16 {
-            // Full range, with the extremes over-represented.
-            match self.below(8) {
-                0 => i16::MAX,
-                1 => i16::MIN,
-                _ => (self.next() >> 48) as u16 as i16 >> self.below(12),
-            }
-        }
-        fn i8(&mut self) -> i8 {
-            match self.below(8) {
-                0 => i8::MAX,
-                1 => i8::MIN,
-                _ => (self.next() >> 56) as u8 as i8,
-            }
-        }
-    }
+    use crate::test_rng::Rng;
 
     /// ⌊(v + 2^(s-1)) / 2^s⌋ with exact division.
     fn round_ref(v: i128, s: i32) -> i128 {

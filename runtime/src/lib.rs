@@ -42,6 +42,8 @@ pub mod model;
 pub mod pacing;
 pub mod sampler;
 pub mod tasks;
+#[cfg(test)]
+mod test_rng;
 
 pub use error::Error;
 pub use model::{Model, Workspace};

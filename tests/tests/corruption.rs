@@ -31,6 +31,7 @@ use interaug_runtime::format::{
     self, crc32, ConfigRecord, Linear, Tensors, FORMAT_VERSION, HEADER_LEN, MAX_BLOCKS,
     MAX_TEMPLATES,
 };
+use interaug_runtime::sampler::{mix, GAMMA};
 use interaug_runtime::Model;
 use interaug_tests::model_dirs;
 
@@ -114,11 +115,8 @@ struct Mix(u64);
 
 impl Mix {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0 = self.0.wrapping_add(GAMMA);
+        mix(self.0)
     }
 
     fn below(&mut self, n: usize) -> usize {

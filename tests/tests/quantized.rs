@@ -24,6 +24,7 @@ use interaug_exporter::host::{self, CaseReport, HostModel};
 use interaug_exporter::quant::{self, folded::Folded};
 use interaug_runtime::error::{Capacity, Error, Module, Section, Where};
 use interaug_runtime::format::{self, crc32, HEADER_LEN};
+use interaug_runtime::sampler::{mix, GAMMA};
 use interaug_runtime::Model;
 use interaug_tests::traced_model_dirs;
 
@@ -335,11 +336,8 @@ fn from_blob_never_panics() {
     let blob = small_blob();
     let mut state = 0x1234_5678_9ABC_DEF0u64;
     let mut next = || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        state = state.wrapping_add(GAMMA);
+        mix(state)
     };
     // Flips in the first 4 KiB (headers of every record live there).
     let span = blob.len().min(4096) - HEADER_LEN;

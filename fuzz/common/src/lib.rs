@@ -22,6 +22,7 @@ pub mod synth;
 
 use interaug_runtime::error::Error;
 use interaug_runtime::format::{self, crc32, FORMAT_VERSION, HEADER_LEN, MAGIC};
+use interaug_runtime::sampler::{mix, GAMMA};
 use interaug_runtime::{Character, FrameSink, FrameSource, Latents, Model, TaskError, Workspace};
 
 /// `i16` words of the fuzz workspace (cmu25-paper needs 30 830).
@@ -143,11 +144,8 @@ struct Mix(u64);
 
 impl Mix {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0 = self.0.wrapping_add(GAMMA);
+        mix(self.0)
     }
 
     /// An `i16`, half of the time small (`|v| < 2^k` for a random `k`).
