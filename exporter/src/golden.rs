@@ -123,19 +123,7 @@ pub fn case(
     ws: &mut host::HostWorkspace,
     tc: &TraceCase,
 ) -> Result<GoldenCase> {
-    let name = &tc.info.template;
-    let template = model
-        .template_index(name)
-        .ok_or_else(|| Error::UnknownTemplate {
-            name: name.clone(),
-            available: model
-                .tensors()
-                .templates
-                .iter()
-                .map(|t| t.name)
-                .collect::<Vec<_>>()
-                .join(", "),
-        })?;
+    let template = host::template_index(model, &tc.info.template)?;
     let b_s_frac = model.tensors().ggru1.cond_frac;
     let b_s = match (tc.info.task, &tc.b_s_in) {
         (Task::Retarget, Some(b)) => b.iter().map(|&v| host::to_fixed(v, b_s_frac)).collect(),

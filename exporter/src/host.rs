@@ -120,6 +120,23 @@ pub enum HostLatents {
     Given(Vec<f32>, Vec<f32>, Vec<f32>),
 }
 
+/// The index of the blob's template `name`, or an error listing the ones
+/// it has.
+pub fn template_index(model: &HostModel<'_>, name: &str) -> Result<usize> {
+    model
+        .template_index(name)
+        .ok_or_else(|| Error::UnknownTemplate {
+            name: name.to_owned(),
+            available: model
+                .tensors()
+                .templates
+                .iter()
+                .map(|t| t.name)
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
+}
+
 /// Runs one task.
 pub fn run(
     model: &HostModel<'_>,
@@ -130,18 +147,7 @@ pub fn run(
     q_b: Option<&Clip>,
     latents: &HostLatents,
 ) -> Result<RunOutput> {
-    let index = model
-        .template_index(template)
-        .ok_or_else(|| Error::UnknownTemplate {
-            name: template.to_owned(),
-            available: model
-                .tensors()
-                .templates
-                .iter()
-                .map(|t| t.name)
-                .collect::<Vec<_>>()
-                .join(", "),
-        })?;
+    let index = template_index(model, template)?;
     let pos_frac = model.pos_frac();
     let mlp_frac = model.tensors().mlp2.in_frac;
     let given;
