@@ -6,7 +6,8 @@
 # steps (default: all but nopanic, in this order):
 #   prepare   export the blobs and write the golden cases (host side)
 #   negative  a cases file with one wrong digest must make the firmware fail
-#   build     build golden/paced/bench (M4/M7 ELF) and the no-panic link check
+#   build     build golden/paced/bench/kernels (M4/M7 ELF) and the no-panic link check
+#   kernels   the kernels' on-target test (assembly vs an i64 reference) on M4 and M7
 #   m4 m7     run the golden cases on mps2-an386 (Cortex-M4F) / mps2-an500 (Cortex-M7)
 #   m55       build for thumbv8m.main (Cortex-M55, MVE) and run on mps3-an547
 #   nopanic   run the link-checked build (same digests, no log)
@@ -45,7 +46,7 @@ step_prepare() {
 }
 
 step_build() {
-    "${fw_cargo[@]}" build --release --features paper --bin golden --bin paced --bin bench
+    "${fw_cargo[@]}" build --release --features paper --bin golden --bin paced --bin bench --bin kernels
     # The no-panic link check: links only if no panic path remains (README.md).
     "${fw_cargo[@]}" build --release --features paper,link-check --bin nopanic
     echo "no-panic link check: $elf/nopanic linked, so no panic path remains in the code it calls"
@@ -64,6 +65,10 @@ step_build() {
     "${fw_cargo[@]}" build --release --features paper,link-check --bin nopanic
 }
 
+step_kernels() {
+    ./qemu.sh mps2-an386 cortex-m4 "$elf/kernels"
+    ./qemu.sh mps2-an500 cortex-m7 "$elf/kernels"
+}
 step_m4() { ./qemu.sh mps2-an386 cortex-m4 "$elf/golden"; }
 step_m7() { ./qemu.sh mps2-an500 cortex-m7 "$elf/golden"; }
 
@@ -118,7 +123,7 @@ step_size() {
 }
 
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(prepare negative build m4 m7 m55 paced size)
+[ ${#steps[@]} -eq 0 ] && steps=(prepare negative build kernels m4 m7 m55 paced size)
 for s in "${steps[@]}"; do
     echo "=== firmware/run.sh: $s ==="
     start=$(date +%s)

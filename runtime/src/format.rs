@@ -359,6 +359,12 @@ impl Sizes {
 
     /// The `i16` workspace regions, in arena order (`runtime/FORMAT.md`,
     /// "Workspace"): see [`crate::tasks`] for their use.
+    ///
+    /// Regions 0–3 have an even number of words whenever `J · d_h` is even
+    /// (`J · L` words per tile is), so in the 4-byte aligned
+    /// [`crate::Workspace`] `H`, `A·H`, the tiles and the kernel scratch start
+    /// 4-byte aligned, as the Cortex-M4/M7 `LDRD` kernels need (they fall back
+    /// to the portable code otherwise). The odd-sized regions come after.
     pub fn regions_i16(&self) -> [usize; REGIONS] {
         let (j, h, c, k) = (self.joints, self.hidden, self.condition, self.kernel);
         let ci = self.block_input_max();
@@ -366,11 +372,11 @@ impl Sizes {
             j * h,                                // 0 h: the hidden state
             j * h,                                // 1 g: A·H, later head 1
             GATE_TILES * j * LINEAR_CHUNK,        // 2 gate / head-2 tiles
-            j * self.x_width(),                   // 3 x: X
-            j * 3,                                // 4 delta
-            ACC_WORDS * j * 3,                    // 5 delta partial sums
-            j * j,                                // 6 adjacency (decoded)
-            self.kernel_scratch(),                // 7 kernel scratch
+            self.kernel_scratch(),                // 3 kernel scratch
+            j * self.x_width(),                   // 4 x: X
+            j * 3,                                // 5 delta
+            ACC_WORDS * j * 3,                    // 6 delta partial sums
+            j * j,                                // 7 adjacency (decoded)
             j * 3,                                // 8 frame: the emitted frame
             self.skeleton_latent + 128 + 64 + 32, // 9 mlp2 activations
             j,                                    // 10 s / B_s (per joint)

@@ -3,7 +3,8 @@
 //!
 //! # Common contract
 //!
-//! - Integer only, no `unsafe`, no allocation, no float.
+//! - Integer only, no allocation, no float; no `unsafe` except the
+//!   Cortex-M4/M7 assembly of [`cortex_m`] (private, same integers).
 //! - **Lengths are validated once by the caller** (the model loader). The
 //!   kernels derive their dimensions from the slices as documented on each
 //!   function and stay safe if the lengths disagree anyway: they then process
@@ -43,6 +44,16 @@
 
 use crate::fixed::{round_shift_i64, saturate_i16_i64};
 
+/// The `SMLAD`/`SXTB16` kernels of Cortex-M4/M7 (DSP extension, no MVE):
+/// the same integers as the portable code below, which every other target
+/// runs (and these fall back to when a precondition fails).
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+))]
+mod cortex_m;
+
 /// Products summed in one `i32` partial sum by [`dot_w8`] before widening
 /// to `i64`.
 ///
@@ -58,8 +69,19 @@ pub const PACK_GROUP: usize = 4;
 /// inverse: `w[4g+1]` and `w[4g+2]` swap places).
 const GROUP_ORDER: [usize; PACK_GROUP] = [0, 2, 1, 3];
 
-/// Channels of the adjacency kernel's accumulator block.
-const CHANNEL_BLOCK: usize = 16;
+/// Channels of the adjacency kernel's accumulator block: 16 (vector
+/// lanes) in general, 4 on Cortex-M4/M7, where four `i32` sums stay in
+/// registers and each product is one `SMLABB`/`SMLABT` (sixteen would
+/// spill to the stack).
+const CHANNEL_BLOCK: usize = if cfg!(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+)) {
+    4
+} else {
+    16
+};
 
 /// The byte position, within a packed `i8` row of `d_in` weights, of the
 /// weight of input `k` (`k < d_in`; larger `k` map to themselves).
@@ -95,6 +117,20 @@ pub fn pack_i8_row(natural: &[i8], out: &mut [u8]) {
 pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
     let d_in = packed.len().min(out.len());
     let (packed, out) = (&packed[..d_in], &mut out[..d_in]);
+    // On Cortex-M4/M7 the whole groups are widened with SXTB16; the
+    // portable loop below then sees only the natural-order tail.
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    let (packed, out) = {
+        let done = cortex_m::unpack_i8_groups(packed, out);
+        (
+            packed.get(done..).unwrap_or(&[]),
+            out.get_mut(done..).unwrap_or(&mut []),
+        )
+    };
     let (groups, tail) = packed.as_chunks::<PACK_GROUP>();
     let (out_groups, out_tail) = out.as_chunks_mut::<PACK_GROUP>();
     for (o, g) in out_groups.iter_mut().zip(groups) {
@@ -143,6 +179,14 @@ pub fn dot_w8(w: &[i16], x: &[i16]) -> i64 {
 /// `x` (`[rows, d_in]`): `sums[r] = Σₖ w[k] · x[r][k]` for
 /// `r < min(rows, sums.len())`: the joint loop of a linear layer.
 pub fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i64]) {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    if cortex_m::dot_rows_w8(w, x, sums) {
+        return;
+    }
     let d = w.len();
     if d == 0 {
         sums.iter_mut().for_each(|s| *s = 0);
@@ -155,6 +199,14 @@ pub fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i64]) {
 
 /// [`dot_rows_w8`] with [`dot_w16`] (any `i16` weights).
 pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    if cortex_m::dot_rows_w16(w, x, sums) {
+        return;
+    }
     let d = w.len();
     if d == 0 {
         sums.iter_mut().for_each(|s| *s = 0);
@@ -256,6 +308,16 @@ pub const OUT_BLOCK: usize = 16;
 /// rather than row by row ([`dot_w8`]) in `crate::layers`.
 pub const SMALL_INPUTS: usize = 32;
 
+/// Whether `i16`-weight layers with few inputs also run row by row
+/// ([`dot_rows_w16`]) instead of output-blocked: on Cortex-M4/M7, where
+/// the row kernel is `SMLALD` (two exact products per instruction) and the
+/// blocked one would keep sixteen `i64` sums. The same integers either way.
+pub const ROWS_FOR_W16: bool = cfg!(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+));
+
 /// `OUT_BLOCK` dot products at once for layers with few inputs: `tile[k]`
 /// holds input `k`'s widened weights of `OUT_BLOCK` outputs (the
 /// transposed block, `|w| ≤ 255` as for [`dot_w8`]), `x` one input row;
@@ -318,7 +380,8 @@ pub fn dot_w16(w: &[i16], x: &[i16]) -> i64 {
 /// only whole rows present in `a`, `h` and `out` are used; `joints = 0` or
 /// `d = 0` does nothing. Zero entries of `a` are skipped.
 ///
-/// Each output row accumulates 16 channels at a time over
+/// Each output row accumulates a block of channels (16, or 4 on
+/// Cortex-M4/M7) at a time over
 /// the non-zero entries of its row of `a`; a row whose `Σⱼ |a[i][j]|` is
 /// below `2¹⁶` (then `|Σⱼ a · h| < 2³¹`) is summed in `i32`, any other in
 /// `i64`: the same exact integer either way.

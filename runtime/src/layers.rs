@@ -14,7 +14,7 @@ use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
 use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
     block_dot_w16, block_dot_w8, decode_i16_row, dot_rows_w16, dot_rows_w8, dot_w16, dot_w8,
-    packed_index, unpack_i8_row, OUT_BLOCK, SMALL_INPUTS,
+    packed_index, unpack_i8_row, OUT_BLOCK, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -121,7 +121,8 @@ pub fn linear_range(
         }
         return;
     }
-    if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in {
+    if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
+    {
         blocked(l, x, rows, o0, end, relu, out, stride, scratch);
         return;
     }
@@ -129,7 +130,6 @@ pub fn linear_range(
         return;
     };
     let mut sums = [0i64; SUMS];
-    let mut ys = [0i16; SUMS];
     for o in o0..end {
         if widen(l, o, 0, w) < d_in {
             return;
@@ -141,45 +141,82 @@ pub fn linear_range(
         let mut r0 = 0;
         for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
             let m = (xs.len() / d_in).min(rows.saturating_sub(r0)).min(SUMS);
-            let (sums, ys) = (&mut sums[..m], &mut ys[..m]);
+            let sums = &mut sums[..m];
             if l.bits == 16 {
                 dot_rows_w16(w, xs, sums);
             } else {
                 dot_rows_w8(w, xs, sums);
             }
-            requantize_block(sums, b, rq, relu, ys);
-            for (k, &y) in ys.iter().enumerate() {
-                if let Some(dst) = out.get_mut((r0 + k) * stride + (o - o0)) {
-                    *dst = y;
-                }
-            }
+            requantize_into(sums, b, rq, relu, out, r0 * stride + (o - o0), stride);
             r0 += m;
         }
     }
 }
 
-/// `ys[i] = requantize(sums[i] + b)` for one output channel. When every
-/// sum fits `i32` and the right shift is in `[1, 62]` (the normal case),
-/// this is `(v · m + 2^(s−1)) >> s` in `i64` without branches, the same
-/// integer as [`Requant::apply`] (which handles every other case).
-fn requantize_block(sums: &[i64], b: i64, rq: Requant, relu: bool, ys: &mut [i16]) {
+/// `out[start + k · stride] = requantize(sums[k] + b)` for one output
+/// channel (`stride ≥ 1`; positions past the end of `out` are skipped), the
+/// same integer as [`requantize`] for each.
+///
+/// The usual requantizer (scale below 1/2, i.e. a right shift `s` of 32 to
+/// 62) with a sum that fits `i32` takes the fast form: the high word of
+/// `v · m + 2^(s−1)` shifted right by `s − 32` is `⌊(v · m + 2^(s−1)) /
+/// 2^s⌋` (floor division composes), one 32 × 32 → 64 multiply-accumulate,
+/// one shift and one saturation (`SMLAL`, `ASR`, `SSAT`/`USAT` on
+/// Cortex-M). Anything else goes through [`Requant::apply`].
+fn requantize_into(
+    sums: &[i64],
+    b: i64,
+    rq: Requant,
+    relu: bool,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) {
+    let dst = out.get_mut(start..).unwrap_or(&mut []);
     let s = 31 + i32::from(rq.shift);
-    let fits = sums.iter().fold(true, |ok, &v| {
-        ok & (v.wrapping_add(b) == v.wrapping_add(b) as i32 as i64)
-    });
-    if fits && (1..=62).contains(&s) {
-        let (m, s) = (i64::from(rq.multiplier), s as u32);
-        let half = 1i64 << (s - 1);
-        let lo = if relu { 0 } else { i64::from(i16::MIN) };
-        for (y, &v) in ys.iter_mut().zip(sums) {
-            // |v| < 2^31, |m| ≤ 2^31: |v · m| ≤ 2^62, plus 2^61 fits.
-            let r = (v.wrapping_add(b) * m + half) >> s;
-            *y = r.clamp(lo, i64::from(i16::MAX)) as i16;
+    let stride = stride.max(1);
+    if (32..=62).contains(&s) {
+        if relu {
+            requantize_fast::<true>(sums, b, rq, dst, stride);
+        } else {
+            requantize_fast::<false>(sums, b, rq, dst, stride);
         }
     } else {
-        for (y, &v) in ys.iter_mut().zip(sums) {
+        for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
             *y = requantize(v.wrapping_add(b), rq, relu);
         }
+    }
+}
+
+/// The fast form of [`requantize_into`] (`31 + rq.shift` in `32 ..= 62`).
+#[inline]
+fn requantize_fast<const RELU: bool>(
+    sums: &[i64],
+    b: i64,
+    rq: Requant,
+    dst: &mut [i16],
+    stride: usize,
+) {
+    let s = 31 + i32::from(rq.shift);
+    let (m, hs) = (i64::from(rq.multiplier), (s - 32).clamp(0, 31) as u32);
+    let half = 1i64 << (s - 1).clamp(0, 62);
+    for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
+        let v = v.wrapping_add(b);
+        // The fast result from the low word, computed before the test so
+        // that the multiply stays a 32 × 32 one (|v32 · m| ≤ 2^62, plus
+        // 2^61 fits; the high word fits i32); used only if v fits i32.
+        let v32 = v as i32;
+        let r = ((i64::from(v32) * m + half) >> 32) as i32 >> hs;
+        let fast = if RELU {
+            r.clamp(0, i32::from(i16::MAX)) as i16
+        } else {
+            r.clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16
+        };
+        *y = if v == i64::from(v32) {
+            fast
+        } else {
+            requantize(v, rq, RELU)
+        };
     }
 }
 

@@ -27,7 +27,12 @@
 //! - `defmt`: derives `defmt::Format` for [`Error`] and its parts. No
 //!   feature changes numerics. Default: none.
 //!
-//! The crate uses no `alloc` and no `unsafe`.
+//! The crate uses no `alloc`. Its only `unsafe` code is the inline
+//! assembly of the Cortex-M4/M7 kernels (`kernels/cortex_m.rs`, built only
+//! for Arm with the DSP extension and without MVE; the audit is in that
+//! module's documentation): it reads only the slices it is given, never
+//! writes the blob, and computes the same integers as the portable kernels
+//! every other target runs.
 #![no_std]
 #![deny(missing_docs)]
 

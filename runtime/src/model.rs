@@ -14,7 +14,11 @@ use crate::format::{self, ConfigRecord, Header, Sizes, Template, Tensors};
 ///
 /// The words a model needs are [`Sizes::workspace_i16`] and
 /// [`Sizes::workspace_i32`] (`interaug inspect` prints them).
+///
+/// 4-byte aligned (`repr(C, align(4))`, the `i16` words first), so the
+/// Cortex-M4/M7 kernels can load its rows with `LDRD`.
 #[derive(Clone, Debug)]
+#[repr(C, align(4))]
 pub struct Workspace<const N16: usize, const N32: usize> {
     pub(crate) w16: [i16; N16],
     pub(crate) w32: [i32; N32],

@@ -206,7 +206,7 @@ impl<'w> Regions<'w> {
         let r: [usize; REGIONS] = s.regions_i16();
         let mut rest = w16;
         let mut t = |i: usize| take(&mut rest, r[i]);
-        let (h, g, tiles, x, delta, delta_acc, adj, scratch) =
+        let (h, g, tiles, scratch, x, delta, delta_acc, adj) =
             (t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7));
         let (frame, mlp, sv, rings, enc_frame, cat, window, adj_n) =
             (t(8), t(9), t(10), t(11), t(12), t(13), t(14), t(15));
@@ -666,6 +666,9 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         let mut enc = Encoder::new(self, &mut r);
         let j3 = 3 * self.sizes.joints;
         for t in 0..frames {
+            // Zeroed first: a source that leaves words unwritten gives
+            // zeros there, never values from an earlier frame or task.
+            r.frame.iter_mut().for_each(|v| *v = 0);
             q_b.read(t, r.frame);
             sink.frame(Character::B, t, r.frame.get(..j3).unwrap_or(&[]));
             let (src, dst) = (&r.frame[..], &mut r.enc_frame[..]);

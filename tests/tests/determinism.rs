@@ -589,3 +589,53 @@ fn output_crcs() {
         );
     }
 }
+
+/// B's motion with every third word left unwritten by the source.
+struct PartialMotion<'a>(TemplateMotion<'a>);
+
+impl FrameSource for PartialMotion<'_> {
+    fn frames(&self) -> u32 {
+        self.0.frames
+    }
+    fn read(&mut self, t: u32, out: &mut [i16]) {
+        let n = out.len();
+        for (i, v) in out.iter_mut().enumerate().filter(|(i, _)| i % 3 != 2) {
+            *v = read_i16(self.0.q, t as usize * n + i);
+        }
+    }
+}
+
+/// `adapt` zeroes the frame buffer before each `FrameSource::read`: a
+/// source that skips words gives the same bits on a fresh workspace and on
+/// one a generation just dirtied, and the skipped words read as zero.
+#[test]
+fn adapt_partial_source_reads_zeros() {
+    let model = small();
+    let tpl = model.template_index("highfive").unwrap();
+    let src = model
+        .template(model.template_index("pull").unwrap())
+        .unwrap();
+    let adapt = |ws: &mut HostWorkspace| {
+        let mut motion = PartialMotion(TemplateMotion {
+            q: src.q_b,
+            frames: src.frames,
+        });
+        let mut out = Out::default();
+        model
+            .adapt(ws, tpl, &mut motion, Latents::Seeded(5), &mut out)
+            .unwrap();
+        out
+    };
+    let clean = adapt(&mut host::workspace());
+    let mut ws = host::workspace();
+    run(&model, &mut ws, CASES[0]);
+    assert_same(&adapt(&mut ws), &clean, "partial source after a generation");
+    // The emitted B frames are the source's, with zeros where it skipped.
+    let j3 = 3 * model.sizes().joints;
+    let b = &clean.b;
+    assert_eq!(b.len(), src.frames as usize * j3);
+    for (i, &v) in b.iter().enumerate() {
+        let want = if i % 3 == 2 { 0 } else { read_i16(src.q_b, i) };
+        assert_eq!(v, want, "B word {i}");
+    }
+}

@@ -1,0 +1,128 @@
+//! On-target test of the runtime's integer kernels: on Cortex-M4/M7 the
+//! dispatching kernels (`dot_rows_w8`, `dot_rows_w16`, `unpack_i8_row`)
+//! run the `SMLAD`/`SMLALD`/`SXTB16` assembly where its preconditions hold
+//! and the portable code elsewhere; here both are held to a plain `i64`
+//! reference on seeded random shapes: lengths around the unrolling
+//! boundaries and above the 256-term chunk, 0 to 30 rows, and slices
+//! starting at odd `i16` / byte offsets (the unaligned fall-backs).
+//! Exit 0 if every case matches, 1 at the first mismatch (printed).
+#![no_std]
+#![no_main]
+
+use cortex_m_rt::entry;
+use interaug_firmware::board::{exit, write0};
+use interaug_runtime::kernels::{dot_rows_w16, dot_rows_w8, pack_i8_row, unpack_i8_row};
+
+const MAX_D: usize = 300;
+const MAX_ROWS: usize = 30;
+
+static mut X: [i16; MAX_D * MAX_ROWS + 2] = [0; MAX_D * MAX_ROWS + 2];
+
+/// xorshift64*: the test's own stream (independent of the runtime).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: u64) -> usize {
+        (self.next() % n.max(1)) as usize
+    }
+    fn i16(&mut self) -> i16 {
+        (self.next() >> 48) as u16 as i16
+    }
+    fn i8(&mut self) -> i8 {
+        (self.next() >> 56) as u8 as i8
+    }
+}
+
+/// A length near the kernels' boundaries (multiples of 4 and 16, the
+/// 256-term chunk) or anywhere up to `MAX_D`.
+fn length(rng: &mut Rng) -> usize {
+    const EDGES: [usize; 14] = [0, 1, 3, 4, 5, 15, 16, 17, 25, 64, 255, 256, 257, MAX_D];
+    if rng.below(2) == 0 {
+        EDGES[rng.below(EDGES.len() as u64)]
+    } else {
+        rng.below(MAX_D as u64 + 1)
+    }
+}
+
+fn fail(what: &core::ffi::CStr) -> ! {
+    write0(c"kernels: MISMATCH in ");
+    write0(what);
+    write0(c"\n");
+    exit(1)
+}
+
+#[entry]
+fn main() -> ! {
+    // SAFETY: the only reference to X, taken once here.
+    let xbuf = unsafe { &mut *core::ptr::addr_of_mut!(X) };
+    let mut rng = Rng(0x1234_5678_9ABC_DEF1);
+    let mut wbuf = [0i16; MAX_D + 2];
+    let mut sums = [0i64; MAX_ROWS + 1];
+    for _case in 0..1500 {
+        let d = length(&mut rng);
+        let rows = rng.below(MAX_ROWS as u64 + 1);
+        // Offsets 0 or 1 element: 4-byte aligned or not.
+        let (wo, xo) = (rng.below(2), rng.below(2));
+        let wide = rng.below(2) == 0;
+        let w = &mut wbuf[wo..wo + d];
+        for v in w.iter_mut() {
+            *v = if wide { rng.i16() } else { i16::from(rng.i8()) };
+        }
+        let x = &mut xbuf[xo..xo + rows * d];
+        // Mostly full range; sometimes all-extreme values (the i32 chunk bound).
+        let extreme = rng.below(8) == 0;
+        for v in x.iter_mut() {
+            *v = if extreme { i16::MIN } else { rng.i16() };
+        }
+        if extreme && !wide {
+            w.iter_mut().for_each(|v| *v = -128);
+        }
+        let sums = &mut sums[..rows];
+        if wide {
+            dot_rows_w16(w, x, sums);
+        } else {
+            dot_rows_w8(w, x, sums);
+        }
+        for (r, &s) in sums.iter().enumerate() {
+            let want = w
+                .iter()
+                .zip(&x[r * d..(r + 1) * d])
+                .fold(0i64, |a, (&p, &q)| a + i64::from(p) * i64::from(q));
+            if s != want {
+                fail(if wide {
+                    c"dot_rows_w16"
+                } else {
+                    c"dot_rows_w8"
+                });
+            }
+        }
+    }
+    // Unpacking: packed rows at any byte offset, outputs at any i16 offset.
+    let mut natural = [0i8; MAX_D];
+    let mut packed = [0u8; MAX_D + 3];
+    let mut out = [0i16; MAX_D + 1];
+    for _case in 0..1500 {
+        let d = length(&mut rng);
+        let (po, oo) = (rng.below(4), rng.below(2));
+        for v in natural[..d].iter_mut() {
+            *v = rng.i8();
+        }
+        pack_i8_row(&natural[..d], &mut packed[po..po + d]);
+        unpack_i8_row(&packed[po..po + d], &mut out[oo..oo + d]);
+        if out[oo..oo + d]
+            .iter()
+            .zip(&natural[..d])
+            .any(|(&a, &b)| a != i16::from(b))
+        {
+            fail(c"unpack_i8_row");
+        }
+    }
+    write0(c"kernels: 1500 dot-product and 1500 unpacking cases match the i64 reference\n");
+    exit(0)
+}

@@ -1,0 +1,499 @@
+//! Hand-written Cortex-M4/M7 kernels (`SMLAD`, `SXTB16`): the one module
+//! of the runtime with `unsafe` code.
+//!
+//! Built only for 32-bit Arm with the DSP extension and without MVE
+//! (`thumbv7em`, and `thumbv8m.main` cores without Helium); everywhere else
+//! the portable kernels of [`super`] run. Each function here computes
+//! **exactly the integer** of its portable twin (the golden digests on the
+//! QEMU boards check it end to end, `firmware/run.sh m4 m7`), so a blob
+//! gives the same bits on every target.
+//!
+//! # The audit (why the `unsafe` blocks are sound)
+//!
+//! The only `unsafe` is `core::arch::asm!`. Every block
+//!
+//! - reads memory only through pointers taken from slices whose lengths the
+//!   safe wrapper has checked against the number of bytes the loop reads
+//!   (the loop count is derived from those lengths, never the reverse), and
+//!   writes only through a pointer to a `&mut` slice checked the same way;
+//! - needs 4-byte aligned pointers for `LDRD`/`STRD` (an unaligned `LDRD`
+//!   faults on Cortex-M); the wrapper checks the alignment and otherwise
+//!   returns `false`, so the caller takes the portable path;
+//! - runs its loop at least once, so the wrapper requires at least one
+//!   whole unrolled iteration;
+//! - declares every register it changes as an output, touches neither the
+//!   stack nor memory other than stated (`nostack`, `readonly` where it only
+//!   reads), and does not depend on or leave any other state (the flags
+//!   it changes are not declared preserved).
+//!
+//! # Exactness
+//!
+//! `SMLAD` adds two signed 16 × 16 products to a 32-bit accumulator modulo
+//! `2³²` (it sets the sticky Q flag on overflow and otherwise changes
+//! nothing): the same integer as the portable `i32` `wrapping_add` chunk of
+//! [`super::dot_w8`]. Rows longer than [`super::I8_CHUNK`] are left to the
+//! portable path, so the `i32` partial sum covers the same products in
+//! both.
+
+#![allow(unsafe_code)]
+
+use core::arch::asm;
+
+use super::I8_CHUNK;
+
+/// Inputs per unrolled iteration of the dot-product loops (four `LDRD`
+/// groups of four `i16`).
+const UNROLL: usize = 16;
+
+/// `true` if `p` is 4-byte aligned.
+#[inline]
+fn aligned<T>(p: *const T) -> bool {
+    (p as usize) % 4 == 0
+}
+
+/// `sums[r] = Σₖ w[k] · x[r][k]` for `r < min(rows of x, sums.len())`,
+/// with `x` `[rows, d]` row-major and `d = w.len()`: [`super::dot_rows_w8`]
+/// with three joints per pass (`LDRD` of the widened weights once per four
+/// inputs, reused by three `LDRD`s of activations and six `SMLAD`s: 10
+/// instructions per 12 MACs in the loop body).
+///
+/// Returns `false`, having written nothing, when the fast path does not
+/// apply (`d` not in `16 ..= 256`, a row or the weights not 4-byte
+/// aligned); the caller then runs the portable kernel.
+pub(super) fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
+    let d = w.len();
+    // Rows start 2·d bytes apart: 4-byte aligned rows need an even d.
+    if !(UNROLL..=I8_CHUNK).contains(&d) || d % 2 != 0 || !aligned(w.as_ptr()) {
+        return false;
+    }
+    if !aligned(x.as_ptr()) {
+        return false;
+    }
+    let rows = (x.len() / d).min(sums.len());
+    let (Some(x), Some(sums), Some(wb)) = (
+        x.get(..rows * d),
+        sums.get_mut(..rows),
+        w.get(..d - d % UNROLL),
+    ) else {
+        return false;
+    };
+    let body = wb.len();
+    let mut x3 = x.chunks_exact(3 * d);
+    let mut s3 = sums.chunks_exact_mut(3);
+    for (xs, ss) in (&mut x3).zip(&mut s3) {
+        let Some((x0, rest)) = xs.split_at_checked(d) else {
+            continue;
+        };
+        let Some((x1, x2)) = rest.split_at_checked(d) else {
+            continue;
+        };
+        if let [s0, s1, s2] = ss {
+            let [a0, a1, a2] = dot3(wb, x0, x1, x2);
+            *s0 = finish(a0, w, x0, body);
+            *s1 = finish(a1, w, x1, body);
+            *s2 = finish(a2, w, x2, body);
+        }
+    }
+    // One or two rows left.
+    let (xr, sr) = (x3.remainder(), s3.into_remainder());
+    match sr {
+        [s0, s1] => {
+            if let Some((x0, x1)) = xr.split_at_checked(d) {
+                let [a0, a1] = dot2(wb, x0, x1);
+                *s0 = finish(a0, w, x0, body);
+                *s1 = finish(a1, w, x1, body);
+            }
+        }
+        [s0] => {
+            let a0 = dot1(wb, xr);
+            *s0 = finish(a0, w, xr, body);
+        }
+        _ => {}
+    }
+    true
+}
+
+/// The tail `w[body..] · x[body..]` added to the loop's `i32` sum, in
+/// `i32` like the portable chunk, widened at the end.
+#[inline]
+fn finish(acc: i32, w: &[i16], x: &[i16], body: usize) -> i64 {
+    let mut acc = acc;
+    let (wt, xt) = (
+        w.get(body..).unwrap_or(&[]),
+        x.get(body..w.len()).unwrap_or(&[]),
+    );
+    for (&a, &b) in wt.iter().zip(xt) {
+        acc = acc.wrapping_add(i32::from(a) * i32::from(b));
+    }
+    i64::from(acc)
+}
+
+/// Three dot products of `w` (`UNROLL · n` inputs, `n ≥ 1`) with the
+/// first `w.len()` inputs of `x0`, `x1`, `x2`.
+#[inline]
+fn dot3(w: &[i16], x0: &[i16], x1: &[i16], x2: &[i16]) -> [i32; 3] {
+    let n = w.len();
+    if n < UNROLL || n % UNROLL != 0 || x0.len() < n || x1.len() < n || x2.len() < n {
+        return [0; 3];
+    }
+    let (mut a0, mut a1, mut a2) = (0i32, 0i32, 0i32);
+    let wp = w.as_ptr();
+    // SAFETY: `wp` reads `n` i16 of `w`, `p0..p2` `n` i16 of `x0..x2`
+    // (lengths checked above); `n` is a positive multiple of UNROLL, so
+    // the loop runs `n / UNROLL ≥ 1` times and ends exactly at `end`. All
+    // four pointers are 4-byte aligned: `w` and `x0` checked by the caller,
+    // `x1`, `x2` are whole rows of even length after `x0`.
+    unsafe {
+        let end = wp.add(n);
+        asm!(
+            "2:",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {v0}, {v1}, [{p1}], #8",
+            "smlad {a1}, {w0}, {v0}, {a1}",
+            "smlad {a1}, {w1}, {v1}, {a1}",
+            "ldrd {v0}, {v1}, [{p2}], #8",
+            "smlad {a2}, {w0}, {v0}, {a2}",
+            "smlad {a2}, {w1}, {v1}, {a2}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {v0}, {v1}, [{p1}], #8",
+            "smlad {a1}, {w0}, {v0}, {a1}",
+            "smlad {a1}, {w1}, {v1}, {a1}",
+            "ldrd {v0}, {v1}, [{p2}], #8",
+            "smlad {a2}, {w0}, {v0}, {a2}",
+            "smlad {a2}, {w1}, {v1}, {a2}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {v0}, {v1}, [{p1}], #8",
+            "smlad {a1}, {w0}, {v0}, {a1}",
+            "smlad {a1}, {w1}, {v1}, {a1}",
+            "ldrd {v0}, {v1}, [{p2}], #8",
+            "smlad {a2}, {w0}, {v0}, {a2}",
+            "smlad {a2}, {w1}, {v1}, {a2}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {v0}, {v1}, [{p1}], #8",
+            "smlad {a1}, {w0}, {v0}, {a1}",
+            "smlad {a1}, {w1}, {v1}, {a1}",
+            "ldrd {v0}, {v1}, [{p2}], #8",
+            "smlad {a2}, {w0}, {v0}, {a2}",
+            "smlad {a2}, {w1}, {v1}, {a2}",
+            "cmp {wp}, {end}",
+            "bne 2b",
+            wp = inout(reg) wp => _,
+            p0 = inout(reg) x0.as_ptr() => _,
+            p1 = inout(reg) x1.as_ptr() => _,
+            p2 = inout(reg) x2.as_ptr() => _,
+            end = in(reg) end,
+            a0 = inout(reg) a0,
+            a1 = inout(reg) a1,
+            a2 = inout(reg) a2,
+            w0 = out(reg) _,
+            w1 = out(reg) _,
+            v0 = out(reg) _,
+            v1 = out(reg) _,
+            options(nostack, readonly),
+        );
+    }
+    [a0, a1, a2]
+}
+
+/// [`dot3`] for two rows.
+#[inline]
+fn dot2(w: &[i16], x0: &[i16], x1: &[i16]) -> [i32; 2] {
+    let n = w.len();
+    if n < UNROLL || n % UNROLL != 0 || x0.len() < n || x1.len() < n {
+        return [0; 2];
+    }
+    let (mut a0, mut a1) = (0i32, 0i32);
+    let wp = w.as_ptr();
+    // SAFETY: as in `dot3`, with two activation rows.
+    unsafe {
+        let end = wp.add(n);
+        asm!(
+            "2:",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {v0}, {v1}, [{p1}], #8",
+            "smlad {a1}, {w0}, {v0}, {a1}",
+            "smlad {a1}, {w1}, {v1}, {a1}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {v0}, {v1}, [{p1}], #8",
+            "smlad {a1}, {w0}, {v0}, {a1}",
+            "smlad {a1}, {w1}, {v1}, {a1}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {v0}, {v1}, [{p1}], #8",
+            "smlad {a1}, {w0}, {v0}, {a1}",
+            "smlad {a1}, {w1}, {v1}, {a1}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {v0}, {v1}, [{p1}], #8",
+            "smlad {a1}, {w0}, {v0}, {a1}",
+            "smlad {a1}, {w1}, {v1}, {a1}",
+            "cmp {wp}, {end}",
+            "bne 2b",
+            wp = inout(reg) wp => _,
+            p0 = inout(reg) x0.as_ptr() => _,
+            p1 = inout(reg) x1.as_ptr() => _,
+            end = in(reg) end,
+            a0 = inout(reg) a0,
+            a1 = inout(reg) a1,
+            w0 = out(reg) _,
+            w1 = out(reg) _,
+            v0 = out(reg) _,
+            v1 = out(reg) _,
+            options(nostack, readonly),
+        );
+    }
+    [a0, a1]
+}
+
+/// [`dot3`] for one row.
+#[inline]
+fn dot1(w: &[i16], x0: &[i16]) -> i32 {
+    let n = w.len();
+    if n < UNROLL || n % UNROLL != 0 || x0.len() < n {
+        return 0;
+    }
+    let mut a0 = 0i32;
+    let wp = w.as_ptr();
+    // SAFETY: as in `dot3`, with one activation row.
+    unsafe {
+        let end = wp.add(n);
+        asm!(
+            "2:",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "ldrd {w0}, {w1}, [{wp}], #8",
+            "ldrd {v0}, {v1}, [{p0}], #8",
+            "smlad {a0}, {w0}, {v0}, {a0}",
+            "smlad {a0}, {w1}, {v1}, {a0}",
+            "cmp {wp}, {end}",
+            "bne 2b",
+            wp = inout(reg) wp => _,
+            p0 = inout(reg) x0.as_ptr() => _,
+            end = in(reg) end,
+            a0 = inout(reg) a0,
+            w0 = out(reg) _,
+            w1 = out(reg) _,
+            v0 = out(reg) _,
+            v1 = out(reg) _,
+            options(nostack, readonly),
+        );
+    }
+    a0
+}
+
+/// Inputs per unrolled iteration of [`dot2_w16`] / [`dot1_w16`] (two
+/// `SMLALD` pairs).
+const UNROLL_W16: usize = 4;
+
+/// `sums[r] = Σₖ w[k] · x[r][k]` for any `i16` weights, exact in `i64`:
+/// [`super::dot_rows_w16`] with two joints per pass and `SMLALD` (two
+/// 16 × 16 products into a 64-bit accumulator, exact modulo `2⁶⁴` like the
+/// portable `i64` sum).
+///
+/// The activation rows may start 2-byte aligned (`d` odd, e.g. the
+/// G-GRU2 inputs, `d = d_c + 9`): they are read with `LDR`, which Armv7-M
+/// performs unaligned (see [`unpack_i8_groups`]); `w` must be 4-byte
+/// aligned. Returns `false`, having written nothing, when `d < 4` or `w`
+/// is not aligned; the caller then runs the portable kernel.
+pub(super) fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
+    let d = w.len();
+    if d < UNROLL_W16 || !aligned(w.as_ptr()) {
+        return false;
+    }
+    let rows = (x.len() / d).min(sums.len());
+    let (Some(x), Some(sums), Some(wb)) = (
+        x.get(..rows * d),
+        sums.get_mut(..rows),
+        w.get(..d - d % UNROLL_W16),
+    ) else {
+        return false;
+    };
+    let body = wb.len();
+    let tail = |acc: i64, xr: &[i16]| -> i64 {
+        let (wt, xt) = (w.get(body..).unwrap_or(&[]), xr.get(body..d).unwrap_or(&[]));
+        wt.iter().zip(xt).fold(acc, |a, (&p, &q)| {
+            a.wrapping_add(i64::from(i32::from(p) * i32::from(q)))
+        })
+    };
+    let mut x2 = x.chunks_exact(2 * d);
+    let mut s2 = sums.chunks_exact_mut(2);
+    for (xs, ss) in (&mut x2).zip(&mut s2) {
+        let Some((x0, x1)) = xs.split_at_checked(d) else {
+            continue;
+        };
+        if let [s0, s1] = ss {
+            let [a0, a1] = dot2_w16(wb, x0, x1);
+            *s0 = tail(a0, x0);
+            *s1 = tail(a1, x1);
+        }
+    }
+    let (xr, sr) = (x2.remainder(), s2.into_remainder());
+    if let [s0] = sr {
+        *s0 = tail(dot1_w16(wb, xr), xr);
+    }
+    true
+}
+
+/// Two exact `i64` dot products of `w` (`UNROLL_W16 · n` inputs, `n ≥ 1`,
+/// 4-byte aligned) with the first `w.len()` inputs of `x0`, `x1` (any
+/// 2-byte alignment).
+#[inline]
+fn dot2_w16(w: &[i16], x0: &[i16], x1: &[i16]) -> [i64; 2] {
+    let n = w.len();
+    if n < UNROLL_W16 || n % UNROLL_W16 != 0 || x0.len() < n || x1.len() < n {
+        return [0; 2];
+    }
+    let (mut l0, mut h0, mut l1, mut h1) = (0u32, 0u32, 0u32, 0u32);
+    let wp = w.as_ptr();
+    // SAFETY: `wp` reads `n` i16 of `w` (4-byte aligned), `p0`, `p1` `n`
+    // i16 of `x0`, `x1` (word loads, possibly unaligned: Armv7-M performs
+    // them, see `unpack_i8_groups`); `n` is a positive multiple of
+    // UNROLL_W16, so the loop runs `n / UNROLL_W16 ≥ 1` times and ends
+    // exactly at `end`.
+    unsafe {
+        let end = wp.add(n);
+        asm!(
+            "2:",
+            "ldr {w}, [{wp}], #4",
+            "ldr {v}, [{p0}], #4",
+            "smlald {l0}, {h0}, {w}, {v}",
+            "ldr {v}, [{p1}], #4",
+            "smlald {l1}, {h1}, {w}, {v}",
+            "ldr {w}, [{wp}], #4",
+            "ldr {v}, [{p0}], #4",
+            "smlald {l0}, {h0}, {w}, {v}",
+            "ldr {v}, [{p1}], #4",
+            "smlald {l1}, {h1}, {w}, {v}",
+            "cmp {wp}, {end}",
+            "bne 2b",
+            wp = inout(reg) wp => _,
+            p0 = inout(reg) x0.as_ptr() => _,
+            p1 = inout(reg) x1.as_ptr() => _,
+            end = in(reg) end,
+            l0 = inout(reg) l0,
+            h0 = inout(reg) h0,
+            l1 = inout(reg) l1,
+            h1 = inout(reg) h1,
+            w = out(reg) _,
+            v = out(reg) _,
+            options(nostack, readonly),
+        );
+    }
+    [wide(l0, h0), wide(l1, h1)]
+}
+
+/// [`dot2_w16`] for one row.
+#[inline]
+fn dot1_w16(w: &[i16], x0: &[i16]) -> i64 {
+    let n = w.len();
+    if n < UNROLL_W16 || n % UNROLL_W16 != 0 || x0.len() < n {
+        return 0;
+    }
+    let (mut l0, mut h0) = (0u32, 0u32);
+    let wp = w.as_ptr();
+    // SAFETY: as in `dot2_w16`, with one activation row.
+    unsafe {
+        let end = wp.add(n);
+        asm!(
+            "2:",
+            "ldr {w}, [{wp}], #4",
+            "ldr {v}, [{p0}], #4",
+            "smlald {l0}, {h0}, {w}, {v}",
+            "ldr {w}, [{wp}], #4",
+            "ldr {v}, [{p0}], #4",
+            "smlald {l0}, {h0}, {w}, {v}",
+            "cmp {wp}, {end}",
+            "bne 2b",
+            wp = inout(reg) wp => _,
+            p0 = inout(reg) x0.as_ptr() => _,
+            end = in(reg) end,
+            l0 = inout(reg) l0,
+            h0 = inout(reg) h0,
+            w = out(reg) _,
+            v = out(reg) _,
+            options(nostack, readonly),
+        );
+    }
+    wide(l0, h0)
+}
+
+/// The `i64` of a `SMLALD` accumulator pair.
+#[inline]
+fn wide(lo: u32, hi: u32) -> i64 {
+    ((u64::from(hi) << 32) | u64::from(lo)) as i64
+}
+
+/// [`super::unpack_i8_row`] with `SXTB16`: each packed group (one word)
+/// becomes the two natural-order `i16` pairs in three instructions and one
+/// `STRD`. Widens the `4 · ⌊min(len) / 4⌋` weights of whole groups and
+/// returns that count (0, having written nothing, if `out` is not 4-byte
+/// aligned or there is no whole group); the caller widens the rest.
+///
+/// The packed row need not be aligned (weights sit at any offset of the
+/// blob): the group's word is read with one `LDR`, which Armv7-M performs
+/// unaligned (`CCR.UNALIGN_TRP` clear, its reset value). LLVM makes the
+/// same assumption for every `thumbv7em` target, e.g. for each
+/// `u32::from_le_bytes` the blob decoder compiles.
+pub(super) fn unpack_i8_groups(packed: &[u8], out: &mut [i16]) -> usize {
+    let groups = packed.len().min(out.len()) / 4;
+    if groups == 0 || !aligned(out.as_ptr()) {
+        return 0;
+    }
+    let src = packed.as_ptr();
+    // SAFETY: reads `4 · groups` bytes of `packed` (word loads, possibly
+    // unaligned, see above) and writes `4 · groups` i16 of `out` (4-byte
+    // aligned for STRD), both within the checked lengths; `groups ≥ 1`, so
+    // the loop runs `groups` times and stops at `end`.
+    unsafe {
+        let end = src.add(4 * groups);
+        asm!(
+            "2:",
+            "ldr {t}, [{s}], #4",
+            "sxtb16 {lo}, {t}",
+            "sxtb16 {hi}, {t}, ror #8",
+            "strd {lo}, {hi}, [{d}], #8",
+            "cmp {s}, {end}",
+            "bne 2b",
+            s = inout(reg) src => _,
+            d = inout(reg) out.as_mut_ptr() => _,
+            end = in(reg) end,
+            t = out(reg) _,
+            lo = out(reg) _,
+            hi = out(reg) _,
+            options(nostack),
+        );
+    }
+    4 * groups
+}
