@@ -188,6 +188,22 @@ fn requantize_into(
     }
 }
 
+/// [`requantize`] of one sum with the fast form of [`requantize_into`]
+/// when it applies (the same integer).
+#[inline]
+fn requantize_one(v: i64, rq: Requant, relu: bool) -> i16 {
+    let s = 31 + i32::from(rq.shift);
+    let v32 = v as i32;
+    if (32..=62).contains(&s) && v == i64::from(v32) {
+        let half = 1i64 << (s - 1);
+        let r = ((i64::from(v32) * i64::from(rq.multiplier) + half) >> 32) as i32 >> (s - 32);
+        let lo = if relu { 0 } else { i32::from(i16::MIN) };
+        r.clamp(lo, i32::from(i16::MAX)) as i16
+    } else {
+        requantize(v, rq, relu)
+    }
+}
+
 /// The fast form of [`requantize_into`] (`31 + rq.shift` in `32 ..= 62`).
 #[inline]
 fn requantize_fast<const RELU: bool>(
@@ -274,7 +290,7 @@ fn blocked(
             };
             for (i, &s) in sums.iter().enumerate().take(nb) {
                 if let Some(dst) = out.get_mut(r * stride + (ob - o0) + i) {
-                    *dst = requantize(s.wrapping_add(bias[i]), rq[i], relu);
+                    *dst = requantize_one(s.wrapping_add(bias[i]), rq[i], relu);
                 }
             }
         }
