@@ -347,14 +347,16 @@ impl Sizes {
             .max(k * c)
     }
 
-    /// `i16` words of the kernel scratch: one widened weight row of the
-    /// widest layer, or the `[inputs, OUT_BLOCK]` transposed block of the
-    /// G-GRUs' input layers when they have at most
-    /// [`crate::kernels::SMALL_INPUTS`] inputs (`crate::layers`).
+    /// `i16` words of the kernel scratch: two widened weight rows of the
+    /// widest layer (the Cortex-M4/M7 kernel takes two output rows per
+    /// pass, interleaved), or the `[inputs, OUT_BLOCK]` transposed block of
+    /// the G-GRUs' input layers when they have at most
+    /// [`crate::kernels::SMALL_INPUTS`] inputs (`crate::layers`). The same
+    /// on every target, so a blob declares one workspace size.
     pub fn kernel_scratch(&self) -> usize {
         let x = self.x_width();
         let block = if x <= SMALL_INPUTS { OUT_BLOCK * x } else { 0 };
-        self.widest_input().max(block)
+        (2 * self.widest_input()).max(block)
     }
 
     /// The `i16` workspace regions, in arena order (`runtime/FORMAT.md`,

@@ -179,14 +179,6 @@ pub fn dot_w8(w: &[i16], x: &[i16]) -> i64 {
 /// `x` (`[rows, d_in]`): `sums[r] = Σₖ w[k] · x[r][k]` for
 /// `r < min(rows, sums.len())`: the joint loop of a linear layer.
 pub fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i64]) {
-    #[cfg(all(
-        target_arch = "arm",
-        target_feature = "dsp",
-        not(target_feature = "neon")
-    ))]
-    if cortex_m::dot_rows_w8(w, x, sums) {
-        return;
-    }
     let d = w.len();
     if d == 0 {
         sums.iter_mut().for_each(|s| *s = 0);
@@ -195,6 +187,125 @@ pub fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i64]) {
     for (s, xr) in sums.iter_mut().zip(x.chunks_exact(d)) {
         *s = dot_w8(w, xr);
     }
+}
+
+/// [`dot_rows_w8`] for rows of at most [`I8_CHUNK`] inputs, whose sums
+/// are the exact `i32` chunk sums (`|w| ≤ 255`): `sums[r] = Σₖ w[k] ·
+/// x[r][k]` for `r < min(rows, sums.len())`. Longer rows (`w.len() >
+/// I8_CHUNK`) write nothing and return `false`; use [`dot_rows_w8`].
+pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
+    let d = w.len();
+    if d > I8_CHUNK {
+        return false;
+    }
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    if cortex_m::dot_rows_w8(w, x, sums) {
+        return true;
+    }
+    if d == 0 {
+        sums.iter_mut().for_each(|s| *s = 0);
+        return true;
+    }
+    for (s, xr) in sums.iter_mut().zip(x.chunks_exact(d)) {
+        *s = dot_chunk(w, xr);
+    }
+    true
+}
+
+/// Whether linear layers with `i8` weights take two output rows per pass
+/// ([`unpack_i8_rows2`] + [`dot2_rows_w8_i32`]): on Cortex-M4/M7, where
+/// the two-row kernel needs fewer loads per MAC than the one-row one. The
+/// same integers either way.
+pub const PAIRED_ROWS: bool = cfg!(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+));
+
+/// Widens two packed `i8` rows of `d = min(row0.len(), row1.len())`
+/// weights into `out`, interleaved by groups of four: group `g` of row 0 at
+/// words `8g .. 8g + 4`, of row 1 at `8g + 4 .. 8g + 8`, each in natural
+/// order. `d` must be a multiple of four and `out` hold `2 · d` words;
+/// otherwise nothing is written and the result is `false`.
+pub fn unpack_i8_rows2(row0: &[u8], row1: &[u8], out: &mut [i16]) -> bool {
+    let d = row0.len().min(row1.len());
+    if d % PACK_GROUP != 0 || out.len() < 2 * d {
+        return false;
+    }
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    if cortex_m::unpack_i8_rows2(row0, row1, d, out) {
+        return true;
+    }
+    let (g0, _) = row0[..d].as_chunks::<PACK_GROUP>();
+    let (g1, _) = row1[..d].as_chunks::<PACK_GROUP>();
+    let (og, _) = out[..2 * d].as_chunks_mut::<{ 2 * PACK_GROUP }>();
+    for ((o, a), b) in og.iter_mut().zip(g0).zip(g1) {
+        let mut lo = [0i16; PACK_GROUP];
+        let mut hi = [0i16; PACK_GROUP];
+        unpack_i8_row(a, &mut lo);
+        unpack_i8_row(b, &mut hi);
+        o[..PACK_GROUP].copy_from_slice(&lo);
+        o[PACK_GROUP..].copy_from_slice(&hi);
+    }
+    true
+}
+
+/// Two output rows of an `i8` layer at once: `sums0[r]`, `sums1[r]` are
+/// the exact `i32` chunk sums (as [`dot_rows_w8_i32`]) of the two rows in
+/// `w2` (interleaved as [`unpack_i8_rows2`] writes them, `2 · d` words)
+/// with row `r` of `x` (`[rows, d]`), for `r < min(rows, sums0.len(),
+/// sums1.len())`. `d` must be a multiple of four and at most
+/// [`I8_CHUNK`]; otherwise nothing is written and the result is `false`.
+pub fn dot2_rows_w8_i32(
+    w2: &[i16],
+    x: &[i16],
+    d: usize,
+    sums0: &mut [i32],
+    sums1: &mut [i32],
+) -> bool {
+    if d % PACK_GROUP != 0 || d > I8_CHUNK || w2.len() < 2 * d {
+        return false;
+    }
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    if cortex_m::dot2_rows_w8(w2, x, d, sums0, sums1) {
+        return true;
+    }
+    if d == 0 {
+        sums0
+            .iter_mut()
+            .chain(sums1.iter_mut())
+            .for_each(|s| *s = 0);
+        return true;
+    }
+    let (wg, _) = w2[..2 * d].as_chunks::<{ 2 * PACK_GROUP }>();
+    for ((s0, s1), xr) in sums0
+        .iter_mut()
+        .zip(sums1.iter_mut())
+        .zip(x.chunks_exact(d))
+    {
+        let (xg, _) = xr.as_chunks::<PACK_GROUP>();
+        let (mut a0, mut a1) = (0i32, 0i32);
+        for (w, xv) in wg.iter().zip(xg) {
+            for i in 0..PACK_GROUP {
+                a0 = a0.wrapping_add(i32::from(w[i]) * i32::from(xv[i]));
+                a1 = a1.wrapping_add(i32::from(w[PACK_GROUP + i]) * i32::from(xv[i]));
+            }
+        }
+        (*s0, *s1) = (a0, a1);
+    }
+    true
 }
 
 /// [`dot_rows_w8`] with [`dot_w16`] (any `i16` weights).
@@ -533,6 +644,59 @@ mod tests {
             unpack_i8_row(&p, &mut back);
             assert!(back.iter().zip(&w).all(|(&a, &b)| a == i16::from(b)));
         }
+    }
+
+    /// The two-row layout and kernel against the one-row ones.
+    #[test]
+    fn paired_rows_match_single_rows() {
+        let mut rng = Rng(24);
+        for case in 0..300 {
+            let d = 4 * rng.below(65) as usize; // 0 ..= 256, multiples of 4
+            let rows = rng.below(30) as usize;
+            let nat: [Vec<i8>; 2] = core::array::from_fn(|_| (0..d).map(|_| rng.i8()).collect());
+            let packed: Vec<Vec<u8>> = nat
+                .iter()
+                .map(|n| {
+                    let mut p = vec![0u8; d];
+                    pack_i8_row(n, &mut p);
+                    p
+                })
+                .collect();
+            let mut w2 = vec![0i16; 2 * d];
+            assert!(unpack_i8_rows2(&packed[0], &packed[1], &mut w2));
+            for g in 0..d / 4 {
+                for i in 0..4 {
+                    assert_eq!(w2[8 * g + i], i16::from(nat[0][4 * g + i]), "case {case}");
+                    assert_eq!(
+                        w2[8 * g + 4 + i],
+                        i16::from(nat[1][4 * g + i]),
+                        "case {case}"
+                    );
+                }
+            }
+            let x: Vec<i16> = (0..rows * d).map(|_| rng.i16()).collect();
+            let (mut s0, mut s1) = (vec![0i32; rows], vec![0i32; rows]);
+            assert!(dot2_rows_w8_i32(&w2, &x, d, &mut s0, &mut s1));
+            for (k, n) in nat.iter().enumerate() {
+                let w: Vec<i16> = n.iter().map(|&v| i16::from(v)).collect();
+                let mut want = vec![0i32; rows];
+                assert!(dot_rows_w8_i32(&w, &x, &mut want));
+                assert_eq!(if k == 0 { &s0 } else { &s1 }, &want, "case {case} row {k}");
+            }
+        }
+        // Refusals: not a multiple of four, longer than a chunk, short w2.
+        let mut s = [0i32; 1];
+        assert!(!dot2_rows_w8_i32(&[0; 12], &[0; 6], 6, &mut [0; 1], &mut s));
+        assert!(!dot2_rows_w8_i32(
+            &[0; 520],
+            &[0; 260],
+            260,
+            &mut [0; 1],
+            &mut s
+        ));
+        assert!(!dot2_rows_w8_i32(&[0; 7], &[0; 4], 4, &mut [0; 1], &mut s));
+        assert!(!unpack_i8_rows2(&[0; 6], &[0; 6], &mut [0; 12]));
+        assert!(!unpack_i8_rows2(&[0; 8], &[0; 8], &mut [0; 15]));
     }
 
     #[test]

@@ -13,8 +13,9 @@
 use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
 use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
-    block_dot_w16, block_dot_w8, decode_i16_row, dot_rows_w16, dot_rows_w8, dot_w16, dot_w8,
-    packed_index, unpack_i8_row, OUT_BLOCK, ROWS_FOR_W16, SMALL_INPUTS,
+    block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8,
+    dot_rows_w8_i32, dot_w16, dot_w8, packed_index, unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
+    OUT_BLOCK, PAIRED_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -126,16 +127,35 @@ pub fn linear_range(
         blocked(l, x, rows, o0, end, relu, out, stride, scratch);
         return;
     }
+    let mut sums = [0i64; SUMS];
+    let mut sums32 = [0i32; SUMS];
+    // i8 rows of at most one chunk: the sums are exact in i32.
+    let narrow = l.bits == 8 && d_in <= I8_CHUNK;
+    let mut o0_single = o0;
+    if narrow && PAIRED_ROWS && d_in % 4 == 0 {
+        o0_single = paired(l, x, rows, o0, end, relu, out, stride, scratch);
+    }
     let Some(w) = scratch.get_mut(..d_in) else {
         return;
     };
-    let mut sums = [0i64; SUMS];
-    for o in o0..end {
+    for o in o0_single..end {
         if widen(l, o, 0, w) < d_in {
             return;
         }
-        let b = i64::from(l.bias(o));
         let rq = l.requant(o);
+        if narrow {
+            let b = l.bias(o);
+            let mut r0 = 0;
+            for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+                let m = (xs.len() / d_in).min(rows.saturating_sub(r0)).min(SUMS);
+                let sums = &mut sums32[..m];
+                dot_rows_w8_i32(w, xs, sums);
+                requantize_into_i32(sums, b, rq, relu, out, r0 * stride + (o - o0), stride);
+                r0 += m;
+            }
+            continue;
+        }
+        let b = i64::from(l.bias(o));
         // The widened row serves every row of x, [SUMS] at a time: the dot
         // products first, then their requantization.
         let mut r0 = 0;
@@ -151,6 +171,62 @@ pub fn linear_range(
             r0 += m;
         }
     }
+}
+
+/// The two-rows-per-pass form of the `i8` path of [`linear_range`]
+/// ([`PAIRED_ROWS`]): outputs `o0, o0 + 1, …` in pairs, each pair widened
+/// interleaved into `scratch` ([`unpack_i8_rows2`], `2 · inputs` words)
+/// and run against every row of `x` ([`dot2_rows_w8_i32`]). Returns the
+/// first output it did not compute (`end`, or one before it for an odd
+/// count, or `o0` if `scratch` is too short); the caller does the rest
+/// one row at a time. `inputs` must be a multiple of four and at most
+/// [`I8_CHUNK`].
+#[allow(clippy::too_many_arguments)]
+fn paired(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    let Some(w2) = scratch.get_mut(..2 * d_in) else {
+        return o0;
+    };
+    let mut s0 = [0i32; SUMS];
+    let mut s1 = [0i32; SUMS];
+    let mut o = o0;
+    while o + 1 < end {
+        let (Some(r0), Some(r1)) = (
+            l.weight.get(o * d_in..(o + 1) * d_in),
+            l.weight.get((o + 1) * d_in..(o + 2) * d_in),
+        ) else {
+            return o;
+        };
+        if !unpack_i8_rows2(r0, r1, w2) {
+            return o;
+        }
+        let (b0, b1) = (l.bias(o), l.bias(o + 1));
+        let (q0, q1) = (l.requant(o), l.requant(o + 1));
+        let mut r = 0;
+        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+            let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
+            let (t0, t1) = (&mut s0[..m], &mut s1[..m]);
+            if !dot2_rows_w8_i32(w2, xs, d_in, t0, t1) {
+                return o;
+            }
+            let at = r * stride + (o - o0);
+            requantize_into_i32(t0, b0, q0, relu, out, at, stride);
+            requantize_into_i32(t1, b1, q1, relu, out, at + 1, stride);
+            r += m;
+        }
+        o += 2;
+    }
+    o
 }
 
 /// `out[start + k · stride] = requantize(sums[k] + b)` for one output
@@ -185,6 +261,64 @@ fn requantize_into(
         for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
             *y = requantize(v.wrapping_add(b), rq, relu);
         }
+    }
+}
+
+/// [`requantize_into`] for `i32` sums and an `i32` bias (the `i8` layers
+/// of at most [`I8_CHUNK`] inputs): the same integers; the sum plus bias is
+/// formed in `i32` when it fits, as `i64` otherwise.
+fn requantize_into_i32(
+    sums: &[i32],
+    b: i32,
+    rq: Requant,
+    relu: bool,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) {
+    let dst = out.get_mut(start..).unwrap_or(&mut []);
+    let s = 31 + i32::from(rq.shift);
+    let stride = stride.max(1);
+    if (32..=62).contains(&s) {
+        if relu {
+            requantize_fast_i32::<true>(sums, b, rq, dst, stride);
+        } else {
+            requantize_fast_i32::<false>(sums, b, rq, dst, stride);
+        }
+    } else {
+        for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
+            *y = requantize(i64::from(v) + i64::from(b), rq, relu);
+        }
+    }
+}
+
+/// The fast form of [`requantize_into_i32`] (`31 + rq.shift` in
+/// `32 ..= 62`): as [`requantize_fast`], on `i32` sums.
+#[inline]
+fn requantize_fast_i32<const RELU: bool>(
+    sums: &[i32],
+    b: i32,
+    rq: Requant,
+    dst: &mut [i16],
+    stride: usize,
+) {
+    let s = 31 + i32::from(rq.shift);
+    let (m, hs) = (i64::from(rq.multiplier), (s - 32).clamp(0, 31) as u32);
+    let half = 1i64 << (s - 1).clamp(0, 62);
+    for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
+        let (v32, overflow) = v.overflowing_add(b);
+        // |v32 · m| ≤ 2^62, plus 2^61 fits; the high word fits i32.
+        let r = ((i64::from(v32) * m + half) >> 32) as i32 >> hs;
+        let fast = if RELU {
+            r.clamp(0, i32::from(i16::MAX)) as i16
+        } else {
+            r.clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16
+        };
+        *y = if overflow {
+            requantize(i64::from(v) + i64::from(b), rq, RELU)
+        } else {
+            fast
+        };
     }
 }
 
@@ -612,6 +746,62 @@ mod tests {
             let mut out2 = vec![0i16; rows * d_out];
             finish(&l.rec(), &acc, rows, relu, &mut out2);
             assert_eq!(out2, out, "case {case} split at {cut}");
+        }
+    }
+
+    /// The two-rows-per-pass path (Cortex-M4/M7's) against the model on any
+    /// target: every output it computes is exact, and it stops at the right
+    /// output for odd counts.
+    #[test]
+    fn paired_path_vs_model() {
+        let mut rng = Rng(32);
+        for case in 0..150 {
+            let rows = 1 + rng.below(40) as usize;
+            let d_in = 4 * (1 + rng.below(64) as usize);
+            let d_out = 1 + rng.below(20) as usize;
+            let relu = rng.below(2) == 0;
+            let l = Layer::random(&mut rng, 8, d_out, d_in);
+            let x: Vec<i16> = (0..rows * d_in).map(|_| rng.i16()).collect();
+            let o0 = rng.below(d_out as u64) as usize;
+            let n = d_out - o0;
+            let mut tile = vec![i16::MIN; rows * n];
+            let mut scratch = vec![0i16; 2 * d_in];
+            let done = paired(
+                &l.rec(),
+                &x,
+                rows,
+                o0,
+                d_out,
+                relu,
+                &mut tile,
+                n,
+                &mut scratch,
+            );
+            assert_eq!(done, o0 + n / 2 * 2, "case {case}");
+            for r in 0..rows {
+                for o in o0..done {
+                    let want = model(
+                        l.sum(o, &x[r * d_in..(r + 1) * d_in]),
+                        l.bias[o],
+                        l.requant[o],
+                        relu,
+                    );
+                    assert_eq!(tile[r * n + o - o0], want, "case {case} r {r} o {o}");
+                }
+            }
+            // Scratch too short: nothing done.
+            let done = paired(
+                &l.rec(),
+                &x,
+                rows,
+                o0,
+                d_out,
+                relu,
+                &mut tile,
+                n,
+                &mut [0; 3],
+            );
+            assert_eq!(done, o0);
         }
     }
 

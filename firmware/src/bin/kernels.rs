@@ -1,5 +1,5 @@
 //! On-target test of the runtime's integer kernels: on Cortex-M4/M7 the
-//! dispatching kernels (`dot_rows_w8`, `dot_rows_w16`, `unpack_i8_row`)
+//! dispatching kernels (`dot_rows_w8_i32`, `dot_rows_w16`, `unpack_i8_row`)
 //! run the `SMLAD`/`SMLALD`/`SXTB16` assembly where its preconditions hold
 //! and the portable code elsewhere; here both are held to a plain `i64`
 //! reference on seeded random shapes: lengths around the unrolling
@@ -11,7 +11,10 @@
 
 use cortex_m_rt::entry;
 use interaug_firmware::board::{exit, write0};
-use interaug_runtime::kernels::{dot_rows_w16, dot_rows_w8, pack_i8_row, unpack_i8_row};
+use interaug_runtime::kernels::{
+    dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, pack_i8_row, unpack_i8_row,
+    unpack_i8_rows2, I8_CHUNK,
+};
 
 const MAX_D: usize = 300;
 const MAX_ROWS: usize = 30;
@@ -64,6 +67,7 @@ fn main() -> ! {
     let mut rng = Rng(0x1234_5678_9ABC_DEF1);
     let mut wbuf = [0i16; MAX_D + 2];
     let mut sums = [0i64; MAX_ROWS + 1];
+    let mut sums32 = [0i32; MAX_ROWS + 1];
     for _case in 0..1500 {
         let d = length(&mut rng);
         let rows = rng.below(MAX_ROWS as u64 + 1);
@@ -86,6 +90,15 @@ fn main() -> ! {
         let sums = &mut sums[..rows];
         if wide {
             dot_rows_w16(w, x, sums);
+        } else if d <= I8_CHUNK {
+            // The i32 chunk sum (the assembly's form), widened to compare.
+            let s32 = &mut sums32[..rows];
+            if !dot_rows_w8_i32(w, x, s32) {
+                fail(c"dot_rows_w8_i32 refused a row of at most 256 inputs");
+            }
+            for (s, &v) in sums.iter_mut().zip(s32.iter()) {
+                *s = i64::from(v);
+            }
         } else {
             dot_rows_w8(w, x, sums);
         }
@@ -123,6 +136,59 @@ fn main() -> ! {
             fail(c"unpack_i8_row");
         }
     }
-    write0(c"kernels: 1500 dot-product and 1500 unpacking cases match the i64 reference\n");
+    // Two rows per pass: packed rows at any byte offset, d a multiple of 4
+    // (64, 128, 256 take the assembly), activations at any i16 offset.
+    let mut nat2 = [[0i8; 256]; 2];
+    let mut packed2 = [[0u8; 256 + 3]; 2];
+    let mut w2 = [0i16; 2 * 256 + 2];
+    let (mut s0, mut s1) = ([0i32; MAX_ROWS], [0i32; MAX_ROWS]);
+    for _case in 0..600 {
+        const D: [usize; 6] = [4, 16, 64, 128, 256, 100];
+        let d = if rng.below(3) == 0 {
+            4 * rng.below(65)
+        } else {
+            D[rng.below(6)]
+        };
+        let rows = rng.below(MAX_ROWS as u64 + 1);
+        let (po, wo, xo) = (rng.below(4), rng.below(2), rng.below(2));
+        for k in 0..2 {
+            for v in nat2[k][..d].iter_mut() {
+                *v = rng.i8();
+            }
+            pack_i8_row(&nat2[k][..d], &mut packed2[k][po..po + d]);
+        }
+        let w = &mut w2[wo..wo + 2 * d];
+        if !unpack_i8_rows2(&packed2[0][po..po + d], &packed2[1][po..po + d], w) {
+            fail(c"unpack_i8_rows2 refused");
+        }
+        for g in 0..d / 4 {
+            for i in 0..4 {
+                if w[8 * g + i] != i16::from(nat2[0][4 * g + i])
+                    || w[8 * g + 4 + i] != i16::from(nat2[1][4 * g + i])
+                {
+                    fail(c"unpack_i8_rows2");
+                }
+            }
+        }
+        let x = &mut xbuf[xo..xo + rows * d];
+        for v in x.iter_mut() {
+            *v = rng.i16();
+        }
+        if !dot2_rows_w8_i32(w, x, d, &mut s0[..rows], &mut s1[..rows]) {
+            fail(c"dot2_rows_w8_i32 refused");
+        }
+        for r in 0..rows {
+            for (k, s) in [(0, &s0), (1, &s1)] {
+                let want = nat2[k][..d]
+                    .iter()
+                    .zip(&x[r * d..(r + 1) * d])
+                    .fold(0i64, |a, (&p, &q)| a + i64::from(p) * i64::from(q));
+                if i64::from(s[r]) != want {
+                    fail(c"dot2_rows_w8_i32");
+                }
+            }
+        }
+    }
+    write0(c"kernels: 1500 dot-product, 1500 unpacking and 600 two-row cases match the i64 reference\n");
     exit(0)
 }

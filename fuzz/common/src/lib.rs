@@ -25,7 +25,7 @@ use interaug_runtime::format::{self, crc32, FORMAT_VERSION, HEADER_LEN, MAGIC};
 use interaug_runtime::sampler::{mix, GAMMA};
 use interaug_runtime::{Character, FrameSink, FrameSource, Latents, Model, TaskError, Workspace};
 
-/// `i16` words of the fuzz workspace (cmu25-paper needs 30 830).
+/// `i16` words of the fuzz workspace (cmu25-paper needs 30 942).
 pub const N16: usize = 1 << 16;
 /// `i32` words of the fuzz workspace (cmu25-paper needs 400).
 pub const N32: usize = 1 << 12;

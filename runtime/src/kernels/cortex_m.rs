@@ -51,16 +51,16 @@ fn aligned<T>(p: *const T) -> bool {
     (p as usize) % 4 == 0
 }
 
-/// `sums[r] = Σₖ w[k] · x[r][k]` for `r < min(rows of x, sums.len())`,
-/// with `x` `[rows, d]` row-major and `d = w.len()`: [`super::dot_rows_w8`]
-/// with three joints per pass (`LDRD` of the widened weights once per four
+/// `sums[r] = Σₖ w[k] · x[r][k]` (the `i32` chunk sum, `d ≤ 256`) for
+/// `r < min(rows of x, sums.len())`, with `x` `[rows, d]` row-major and
+/// `d = w.len()`: [`super::dot_rows_w8_i32`] with three joints per pass (`LDRD` of the widened weights once per four
 /// inputs, reused by three `LDRD`s of activations and six `SMLAD`s: 10
 /// instructions per 12 MACs in the loop body).
 ///
 /// Returns `false`, having written nothing, when the fast path does not
 /// apply (`d` not in `16 ..= 256`, a row or the weights not 4-byte
 /// aligned); the caller then runs the portable kernel.
-pub(super) fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
+pub(super) fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     let d = w.len();
     // Rows start 2·d bytes apart: 4-byte aligned rows need an even d.
     if !(UNROLL..=I8_CHUNK).contains(&d) || d % 2 != 0 || !aligned(w.as_ptr()) {
@@ -114,9 +114,9 @@ pub(super) fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
 }
 
 /// The tail `w[body..] · x[body..]` added to the loop's `i32` sum, in
-/// `i32` like the portable chunk, widened at the end.
+/// `i32` like the portable chunk.
 #[inline]
-fn finish(acc: i32, w: &[i16], x: &[i16], body: usize) -> i64 {
+fn finish(acc: i32, w: &[i16], x: &[i16], body: usize) -> i32 {
     let mut acc = acc;
     let (wt, xt) = (
         w.get(body..).unwrap_or(&[]),
@@ -125,7 +125,7 @@ fn finish(acc: i32, w: &[i16], x: &[i16], body: usize) -> i64 {
     for (&a, &b) in wt.iter().zip(xt) {
         acc = acc.wrapping_add(i32::from(a) * i32::from(b));
     }
-    i64::from(acc)
+    acc
 }
 
 /// Three dot products of `w` (`UNROLL · n` inputs, `n ≥ 1`) with the
@@ -311,6 +311,256 @@ fn dot1(w: &[i16], x0: &[i16]) -> i32 {
         );
     }
     a0
+}
+
+/// Two output rows against all joints: `sums0[r]`, `sums1[r]` are the
+/// `i32` chunk sums of widened weight rows 0 and 1 with joint row `r` of
+/// `x` (`[rows, d]`), for `r < min(rows, sums0.len(), sums1.len())`.
+/// `w2` holds both rows interleaved by groups of four inputs (the layout of
+/// [`unpack_i8_rows2`]: group `g` of row 0, then of row 1), `2 · d` words.
+///
+/// Two joints per pass (`J` odd: the last one alone): per four inputs two
+/// `LDRD`s of weights, two of activations and eight `SMLAD`s, 12
+/// instructions per 16 MACs; the loop's end is kept on the stack, since
+/// the pass needs all twelve registers inline assembly may use. The second
+/// joint is addressed at the immediate offset `2 · d` bytes, so `d` must be
+/// 64, 128 or 256 (one copy of the loop each). Returns `false`, having
+/// written nothing, if `d` is not one of those, `w2` is shorter than
+/// `2 · d`, or `w2` or `x` is not 4-byte aligned.
+pub(super) fn dot2_rows_w8(
+    w2: &[i16],
+    x: &[i16],
+    d: usize,
+    sums0: &mut [i32],
+    sums1: &mut [i32],
+) -> bool {
+    if !matches!(d, 64 | 128 | 256) || w2.len() < 2 * d {
+        return false;
+    }
+    if !aligned(w2.as_ptr()) || !aligned(x.as_ptr()) {
+        return false;
+    }
+    let Some(w2) = w2.get(..2 * d) else {
+        return false;
+    };
+    let rows = (x.len() / d).min(sums0.len()).min(sums1.len());
+    let Some(x) = x.get(..rows * d) else {
+        return false;
+    };
+    let mut s0 = sums0.iter_mut();
+    let mut s1 = sums1.iter_mut();
+    let mut pairs = x.chunks_exact(2 * d);
+    for xs in &mut pairs {
+        let sums = match d {
+            64 => pass2x2::<128>(w2, xs),
+            128 => pass2x2::<256>(w2, xs),
+            _ => pass2x2::<512>(w2, xs),
+        };
+        let [a00, a01, a10, a11] = sums;
+        for (s, v) in [
+            (s0.next(), a00),
+            (s0.next(), a01),
+            (s1.next(), a10),
+            (s1.next(), a11),
+        ] {
+            if let Some(s) = s {
+                *s = v;
+            }
+        }
+    }
+    let last = pairs.remainder();
+    if last.len() == d {
+        let [a0, a1] = pass2x1(w2, last);
+        if let (Some(s), Some(t)) = (s0.next(), s1.next()) {
+            (*s, *t) = (a0, a1);
+        }
+    }
+    true
+}
+
+/// One pass of [`dot2_rows_w8`] over two joints (`xs`: `2 · d` words,
+/// `S = 2 · d` bytes): `[row 0 · joint 0, row 0 · joint 1, row 1 · joint
+/// 0, row 1 · joint 1]`.
+#[inline]
+fn pass2x2<const S: usize>(w2: &[i16], xs: &[i16]) -> [i32; 4] {
+    let d = S / 2;
+    if w2.len() != 2 * d || xs.len() != 2 * d || d < UNROLL || d % UNROLL != 0 {
+        return [0; 4];
+    }
+    let (mut a00, mut a01, mut a10, mut a11) = (0i32, 0i32, 0i32, 0i32);
+    let wp = w2.as_ptr();
+    // SAFETY: `wp` reads the `2 · d` i16 of `w2` (two interleaved rows,
+    // 16 bytes per group of four inputs), `xp` the `d` i16 of joint 0 and,
+    // at the immediate offset S = 2 · d bytes, the `d` of joint 1, all
+    // within `xs` (lengths checked above); both 4-byte aligned (checked by
+    // the caller; `d` is even). `d` is a positive multiple of UNROLL, so
+    // the loop runs `d / UNROLL ≥ 1` times, ending when `wp` reaches `end`,
+    // which is kept in the 8 bytes pushed at the start and popped at the
+    // end (sp is restored; nothing else touches the stack).
+    unsafe {
+        let end = wp.add(2 * d);
+        asm!(
+            "str {w0a}, [sp, #-8]!",
+            "2:",
+            "ldrd {w1a}, {w1b}, [{wp}, #8]",
+            "ldrd {w0a}, {w0b}, [{wp}], #16",
+            "ldrd {v0}, {v1}, [{xp}, #{s}]",
+            "smlad {a01}, {w0a}, {v0}, {a01}",
+            "smlad {a01}, {w0b}, {v1}, {a01}",
+            "smlad {a11}, {w1a}, {v0}, {a11}",
+            "smlad {a11}, {w1b}, {v1}, {a11}",
+            "ldrd {v0}, {v1}, [{xp}], #8",
+            "smlad {a00}, {w0a}, {v0}, {a00}",
+            "smlad {a00}, {w0b}, {v1}, {a00}",
+            "smlad {a10}, {w1a}, {v0}, {a10}",
+            "smlad {a10}, {w1b}, {v1}, {a10}",
+            "ldrd {w1a}, {w1b}, [{wp}, #8]",
+            "ldrd {w0a}, {w0b}, [{wp}], #16",
+            "ldrd {v0}, {v1}, [{xp}, #{s}]",
+            "smlad {a01}, {w0a}, {v0}, {a01}",
+            "smlad {a01}, {w0b}, {v1}, {a01}",
+            "smlad {a11}, {w1a}, {v0}, {a11}",
+            "smlad {a11}, {w1b}, {v1}, {a11}",
+            "ldrd {v0}, {v1}, [{xp}], #8",
+            "smlad {a00}, {w0a}, {v0}, {a00}",
+            "smlad {a00}, {w0b}, {v1}, {a00}",
+            "smlad {a10}, {w1a}, {v0}, {a10}",
+            "smlad {a10}, {w1b}, {v1}, {a10}",
+            "ldrd {w1a}, {w1b}, [{wp}, #8]",
+            "ldrd {w0a}, {w0b}, [{wp}], #16",
+            "ldrd {v0}, {v1}, [{xp}, #{s}]",
+            "smlad {a01}, {w0a}, {v0}, {a01}",
+            "smlad {a01}, {w0b}, {v1}, {a01}",
+            "smlad {a11}, {w1a}, {v0}, {a11}",
+            "smlad {a11}, {w1b}, {v1}, {a11}",
+            "ldrd {v0}, {v1}, [{xp}], #8",
+            "smlad {a00}, {w0a}, {v0}, {a00}",
+            "smlad {a00}, {w0b}, {v1}, {a00}",
+            "smlad {a10}, {w1a}, {v0}, {a10}",
+            "smlad {a10}, {w1b}, {v1}, {a10}",
+            "ldrd {w1a}, {w1b}, [{wp}, #8]",
+            "ldrd {w0a}, {w0b}, [{wp}], #16",
+            "ldrd {v0}, {v1}, [{xp}, #{s}]",
+            "smlad {a01}, {w0a}, {v0}, {a01}",
+            "smlad {a01}, {w0b}, {v1}, {a01}",
+            "smlad {a11}, {w1a}, {v0}, {a11}",
+            "smlad {a11}, {w1b}, {v1}, {a11}",
+            "ldrd {v0}, {v1}, [{xp}], #8",
+            "smlad {a00}, {w0a}, {v0}, {a00}",
+            "smlad {a00}, {w0b}, {v1}, {a00}",
+            "smlad {a10}, {w1a}, {v0}, {a10}",
+            "smlad {a10}, {w1b}, {v1}, {a10}",
+            "ldr {w0a}, [sp]",
+            "cmp {wp}, {w0a}",
+            "bne 2b",
+            "add sp, sp, #8",
+            s = const S,
+            wp = inout(reg) wp => _,
+            xp = inout(reg) xs.as_ptr() => _,
+            a00 = inout(reg) a00,
+            a01 = inout(reg) a01,
+            a10 = inout(reg) a10,
+            a11 = inout(reg) a11,
+            w0a = inout(reg) end => _,
+            w0b = out(reg) _,
+            w1a = out(reg) _,
+            w1b = out(reg) _,
+            v0 = out(reg) _,
+            v1 = out(reg) _,
+            options(readonly),
+        );
+    }
+    [a00, a01, a10, a11]
+}
+
+/// The last joint of [`dot2_rows_w8`] (odd joint count): both rows
+/// against `x0` (`d` words).
+#[inline]
+fn pass2x1(w2: &[i16], x0: &[i16]) -> [i32; 2] {
+    let d = x0.len();
+    if w2.len() != 2 * d || d < UNROLL || d % UNROLL != 0 {
+        return [0; 2];
+    }
+    let (mut a0, mut a1) = (0i32, 0i32);
+    let wp = w2.as_ptr();
+    // SAFETY: `wp` reads the `2 · d` i16 of `w2`, `xp` the `d` i16 of
+    // `x0` (lengths checked above, both 4-byte aligned, see
+    // `dot2_rows_w8`); the loop runs `d / 4 ≥ 1` times and ends at `end`.
+    unsafe {
+        let end = wp.add(2 * d);
+        asm!(
+            "2:",
+            "ldrd {w1a}, {w1b}, [{wp}, #8]",
+            "ldrd {w0a}, {w0b}, [{wp}], #16",
+            "ldrd {v0}, {v1}, [{xp}], #8",
+            "smlad {a0}, {w0a}, {v0}, {a0}",
+            "smlad {a0}, {w0b}, {v1}, {a0}",
+            "smlad {a1}, {w1a}, {v0}, {a1}",
+            "smlad {a1}, {w1b}, {v1}, {a1}",
+            "cmp {wp}, {end}",
+            "bne 2b",
+            wp = inout(reg) wp => _,
+            xp = inout(reg) x0.as_ptr() => _,
+            end = in(reg) end,
+            a0 = inout(reg) a0,
+            a1 = inout(reg) a1,
+            w0a = out(reg) _,
+            w0b = out(reg) _,
+            w1a = out(reg) _,
+            w1b = out(reg) _,
+            v0 = out(reg) _,
+            v1 = out(reg) _,
+            options(nostack, readonly),
+        );
+    }
+    [a0, a1]
+}
+
+/// Widens two packed `i8` rows of `d` weights (`d` a positive multiple of
+/// four, the blob layout) into `out` interleaved by groups of four: group
+/// `g` of row 0 at words `8g .. 8g + 4`, of row 1 at `8g + 4 .. 8g + 8`,
+/// each in natural order (the layout of [`dot2_rows_w8`]). Returns
+/// `false`, having written nothing, if `d` is not a positive multiple of
+/// four, a row is shorter than `d`, `out` shorter than `2 · d` or not
+/// 4-byte aligned. The packed rows may be unaligned (see
+/// [`unpack_i8_groups`]).
+pub(super) fn unpack_i8_rows2(row0: &[u8], row1: &[u8], d: usize, out: &mut [i16]) -> bool {
+    if d == 0 || d % 4 != 0 || row0.len() < d || row1.len() < d || out.len() < 2 * d {
+        return false;
+    }
+    if !aligned(out.as_ptr()) {
+        return false;
+    }
+    let (s0, s1) = (row0.as_ptr(), row1.as_ptr());
+    // SAFETY: reads `d` bytes of each row (word loads, possibly unaligned:
+    // Armv7-M performs them) and writes `2 · d` i16 of `out` (4-byte
+    // aligned for STRD), all within the checked lengths; `d / 4 ≥ 1`
+    // iterations, ending when `s0` reaches `end`.
+    unsafe {
+        let end = s0.add(d);
+        asm!(
+            "2:",
+            "ldr {t}, [{s0}], #4",
+            "sxtb16 {lo}, {t}",
+            "sxtb16 {hi}, {t}, ror #8",
+            "strd {lo}, {hi}, [{o}], #8",
+            "ldr {t}, [{s1}], #4",
+            "sxtb16 {lo}, {t}",
+            "sxtb16 {hi}, {t}, ror #8",
+            "strd {lo}, {hi}, [{o}], #8",
+            "cmp {s0}, {end}",
+            "bne 2b",
+            s0 = inout(reg) s0 => _,
+            s1 = inout(reg) s1 => _,
+            o = inout(reg) out.as_mut_ptr() => _,
+            end = in(reg) end,
+            t = out(reg) _,
+            lo = out(reg) _,
+            hi = out(reg) _,
+            options(nostack),
+        );
+    }
+    true
 }
 
 /// Inputs per unrolled iteration of [`dot2_w16`] / [`dot1_w16`] (two
