@@ -233,7 +233,7 @@ pub const PAIRED_ROWS: bool = cfg!(all(
 /// otherwise nothing is written and the result is `false`.
 pub fn unpack_i8_rows2(row0: &[u8], row1: &[u8], out: &mut [i16]) -> bool {
     let d = row0.len().min(row1.len());
-    if d % PACK_GROUP != 0 || out.len() < 2 * d {
+    if !d.is_multiple_of(PACK_GROUP) || out.len() < 2 * d {
         return false;
     }
     #[cfg(all(
@@ -271,7 +271,7 @@ pub fn dot2_rows_w8_i32(
     sums0: &mut [i32],
     sums1: &mut [i32],
 ) -> bool {
-    if d % PACK_GROUP != 0 || d > I8_CHUNK || w2.len() < 2 * d {
+    if !d.is_multiple_of(PACK_GROUP) || d > I8_CHUNK || w2.len() < 2 * d {
         return false;
     }
     #[cfg(all(

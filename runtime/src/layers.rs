@@ -132,7 +132,7 @@ pub fn linear_range(
     // i8 rows of at most one chunk: the sums are exact in i32.
     let narrow = l.bits == 8 && d_in <= I8_CHUNK;
     let mut o0_single = o0;
-    if narrow && PAIRED_ROWS && d_in % 4 == 0 {
+    if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
         o0_single = paired(l, x, rows, o0, end, relu, out, stride, scratch);
     }
     let Some(w) = scratch.get_mut(..d_in) else {

@@ -48,7 +48,7 @@ const UNROLL: usize = 16;
 /// `true` if `p` is 4-byte aligned.
 #[inline]
 fn aligned<T>(p: *const T) -> bool {
-    (p as usize) % 4 == 0
+    (p as usize).is_multiple_of(4)
 }
 
 /// `sums[r] = Σₖ w[k] · x[r][k]` (the `i32` chunk sum, `d ≤ 256`) for
@@ -63,7 +63,7 @@ fn aligned<T>(p: *const T) -> bool {
 pub(super) fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     let d = w.len();
     // Rows start 2·d bytes apart: 4-byte aligned rows need an even d.
-    if !(UNROLL..=I8_CHUNK).contains(&d) || d % 2 != 0 || !aligned(w.as_ptr()) {
+    if !(UNROLL..=I8_CHUNK).contains(&d) || !d.is_multiple_of(2) || !aligned(w.as_ptr()) {
         return false;
     }
     if !aligned(x.as_ptr()) {
@@ -133,7 +133,7 @@ fn finish(acc: i32, w: &[i16], x: &[i16], body: usize) -> i32 {
 #[inline]
 fn dot3(w: &[i16], x0: &[i16], x1: &[i16], x2: &[i16]) -> [i32; 3] {
     let n = w.len();
-    if n < UNROLL || n % UNROLL != 0 || x0.len() < n || x1.len() < n || x2.len() < n {
+    if n < UNROLL || !n.is_multiple_of(UNROLL) || x0.len() < n || x1.len() < n || x2.len() < n {
         return [0; 3];
     }
     let (mut a0, mut a1, mut a2) = (0i32, 0i32, 0i32);
@@ -211,7 +211,7 @@ fn dot3(w: &[i16], x0: &[i16], x1: &[i16], x2: &[i16]) -> [i32; 3] {
 #[inline]
 fn dot2(w: &[i16], x0: &[i16], x1: &[i16]) -> [i32; 2] {
     let n = w.len();
-    if n < UNROLL || n % UNROLL != 0 || x0.len() < n || x1.len() < n {
+    if n < UNROLL || !n.is_multiple_of(UNROLL) || x0.len() < n || x1.len() < n {
         return [0; 2];
     }
     let (mut a0, mut a1) = (0i32, 0i32);
@@ -271,7 +271,7 @@ fn dot2(w: &[i16], x0: &[i16], x1: &[i16]) -> [i32; 2] {
 #[inline]
 fn dot1(w: &[i16], x0: &[i16]) -> i32 {
     let n = w.len();
-    if n < UNROLL || n % UNROLL != 0 || x0.len() < n {
+    if n < UNROLL || !n.is_multiple_of(UNROLL) || x0.len() < n {
         return 0;
     }
     let mut a0 = 0i32;
@@ -384,7 +384,7 @@ pub(super) fn dot2_rows_w8(
 #[inline]
 fn pass2x2<const S: usize>(w2: &[i16], xs: &[i16]) -> [i32; 4] {
     let d = S / 2;
-    if w2.len() != 2 * d || xs.len() != 2 * d || d < UNROLL || d % UNROLL != 0 {
+    if w2.len() != 2 * d || xs.len() != 2 * d || d < UNROLL || !d.is_multiple_of(UNROLL) {
         return [0; 4];
     }
     let (mut a00, mut a01, mut a10, mut a11) = (0i32, 0i32, 0i32, 0i32);
@@ -478,7 +478,7 @@ fn pass2x2<const S: usize>(w2: &[i16], xs: &[i16]) -> [i32; 4] {
 #[inline]
 fn pass2x1(w2: &[i16], x0: &[i16]) -> [i32; 2] {
     let d = x0.len();
-    if w2.len() != 2 * d || d < UNROLL || d % UNROLL != 0 {
+    if w2.len() != 2 * d || d < UNROLL || !d.is_multiple_of(UNROLL) {
         return [0; 2];
     }
     let (mut a0, mut a1) = (0i32, 0i32);
@@ -525,7 +525,7 @@ fn pass2x1(w2: &[i16], x0: &[i16]) -> [i32; 2] {
 /// 4-byte aligned. The packed rows may be unaligned (see
 /// [`unpack_i8_groups`]).
 pub(super) fn unpack_i8_rows2(row0: &[u8], row1: &[u8], d: usize, out: &mut [i16]) -> bool {
-    if d == 0 || d % 4 != 0 || row0.len() < d || row1.len() < d || out.len() < 2 * d {
+    if d == 0 || !d.is_multiple_of(4) || row0.len() < d || row1.len() < d || out.len() < 2 * d {
         return false;
     }
     if !aligned(out.as_ptr()) {
