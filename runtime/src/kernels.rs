@@ -4,7 +4,8 @@
 //! # Common contract
 //!
 //! - Integer only, no allocation, no float; no `unsafe` except the
-//!   Cortex-M4/M7 assembly of [`cortex_m`] (private, same integers).
+//!   Cortex-M4/M7 assembly of `cortex_m` and the AVX-512 VNNI loads of
+//!   `x86` (private modules, same integers).
 //! - **Lengths are validated once by the caller** (the model loader). The
 //!   kernels derive their dimensions from the slices as documented on each
 //!   function and stay safe if the lengths disagree anyway: they then process
@@ -53,6 +54,17 @@ use crate::fixed::{round_shift_i64, saturate_i16_i64};
     not(target_feature = "neon")
 ))]
 mod cortex_m;
+
+/// The AVX-512 VNNI kernel of x86-64 builds that enable it (e.g. `-C
+/// target-cpu=native` on such a machine): the same integers as the
+/// portable code.
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx512f",
+    target_feature = "avx512bw",
+    target_feature = "avx512vnni"
+))]
+mod x86;
 
 /// Products summed in one `i32` partial sum by [`dot_w8`] before widening
 /// to `i64`.
@@ -204,6 +216,15 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
         not(target_feature = "neon")
     ))]
     if cortex_m::dot_rows_w8(w, x, sums) {
+        return true;
+    }
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx512f",
+        target_feature = "avx512bw",
+        target_feature = "avx512vnni"
+    ))]
+    if x86::dot_rows_w8(w, x, sums) {
         return true;
     }
     if d == 0 {
@@ -644,6 +665,36 @@ mod tests {
             unpack_i8_row(&p, &mut back);
             assert!(back.iter().zip(&w).all(|(&a, &b)| a == i16::from(b)));
         }
+    }
+
+    /// `dot_rows_w8_i32` (the assembly or VNNI kernel where the build has
+    /// one) against the exact sum, at the widths the fast paths take and
+    /// around them, with every row count up to 13 and extreme values.
+    #[test]
+    fn dot_rows_w8_i32_vs_exact() {
+        let mut rng = Rng(25);
+        for d in [0usize, 4, 16, 31, 32, 33, 64, 96, 100, 128, 224, 256] {
+            for rows in 0..14 {
+                for extreme in [false, true] {
+                    let w: Vec<i16> = (0..d)
+                        .map(|_| if extreme { -128 } else { i16::from(rng.i8()) })
+                        .collect();
+                    let x: Vec<i16> = (0..rows * d + 3)
+                        .map(|_| if extreme { i16::MIN } else { rng.i16() })
+                        .collect();
+                    let mut sums = vec![7i32; rows + 1];
+                    assert!(dot_rows_w8_i32(&w, &x, &mut sums[..rows]));
+                    for r in 0..rows {
+                        let exact: i64 = (0..d)
+                            .map(|k| i64::from(w[k]) * i64::from(x[r * d + k]))
+                            .sum();
+                        assert_eq!(i64::from(sums[r]), exact, "d {d} rows {rows} r {r}");
+                    }
+                    assert_eq!(sums[rows], 7, "d {d}: wrote past the rows");
+                }
+            }
+        }
+        assert!(!dot_rows_w8_i32(&[0; 257], &[0; 257], &mut [0]));
     }
 
     /// The two-row layout and kernel against the one-row ones.

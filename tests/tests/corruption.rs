@@ -16,8 +16,8 @@
 //!
 //! A failed `from_blob` cannot damage the blob it was given: it takes
 //! `&[u8]`, an immutable borrow, so the type system guarantees the bytes
-//! are unchanged (the runtime's only `unsafe`, the Cortex-M4/M7 assembly
-//! kernels, reads and never writes it). Nothing here tests that.
+//! are unchanged (the runtime's only `unsafe`, in the Cortex-M4/M7 and
+//! AVX-512 kernels, reads and never writes it). Nothing here tests that.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::collections::BTreeMap;

@@ -1,5 +1,5 @@
-//! Hand-written Cortex-M4/M7 kernels (`SMLAD`, `SXTB16`): the one module
-//! of the runtime with `unsafe` code.
+//! Hand-written Cortex-M4/M7 kernels (`SMLAD`, `SMLALD`, `SXTB16`): with
+//! `kernels::x86`, the only code of the runtime that is `unsafe`.
 //!
 //! Built only for 32-bit Arm with the DSP extension and without MVE
 //! (`thumbv7em`, and `thumbv8m.main` cores without Helium); everywhere else

@@ -1,0 +1,127 @@
+//! The x86-64 AVX-512 VNNI kernel (`VPDPWSSD`): with `kernels::cortex_m`
+//! the only module of the runtime with `unsafe` code.
+//!
+//! Built only when the build enables AVX-512 F/BW and VNNI
+//! (`-C target-cpu=native` on such a machine, or `-C
+//! target-feature=+avx512f,+avx512bw,+avx512vnni`); the runtime is
+//! `no_std`, so there is no run-time detection: a default x86-64 build runs
+//! the portable kernels. The result is **exactly the integer** of the
+//! portable `i32` chunk sum ([`super::dot_rows_w8_i32`]): `VPDPWSSD` adds
+//! pairs of signed 16 × 16 products to 32-bit lanes modulo `2³²` (the
+//! non-saturating form), and the lanes are summed with wrapping adds, so
+//! any order gives the same `i32`.
+//!
+//! # The audit
+//!
+//! The `unsafe` blocks only load: `_mm512_loadu_si512` of 32 `i16` at
+//! offsets `k < d` of slices whose lengths were checked to hold `d` (the
+//! weights) and `4 · d` or `d` (the joint rows) words, `d` a multiple of 32.
+//! Unaligned loads are allowed (`loadu`). No stores, no other memory. The
+//! other `unsafe` is calling the `#[target_feature]` functions, whose
+//! features this module's `cfg` guarantees for the whole build.
+
+#![allow(unsafe_code)]
+
+use core::arch::x86_64::{
+    __m512i, _mm512_dpwssd_epi32, _mm512_loadu_si512, _mm512_reduce_add_epi32, _mm512_setzero_si512,
+};
+
+use super::I8_CHUNK;
+
+/// `i16` words per vector.
+const LANES16: usize = 32;
+
+/// [`super::dot_rows_w8_i32`] with four joints per pass: each vector of
+/// widened weights is loaded once for four `VPDPWSSD`s. Returns `false`,
+/// having written nothing, unless `d = w.len()` is a positive multiple of
+/// 32 and at most [`I8_CHUNK`].
+pub(super) fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
+    let d = w.len();
+    if d == 0 || !d.is_multiple_of(LANES16) || d > I8_CHUNK {
+        return false;
+    }
+    let rows = (x.len() / d).min(sums.len());
+    let (Some(x), Some(sums)) = (x.get(..rows * d), sums.get_mut(..rows)) else {
+        return false;
+    };
+    let mut x4 = x.chunks_exact(4 * d);
+    let mut s4 = sums.chunks_exact_mut(4);
+    for (xs, ss) in (&mut x4).zip(&mut s4) {
+        // SAFETY: the features `dot4` enables are enabled for the whole
+        // build (this module's cfg).
+        let v = unsafe { dot4(w, xs) };
+        ss.copy_from_slice(&v);
+    }
+    for (xr, s) in x4.remainder().chunks_exact(d).zip(s4.into_remainder()) {
+        // SAFETY: as above.
+        *s = unsafe { dot1(w, xr) };
+    }
+    true
+}
+
+/// 32 words at `p`.
+///
+/// # Safety
+/// `p .. p + 32` must lie inside one slice of `i16`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn load(p: *const i16) -> __m512i {
+    // SAFETY: the caller's contract; `loadu` needs no alignment.
+    unsafe { _mm512_loadu_si512(p.cast()) }
+}
+
+/// Four joints: `xs` holds `4 · d` words (`d = w.len()`, a multiple of 32).
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+fn dot4(w: &[i16], xs: &[i16]) -> [i32; 4] {
+    let d = w.len();
+    if xs.len() != 4 * d || !d.is_multiple_of(LANES16) {
+        return [0; 4];
+    }
+    let (wp, xp) = (w.as_ptr(), xs.as_ptr());
+    let mut acc = [_mm512_setzero_si512(); 4];
+    let mut k = 0;
+    while k < d {
+        // SAFETY: `k + 32 ≤ d` (d a multiple of 32) and `j < 4`, so each
+        // `wp + k`, `xp + j·d + k` starts 32 words inside `w` or `xs`.
+        let (wv, x0, x1, x2, x3) = unsafe {
+            (
+                load(wp.add(k)),
+                load(xp.add(k)),
+                load(xp.add(d + k)),
+                load(xp.add(2 * d + k)),
+                load(xp.add(3 * d + k)),
+            )
+        };
+        acc[0] = _mm512_dpwssd_epi32(acc[0], wv, x0);
+        acc[1] = _mm512_dpwssd_epi32(acc[1], wv, x1);
+        acc[2] = _mm512_dpwssd_epi32(acc[2], wv, x2);
+        acc[3] = _mm512_dpwssd_epi32(acc[3], wv, x3);
+        k += LANES16;
+    }
+    [
+        _mm512_reduce_add_epi32(acc[0]),
+        _mm512_reduce_add_epi32(acc[1]),
+        _mm512_reduce_add_epi32(acc[2]),
+        _mm512_reduce_add_epi32(acc[3]),
+    ]
+}
+
+/// One joint (`xr`: `d` words).
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+fn dot1(w: &[i16], xr: &[i16]) -> i32 {
+    let d = w.len();
+    if xr.len() != d || !d.is_multiple_of(LANES16) {
+        return 0;
+    }
+    let mut acc = _mm512_setzero_si512();
+    let mut k = 0;
+    while k < d {
+        // SAFETY: `k + 32 ≤ d`: 32 words inside `w` and `xr`.
+        let (wv, xv) = unsafe { (load(w.as_ptr().add(k)), load(xr.as_ptr().add(k))) };
+        acc = _mm512_dpwssd_epi32(acc, wv, xv);
+        k += LANES16;
+    }
+    _mm512_reduce_add_epi32(acc)
+}
