@@ -510,11 +510,12 @@ pub fn dot_w16(w: &[i16], x: &[i16]) -> i64 {
 /// (`|a · h| ≤ 2³⁰`, exact for `joints ≤ 2³³`), so each output is within
 /// 0.5 LSB of the exact value before saturation. With mismatched lengths
 /// only whole rows present in `a`, `h` and `out` are used; `joints = 0` or
-/// `d = 0` does nothing. Zero entries of `a` are skipped.
+/// `d = 0` does nothing.
 ///
 /// Each output row accumulates a block of channels (16, or 4 on
-/// Cortex-M4/M7) at a time over
-/// the non-zero entries of its row of `a`; a row whose `Σⱼ |a[i][j]|` is
+/// Cortex-M4/M7) at a time over all entries of its row of `a` (the G-GRUs'
+/// learned `A` is dense, so testing for zeros would cost more than it
+/// saves); a row whose `Σⱼ |a[i][j]|` is
 /// below `2¹⁶` (then `|Σⱼ a · h| < 2³¹`) is summed in `i32`, any other in
 /// `i64`: the same exact integer either way.
 pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out: &mut [i16]) {
@@ -543,11 +544,26 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
 
 /// An accumulator type of [`matmul_adjacency`].
 trait Acc: Copy + Default {
+    /// `i32` sums (the Cortex-M4/M7 kernel's width; read only there).
+    #[cfg_attr(
+        not(all(
+            target_arch = "arm",
+            target_feature = "dsp",
+            not(target_feature = "neon")
+        )),
+        allow(dead_code)
+    )]
+    const NARROW: bool;
     fn mac(self, a: i32, h: i16) -> Self;
     fn wide(self) -> i64;
+    /// `sat16(round(self / 2^frac_bits))`, the crate's rounding.
+    fn output(self, frac_bits: u32) -> i16 {
+        saturate_i16_i64(round_shift_i64(self.wide(), frac_bits))
+    }
 }
 
 impl Acc for i32 {
+    const NARROW: bool = true;
     #[inline]
     fn mac(self, a: i32, h: i16) -> Self {
         self.wrapping_add(a * i32::from(h))
@@ -556,9 +572,22 @@ impl Acc for i32 {
     fn wide(self) -> i64 {
         i64::from(self)
     }
+    /// In `i32` for shifts of 1 to 31: `⌊v / 2^f⌋ + bit f − 1 of v` is
+    /// `⌊(v + 2^(f−1)) / 2^f⌋` (round half up) without the addition that
+    /// could overflow; the same integer as the `i64` form.
+    #[inline]
+    fn output(self, frac_bits: u32) -> i16 {
+        if (1..32).contains(&frac_bits) {
+            let r = (self >> frac_bits) + ((self >> (frac_bits - 1)) & 1);
+            r.clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16
+        } else {
+            saturate_i16_i64(round_shift_i64(i64::from(self), frac_bits))
+        }
+    }
 }
 
 impl Acc for i64 {
+    const NARROW: bool = false;
     #[inline]
     fn mac(self, a: i32, h: i16) -> Self {
         self.wrapping_add(i64::from(a * i32::from(h)))
@@ -575,11 +604,21 @@ fn adjacency_row<T: Acc>(a_row: &[i16], h: &[i16], d: usize, frac_bits: u32, out
     let (blocks, tail) = out_row.as_chunks_mut::<CHANNEL_BLOCK>();
     for (b, out_block) in blocks.iter_mut().enumerate() {
         let c0 = b * CHANNEL_BLOCK;
-        let mut acc = [T::default(); CHANNEL_BLOCK];
-        for (&aij, h_row) in a_row.iter().zip(h.chunks_exact(d)) {
-            if aij == 0 {
+        #[cfg(all(
+            target_arch = "arm",
+            target_feature = "dsp",
+            not(target_feature = "neon")
+        ))]
+        if T::NARROW {
+            if let Some(v) = cortex_m::adjacency_block4(a_row, h, d, c0) {
+                for (y, &s) in out_block.iter_mut().zip(&v) {
+                    *y = s.output(frac_bits);
+                }
                 continue;
             }
+        }
+        let mut acc = [T::default(); CHANNEL_BLOCK];
+        for (&aij, h_row) in a_row.iter().zip(h.chunks_exact(d)) {
             let aij = i32::from(aij);
             let Some(hb) = h_row
                 .get(c0..c0 + CHANNEL_BLOCK)
@@ -592,7 +631,7 @@ fn adjacency_row<T: Acc>(a_row: &[i16], h: &[i16], d: usize, frac_bits: u32, out
             }
         }
         for (y, &s) in out_block.iter_mut().zip(&acc) {
-            *y = saturate_i16_i64(round_shift_i64(s.wide(), frac_bits));
+            *y = s.output(frac_bits);
         }
     }
     let c0 = blocks.len() * CHANNEL_BLOCK;

@@ -12,8 +12,8 @@
 use cortex_m_rt::entry;
 use interaug_firmware::board::{exit, write0};
 use interaug_runtime::kernels::{
-    dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, pack_i8_row, unpack_i8_row,
-    unpack_i8_rows2, I8_CHUNK,
+    dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, matmul_adjacency, pack_i8_row,
+    unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
 };
 
 const MAX_D: usize = 300;
@@ -189,6 +189,41 @@ fn main() -> ! {
             }
         }
     }
-    write0(c"kernels: 1500 dot-product, 1500 unpacking and 600 two-row cases match the i64 reference\n");
+    // The adjacency product (the SMLABB kernel takes the rows with small
+    // Σ|a|, 4-channel blocks of 4-byte aligned rows): J up to 25, d up to
+    // 256 (tails of 1 to 3 channels), h at any i16 offset, frac 0 to 15.
+    let mut a = [0i16; 25 * 25];
+    let mut out = [0i16; 25 * 256];
+    for _case in 0..200 {
+        let j = 1 + rng.below(25);
+        let d = [4, 16, 64, 256, 7, 66][rng.below(6)];
+        let frac = rng.below(16) as u32;
+        let small = rng.below(4) != 0;
+        for v in a[..j * j].iter_mut() {
+            *v = if small { rng.i16() >> 7 } else { rng.i16() };
+        }
+        let ho = rng.below(2);
+        let h = &mut xbuf[ho..ho + j * d];
+        for v in h.iter_mut() {
+            *v = rng.i16();
+        }
+        matmul_adjacency(&a[..j * j], j, h, frac, &mut out[..j * d]);
+        for i in 0..j {
+            for c in 0..d {
+                let sum: i64 = (0..j)
+                    .map(|k| i64::from(a[i * j + k]) * i64::from(h[k * d + c]))
+                    .sum();
+                let r = if frac == 0 {
+                    sum
+                } else {
+                    (sum + (1 << (frac - 1))) >> frac
+                };
+                if i64::from(out[i * d + c]) != r.clamp(-32768, 32767) {
+                    fail(c"matmul_adjacency");
+                }
+            }
+        }
+    }
+    write0(c"kernels: 1500 dot-product, 1500 unpacking, 600 two-row and 200 adjacency cases match the i64 reference\n");
     exit(0)
 }

@@ -563,6 +563,61 @@ pub(super) fn unpack_i8_rows2(row0: &[u8], row1: &[u8], d: usize, out: &mut [i16
     true
 }
 
+/// Four channels of one output row of the adjacency product:
+/// `Σⱼ a_row[j] · h[j · d + c]` for `c = c0 .. c0 + 4`, `j < a_row.len()`,
+/// each in a 32-bit sum modulo `2³²` (`SMLABB`/`SMLABT`): the same
+/// integers as the portable `i32` path of [`super::matmul_adjacency`],
+/// which calls this only for rows whose sums cannot overflow. `h` is
+/// `[joints, d]`; per joint one `LDRSH` of `a`, one `LDRD` of the four
+/// channels and four multiply-accumulates. Returns `None` (nothing done)
+/// unless `a_row` is non-empty, `h` holds row `a_row.len() − 1` up to
+/// channel `c0 + 3`, and `h[c0]` is 4-byte aligned with `d` even.
+pub(super) fn adjacency_block4(a_row: &[i16], h: &[i16], d: usize, c0: usize) -> Option<[i32; 4]> {
+    let n = a_row.len();
+    if n == 0 || !d.is_multiple_of(2) || c0.checked_add(4)? > d {
+        return None;
+    }
+    let last = (n - 1).checked_mul(d)?.checked_add(c0 + 4)?;
+    let hb = h.get(c0..last)?;
+    if !aligned(hb.as_ptr()) {
+        return None;
+    }
+    let (mut a0, mut a1, mut a2, mut a3) = (0i32, 0i32, 0i32, 0i32);
+    let ap = a_row.as_ptr();
+    // SAFETY: `ap` reads the `n ≥ 1` i16 of `a_row` (one per iteration,
+    // `n` iterations ending at `end`); `hp` reads four i16 at `hb + j · d`
+    // for `j < n`, the last ending at `(n − 1) · d + 4 ≤ hb.len()` (checked
+    // above), 4-byte aligned (checked, `d` even) as LDRD needs.
+    unsafe {
+        let end = ap.add(n);
+        asm!(
+            "2:",
+            "ldrsh {a}, [{ap}], #2",
+            "ldrd {h0}, {h1}, [{hp}]",
+            "add {hp}, {hp}, {st}",
+            "smlabb {a0}, {a}, {h0}, {a0}",
+            "smlabt {a1}, {a}, {h0}, {a1}",
+            "smlabb {a2}, {a}, {h1}, {a2}",
+            "smlabt {a3}, {a}, {h1}, {a3}",
+            "cmp {ap}, {end}",
+            "bne 2b",
+            ap = inout(reg) ap => _,
+            hp = inout(reg) hb.as_ptr() => _,
+            st = in(reg) 2 * d,
+            end = in(reg) end,
+            a = out(reg) _,
+            h0 = out(reg) _,
+            h1 = out(reg) _,
+            a0 = inout(reg) a0,
+            a1 = inout(reg) a1,
+            a2 = inout(reg) a2,
+            a3 = inout(reg) a3,
+            options(nostack, readonly),
+        );
+    }
+    Some([a0, a1, a2, a3])
+}
+
 /// Inputs per unrolled iteration of [`dot2_w16`] / [`dot1_w16`] (two
 /// `SMLALD` pairs).
 const UNROLL_W16: usize = 4;
