@@ -30,12 +30,13 @@ use crate::kernels::{OUT_BLOCK, SMALL_INPUTS};
 pub const MAGIC: [u8; 4] = *b"IAUG";
 
 /// The format version this runtime writes and the newest it reads.
-pub const FORMAT_VERSION: u16 = 2;
+pub const FORMAT_VERSION: u16 = 3;
 
 /// The oldest format version this runtime reads. Version 1 stored `i8`
 /// weights in natural order and declared the larger version-1 workspace;
-/// re-export such a blob.
-pub const OLDEST_VERSION: u16 = 2;
+/// version 2 declared the workspace before the kernel scratch grew to two
+/// weight rows. Re-export such a blob (the same integer outputs).
+pub const OLDEST_VERSION: u16 = 3;
 
 /// Bytes of the fixed header.
 pub const HEADER_LEN: usize = 16;
@@ -944,17 +945,19 @@ mod tests {
         assert_eq!(parse(&b), Err(Error::BadMagic { found: [0; 4] }));
         b[..4].copy_from_slice(&MAGIC);
         assert_eq!(parse(&b), Err(Error::UnsupportedVersion { found: 0 }));
-        b[4] = 3;
+        b[4] = 4;
         assert_eq!(
             parse(&b),
             Err(Error::NewerVersion {
-                found: 3,
-                supported: 2
+                found: 4,
+                supported: 3
             })
         );
         b[4] = 1;
         assert_eq!(parse(&b), Err(Error::UnsupportedVersion { found: 1 }));
         b[4] = 2;
+        assert_eq!(parse(&b), Err(Error::UnsupportedVersion { found: 2 }));
+        b[4] = 3;
         b[6] = 1;
         assert_eq!(parse(&b), Err(Error::Reserved { found: 1 }));
         b[6] = 0;

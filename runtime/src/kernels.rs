@@ -28,7 +28,7 @@
 //! contiguous rows, which LLVM vectorises (`pmaddwd` on x86-64, see
 //! `BENCHMARKS.md`).
 //!
-//! # The packed `i8` layout (blob format 2)
+//! # The packed `i8` layout (blob formats 2 and later)
 //!
 //! An `i8` weight row of `d_in` inputs is stored in groups of four: inputs
 //! `4g .. 4g + 4` as the bytes `w[4g], w[4g+2], w[4g+1], w[4g+3]`; the last
