@@ -23,7 +23,10 @@
 #![allow(unsafe_code)]
 
 use core::arch::x86_64::{
-    __m512i, _mm512_dpwssd_epi32, _mm512_loadu_si512, _mm512_reduce_add_epi32, _mm512_setzero_si512,
+    __m512i, _mm512_add_epi32, _mm512_castsi512_si128, _mm512_dpwssd_epi32, _mm512_loadu_si512,
+    _mm512_reduce_add_epi32, _mm512_setzero_si512, _mm512_shuffle_i32x4, _mm512_unpackhi_epi32,
+    _mm512_unpackhi_epi64, _mm512_unpacklo_epi32, _mm512_unpacklo_epi64, _mm_cvtsi128_si32,
+    _mm_extract_epi32,
 };
 
 use super::I8_CHUNK;
@@ -99,11 +102,31 @@ fn dot4(w: &[i16], xs: &[i16]) -> [i32; 4] {
         acc[3] = _mm512_dpwssd_epi32(acc[3], wv, x3);
         k += LANES16;
     }
+    reduce4(acc)
+}
+
+/// The four lane sums of `acc[0..4]` at once (wrapping, like the lane
+/// adds): pairs of vectors interleaved and added twice, then the four
+/// 128-bit quarters added, 13 instructions instead of four separate
+/// reductions (about 40).
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn reduce4(acc: [__m512i; 4]) -> [i32; 4] {
+    let [a0, a1, a2, a3] = acc;
+    // Per 128-bit quarter: [a0₀+a0₂, a1₀+a1₂, a0₁+a0₃, a1₁+a1₃] etc.
+    let t0 = _mm512_add_epi32(_mm512_unpacklo_epi32(a0, a1), _mm512_unpackhi_epi32(a0, a1));
+    let t1 = _mm512_add_epi32(_mm512_unpacklo_epi32(a2, a3), _mm512_unpackhi_epi32(a2, a3));
+    // Per quarter: [Σa0, Σa1, Σa2, Σa3] of that quarter.
+    let u = _mm512_add_epi32(_mm512_unpacklo_epi64(t0, t1), _mm512_unpackhi_epi64(t0, t1));
+    // Add the quarters: swap halves, then swap quarters within halves.
+    let v = _mm512_add_epi32(u, _mm512_shuffle_i32x4::<0b0100_1110>(u, u));
+    let v = _mm512_add_epi32(v, _mm512_shuffle_i32x4::<0b1011_0001>(v, v));
+    let q = _mm512_castsi512_si128(v);
     [
-        _mm512_reduce_add_epi32(acc[0]),
-        _mm512_reduce_add_epi32(acc[1]),
-        _mm512_reduce_add_epi32(acc[2]),
-        _mm512_reduce_add_epi32(acc[3]),
+        _mm_cvtsi128_si32(q),
+        _mm_extract_epi32::<1>(q),
+        _mm_extract_epi32::<2>(q),
+        _mm_extract_epi32::<3>(q),
     ]
 }
 
