@@ -143,6 +143,21 @@ pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
             out.get_mut(done..).unwrap_or(&mut []),
         )
     };
+    // With AVX-512 the whole 32-weight blocks are widened with VPMOVSXBW +
+    // VPERMW (a multiple of four, so the groups stay aligned).
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx512f",
+        target_feature = "avx512bw",
+        target_feature = "avx512vnni"
+    ))]
+    let (packed, out) = {
+        let done = x86::unpack_i8_row(packed, out);
+        (
+            packed.get(done..).unwrap_or(&[]),
+            out.get_mut(done..).unwrap_or(&mut []),
+        )
+    };
     let (groups, tail) = packed.as_chunks::<PACK_GROUP>();
     let (out_groups, out_tail) = out.as_chunks_mut::<PACK_GROUP>();
     for (o, g) in out_groups.iter_mut().zip(groups) {

@@ -16,17 +16,21 @@
 //! The `unsafe` blocks only load: `_mm512_loadu_si512` of 32 `i16` at
 //! offsets `k < d` of slices whose lengths were checked to hold `d` (the
 //! weights) and `4 · d` or `d` (the joint rows) words, `d` a multiple of 32.
-//! Unaligned loads are allowed (`loadu`). No stores, no other memory. The
-//! other `unsafe` is calling the `#[target_feature]` functions, whose
-//! features this module's `cfg` guarantees for the whole build.
+//! Unaligned loads are allowed (`loadu`). The one store, in
+//! [`unpack_i8_row`], writes 32 words at offsets `k + 32 ≤ n` of the output
+//! slice (`n` its checked length), reading 32 bytes at the same offsets of
+//! the packed row. The other `unsafe` is calling the `#[target_feature]`
+//! functions, whose features this module's `cfg` guarantees for the whole
+//! build.
 
 #![allow(unsafe_code)]
 
 use core::arch::x86_64::{
-    __m512i, _mm512_add_epi32, _mm512_castsi512_si128, _mm512_dpwssd_epi32, _mm512_loadu_si512,
-    _mm512_reduce_add_epi32, _mm512_setzero_si512, _mm512_shuffle_i32x4, _mm512_unpackhi_epi32,
-    _mm512_unpackhi_epi64, _mm512_unpacklo_epi32, _mm512_unpacklo_epi64, _mm_cvtsi128_si32,
-    _mm_extract_epi32,
+    __m256i, __m512i, _mm256_loadu_si256, _mm512_add_epi32, _mm512_castsi512_si128,
+    _mm512_cvtepi8_epi16, _mm512_dpwssd_epi32, _mm512_loadu_si512, _mm512_permutexvar_epi16,
+    _mm512_reduce_add_epi32, _mm512_set_epi16, _mm512_setzero_si512, _mm512_shuffle_i32x4,
+    _mm512_storeu_si512, _mm512_unpackhi_epi32, _mm512_unpackhi_epi64, _mm512_unpacklo_epi32,
+    _mm512_unpacklo_epi64, _mm_cvtsi128_si32, _mm_extract_epi32,
 };
 
 use super::I8_CHUNK;
@@ -147,4 +151,36 @@ fn dot1(w: &[i16], xr: &[i16]) -> i32 {
         k += LANES16;
     }
     _mm512_reduce_add_epi32(acc)
+}
+
+/// [`super::unpack_i8_row`] for the whole 32-weight blocks of a row: 32
+/// packed bytes sign-extended (`VPMOVSXBW`) and put back in natural order
+/// within each group of four (`VPERMW`, the blob's order `0, 2, 1, 3` is
+/// its own inverse). Returns how many weights it widened (a multiple of
+/// 32); the caller widens the rest.
+pub(super) fn unpack_i8_row(packed: &[u8], out: &mut [i16]) -> usize {
+    // SAFETY: the features are enabled for the whole build (module cfg).
+    unsafe { unpack_blocks(packed, out) }
+}
+
+#[target_feature(enable = "avx512f,avx512bw")]
+fn unpack_blocks(packed: &[u8], out: &mut [i16]) -> usize {
+    let n = packed.len().min(out.len()) / LANES16 * LANES16;
+    #[rustfmt::skip]
+    let order = _mm512_set_epi16(
+        31, 29, 30, 28, 27, 25, 26, 24, 23, 21, 22, 20, 19, 17, 18, 16,
+        15, 13, 14, 12, 11, 9, 10, 8, 7, 5, 6, 4, 3, 1, 2, 0,
+    );
+    let mut k = 0;
+    while k < n {
+        // SAFETY: `k + 32 ≤ n ≤ packed.len(), out.len()`: 32 bytes of
+        // `packed` and 32 words of `out` (unaligned access allowed).
+        unsafe {
+            let b = _mm256_loadu_si256(packed.as_ptr().add(k).cast::<__m256i>());
+            let w = _mm512_permutexvar_epi16(order, _mm512_cvtepi8_epi16(b));
+            _mm512_storeu_si512(out.as_mut_ptr().add(k).cast(), w);
+        }
+        k += LANES16;
+    }
+    n
 }
