@@ -416,19 +416,83 @@ fn blocked(
                 }
             }
         }
+        let lanes = Lanes::new(&rq, relu);
         for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
             let sums = if l.bits == 16 {
                 block_dot_w16(tile, xr)
             } else {
                 block_dot_w8(tile, xr)
             };
-            for (i, &s) in sums.iter().enumerate().take(nb) {
-                if let Some(dst) = out.get_mut(r * stride + (ob - o0) + i) {
-                    *dst = requantize_one(s.wrapping_add(bias[i]), rq[i], relu);
+            let at = r * stride + (ob - o0);
+            let fast = lanes.as_ref().and_then(|q| q.apply(&sums, &bias));
+            match (fast, out.get_mut(at..at + nb)) {
+                (Some(y), Some(dst)) => {
+                    for (d, &v) in dst.iter_mut().zip(&y) {
+                        *d = v;
+                    }
+                }
+                _ => {
+                    for (i, &s) in sums.iter().enumerate().take(nb) {
+                        if let Some(dst) = out.get_mut(at + i) {
+                            *dst = requantize_one(s.wrapping_add(bias[i]), rq[i], relu);
+                        }
+                    }
                 }
             }
         }
         ob += nb;
+    }
+}
+
+/// The requantizers of one output block in lane form, for
+/// [`requantize_fast`]'s formula applied to all [`OUT_BLOCK`] outputs at
+/// once (straight-line lane arithmetic that vectorises: `VPMULDQ`,
+/// `VPSRAVD`, clamps): only when every requantizer has a right shift of 32
+/// to 62 (`None` otherwise).
+struct Lanes {
+    m: [i64; OUT_BLOCK],
+    half: [i64; OUT_BLOCK],
+    hs: [u32; OUT_BLOCK],
+    lo: i32,
+}
+
+impl Lanes {
+    fn new(rq: &[Requant; OUT_BLOCK], relu: bool) -> Option<Self> {
+        let mut q = Self {
+            m: [0; OUT_BLOCK],
+            half: [0; OUT_BLOCK],
+            hs: [0; OUT_BLOCK],
+            lo: if relu { 0 } else { i32::from(i16::MIN) },
+        };
+        for (i, r) in rq.iter().enumerate() {
+            let s = 31 + i32::from(r.shift);
+            if !(32..=62).contains(&s) {
+                return None;
+            }
+            q.m[i] = i64::from(r.multiplier);
+            q.half[i] = 1i64 << (s - 1);
+            q.hs[i] = (s - 32) as u32;
+        }
+        Some(q)
+    }
+
+    /// The requantized block, or `None` if some sum plus bias does not
+    /// fit `i32` (then the caller requantizes output by output).
+    #[inline]
+    fn apply(&self, sums: &[i64; OUT_BLOCK], bias: &[i64; OUT_BLOCK]) -> Option<[i16; OUT_BLOCK]> {
+        let mut y = [0i16; OUT_BLOCK];
+        let mut fits = true;
+        for i in 0..OUT_BLOCK {
+            let v = sums[i].wrapping_add(bias[i]);
+            let v32 = v as i32;
+            fits &= v == i64::from(v32);
+            // As in requantize_fast: |v32 · m| ≤ 2^62, plus 2^61 fits.
+            let r = ((i64::from(v32) * self.m[i] + self.half[i]) >> 32) as i32 >> self.hs[i];
+            // max then min, not clamp: clamp's `lo ≤ hi` assertion is a
+            // panic path the optimiser cannot remove for a runtime `lo`.
+            y[i] = r.max(self.lo).min(i32::from(i16::MAX)) as i16;
+        }
+        fits.then_some(y)
     }
 }
 
