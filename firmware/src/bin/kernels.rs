@@ -17,6 +17,11 @@ use interaug_runtime::kernels::{
 };
 
 const MAX_D: usize = 300;
+/// Cases per kernel (about 10 s of QEMU time in all).
+const DOTS: usize = 6000;
+const UNPACKS: usize = 3000;
+const PAIRS: usize = 3000;
+const ADJACENCIES: usize = 600;
 const MAX_ROWS: usize = 30;
 
 static mut X: [i16; MAX_D * MAX_ROWS + 2] = [0; MAX_D * MAX_ROWS + 2];
@@ -68,7 +73,7 @@ fn main() -> ! {
     let mut wbuf = [0i16; MAX_D + 2];
     let mut sums = [0i64; MAX_ROWS + 1];
     let mut sums32 = [0i32; MAX_ROWS + 1];
-    for _case in 0..1500 {
+    for _case in 0..DOTS {
         let d = length(&mut rng);
         let rows = rng.below(MAX_ROWS as u64 + 1);
         // Offsets 0 or 1 element: 4-byte aligned or not.
@@ -120,7 +125,7 @@ fn main() -> ! {
     let mut natural = [0i8; MAX_D];
     let mut packed = [0u8; MAX_D + 3];
     let mut out = [0i16; MAX_D + 1];
-    for _case in 0..1500 {
+    for _case in 0..UNPACKS {
         let d = length(&mut rng);
         let (po, oo) = (rng.below(4), rng.below(2));
         for v in natural[..d].iter_mut() {
@@ -142,7 +147,7 @@ fn main() -> ! {
     let mut packed2 = [[0u8; 256 + 3]; 2];
     let mut w2 = [0i16; 2 * 256 + 2];
     let (mut s0, mut s1) = ([0i32; MAX_ROWS], [0i32; MAX_ROWS]);
-    for _case in 0..600 {
+    for _case in 0..PAIRS {
         const D: [usize; 6] = [4, 16, 64, 128, 256, 100];
         let d = if rng.below(3) == 0 {
             4 * rng.below(65)
@@ -194,7 +199,7 @@ fn main() -> ! {
     // 256 (tails of 1 to 3 channels), h at any i16 offset, frac 0 to 15.
     let mut a = [0i16; 25 * 25];
     let mut out = [0i16; 25 * 256];
-    for _case in 0..200 {
+    for _case in 0..ADJACENCIES {
         let j = 1 + rng.below(25);
         let d = [4, 16, 64, 256, 7, 66][rng.below(6)];
         let frac = rng.below(16) as u32;
@@ -224,6 +229,6 @@ fn main() -> ! {
             }
         }
     }
-    write0(c"kernels: 1500 dot-product, 1500 unpacking, 600 two-row and 200 adjacency cases match the i64 reference\n");
+    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row and 600 adjacency cases match the i64 reference\n");
     exit(0)
 }
