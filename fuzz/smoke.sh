@@ -34,9 +34,10 @@ cargo run --release -q -p interaug-fuzz-common --bin fuzz-seeds -- \
 cargo test --release -q -p interaug-fuzz-common
 
 # -a: debug assertions and overflow checks on (an arithmetic overflow is a
-# crash). -s none: no sanitizer; the runtime has no unsafe code, so what
-# is looked for is panics, and without ASan the targets run about 5x
-# faster.
+# crash). -s none: no sanitizer; the runtime's only unsafe code (the
+# Cortex-M4/M7 and AVX-512 VNNI kernels) is not compiled into this x86-64
+# baseline build, so what is looked for is panics, and without ASan the
+# targets run about 5x faster.
 for t in $targets; do
     echo "=== fuzz/smoke.sh: $t for $secs s ==="
     cargo +nightly fuzz run -a -s none "$t" "corpus/$t" -- \
