@@ -142,32 +142,26 @@ pub fn linear_range(
         if widen(l, o, 0, w) < d_in {
             return;
         }
-        let rq = l.requant(o);
-        if narrow {
-            let b = l.bias(o);
-            let mut r0 = 0;
-            for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
-                let m = (xs.len() / d_in).min(rows.saturating_sub(r0)).min(SUMS);
-                let sums = &mut sums32[..m];
-                dot_rows_w8_i32(w, xs, sums);
-                requantize_into_i32(sums, b, rq, relu, out, r0 * stride + (o - o0), stride);
-                r0 += m;
-            }
-            continue;
-        }
-        let b = i64::from(l.bias(o));
+        let (b, rq) = (l.bias(o), l.requant(o));
         // The widened row serves every row of x, [SUMS] at a time: the dot
         // products first, then their requantization.
         let mut r0 = 0;
         for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
             let m = (xs.len() / d_in).min(rows.saturating_sub(r0)).min(SUMS);
-            let sums = &mut sums[..m];
-            if l.bits == 16 {
-                dot_rows_w16(w, xs, sums);
+            let at = r0 * stride + (o - o0);
+            if narrow {
+                let sums = &mut sums32[..m];
+                dot_rows_w8_i32(w, xs, sums);
+                requantize_into(sums, b, rq, relu, out, at, stride);
             } else {
-                dot_rows_w8(w, xs, sums);
+                let sums = &mut sums[..m];
+                if l.bits == 16 {
+                    dot_rows_w16(w, xs, sums);
+                } else {
+                    dot_rows_w8(w, xs, sums);
+                }
+                requantize_into(sums, b, rq, relu, out, at, stride);
             }
-            requantize_into(sums, b, rq, relu, out, r0 * stride + (o - o0), stride);
             r0 += m;
         }
     }
@@ -220,8 +214,8 @@ fn paired(
                 return o;
             }
             let at = r * stride + (o - o0);
-            requantize_into_i32(t0, b0, q0, relu, out, at, stride);
-            requantize_into_i32(t1, b1, q1, relu, out, at + 1, stride);
+            requantize_into(t0, b0, q0, relu, out, at, stride);
+            requantize_into(t1, b1, q1, relu, out, at + 1, stride);
             r += m;
         }
         o += 2;
@@ -229,46 +223,87 @@ fn paired(
     o
 }
 
+/// The usual requantizer in its fast form: for a right shift `s` of 32 to
+/// 62 (scale below 1/2) and a value `v` that fits `i32`, the high word of
+/// `v · m + 2^(s−1)` shifted right by `s − 32` is `⌊(v · m + 2^(s−1)) /
+/// 2^s⌋` (floor division composes): one 32 × 32 → 64 multiply-accumulate
+/// and one shift (`SMLAL`, `ASR` on Cortex-M), the same integer as
+/// [`Requant::apply`], which takes every other case.
+#[derive(Clone, Copy)]
+struct Fast {
+    m: i64,
+    half: i64,
+    hs: u32,
+}
+
+impl Fast {
+    /// `Some` for a right shift of 32 to 62 bits.
+    #[inline]
+    fn new(rq: Requant) -> Option<Self> {
+        let s = 31 + i32::from(rq.shift);
+        (32..=62).contains(&s).then(|| Self {
+            m: i64::from(rq.multiplier),
+            half: 1i64 << (s - 1),
+            hs: (s - 32) as u32,
+        })
+    }
+
+    /// The rounded, shifted value of `v32` (before saturation).
+    #[inline]
+    fn apply(self, v32: i32) -> i32 {
+        // |v32 · m| ≤ 2^62, plus 2^61 fits; the high word fits i32.
+        ((i64::from(v32) * self.m + self.half) >> 32) as i32 >> self.hs
+    }
+}
+
+/// `r` saturated to `i16`, then `max(·, 0)` if `relu`. `max` then `min`,
+/// not `clamp`: clamp's `lo ≤ hi` assertion is a panic path the optimiser
+/// cannot remove for a run-time `relu`.
+#[inline]
+fn narrow(r: i32, relu: bool) -> i16 {
+    let lo = if relu { 0 } else { i32::from(i16::MIN) };
+    r.max(lo).min(i32::from(i16::MAX)) as i16
+}
+
+/// A sum the requantization loops take: `i32` (the `i8` layers of at most
+/// [`I8_CHUNK`] inputs) or `i64`.
+trait Sum: Copy {
+    /// The low word of `self + b` and whether that is the whole sum.
+    fn biased(self, b: i32) -> (i32, bool);
+    /// `self + b`, exact.
+    fn wide(self, b: i32) -> i64;
+}
+
+impl Sum for i32 {
+    #[inline]
+    fn biased(self, b: i32) -> (i32, bool) {
+        let (v, overflow) = self.overflowing_add(b);
+        (v, !overflow)
+    }
+    #[inline]
+    fn wide(self, b: i32) -> i64 {
+        i64::from(self) + i64::from(b)
+    }
+}
+
+impl Sum for i64 {
+    #[inline]
+    fn biased(self, b: i32) -> (i32, bool) {
+        let v = self.wrapping_add(i64::from(b));
+        (v as i32, v == i64::from(v as i32))
+    }
+    #[inline]
+    fn wide(self, b: i32) -> i64 {
+        self.wrapping_add(i64::from(b))
+    }
+}
+
 /// `out[start + k · stride] = requantize(sums[k] + b)` for one output
 /// channel (`stride ≥ 1`; positions past the end of `out` are skipped), the
-/// same integer as [`requantize`] for each.
-///
-/// The usual requantizer (scale below 1/2, i.e. a right shift `s` of 32 to
-/// 62) with a sum that fits `i32` takes the fast form: the high word of
-/// `v · m + 2^(s−1)` shifted right by `s − 32` is `⌊(v · m + 2^(s−1)) /
-/// 2^s⌋` (floor division composes), one 32 × 32 → 64 multiply-accumulate,
-/// one shift and one saturation (`SMLAL`, `ASR`, `SSAT`/`USAT` on
-/// Cortex-M). Anything else goes through [`Requant::apply`].
-fn requantize_into(
-    sums: &[i64],
-    b: i64,
-    rq: Requant,
-    relu: bool,
-    out: &mut [i16],
-    start: usize,
-    stride: usize,
-) {
-    let dst = out.get_mut(start..).unwrap_or(&mut []);
-    let s = 31 + i32::from(rq.shift);
-    let stride = stride.max(1);
-    if (32..=62).contains(&s) {
-        if relu {
-            requantize_fast::<true>(sums, b, rq, dst, stride);
-        } else {
-            requantize_fast::<false>(sums, b, rq, dst, stride);
-        }
-    } else {
-        for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
-            *y = requantize(v.wrapping_add(b), rq, relu);
-        }
-    }
-}
-
-/// [`requantize_into`] for `i32` sums and an `i32` bias (the `i8` layers
-/// of at most [`I8_CHUNK`] inputs): the same integers; the sum plus bias is
-/// formed in `i32` when it fits, as `i64` otherwise.
-fn requantize_into_i32(
-    sums: &[i32],
+/// same integer as [`requantize`] for each, in the [`Fast`] form where it
+/// applies.
+fn requantize_into<S: Sum>(
+    sums: &[S],
     b: i32,
     rq: Requant,
     relu: bool,
@@ -277,96 +312,47 @@ fn requantize_into_i32(
     stride: usize,
 ) {
     let dst = out.get_mut(start..).unwrap_or(&mut []);
-    let s = 31 + i32::from(rq.shift);
     let stride = stride.max(1);
-    if (32..=62).contains(&s) {
-        if relu {
-            requantize_fast_i32::<true>(sums, b, rq, dst, stride);
-        } else {
-            requantize_fast_i32::<false>(sums, b, rq, dst, stride);
-        }
-    } else {
-        for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
-            *y = requantize(i64::from(v) + i64::from(b), rq, relu);
+    match (Fast::new(rq), relu) {
+        (Some(f), true) => requantize_fast::<S, true>(sums, b, rq, f, dst, stride),
+        (Some(f), false) => requantize_fast::<S, false>(sums, b, rq, f, dst, stride),
+        (None, _) => {
+            for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
+                *y = requantize(v.wide(b), rq, relu);
+            }
         }
     }
 }
 
-/// The fast form of [`requantize_into_i32`] (`31 + rq.shift` in
-/// `32 ..= 62`): as [`requantize_fast`], on `i32` sums.
+/// The [`Fast`] loop of [`requantize_into`].
 #[inline]
-fn requantize_fast_i32<const RELU: bool>(
-    sums: &[i32],
+fn requantize_fast<S: Sum, const RELU: bool>(
+    sums: &[S],
     b: i32,
     rq: Requant,
+    f: Fast,
     dst: &mut [i16],
     stride: usize,
 ) {
-    let s = 31 + i32::from(rq.shift);
-    let (m, hs) = (i64::from(rq.multiplier), (s - 32).clamp(0, 31) as u32);
-    let half = 1i64 << (s - 1).clamp(0, 62);
     for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
-        let (v32, overflow) = v.overflowing_add(b);
-        // |v32 · m| ≤ 2^62, plus 2^61 fits; the high word fits i32.
-        let r = ((i64::from(v32) * m + half) >> 32) as i32 >> hs;
-        let fast = if RELU {
-            r.clamp(0, i32::from(i16::MAX)) as i16
-        } else {
-            r.clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16
-        };
-        *y = if overflow {
-            requantize(i64::from(v) + i64::from(b), rq, RELU)
-        } else {
+        // The fast result from the low word, computed before the test so
+        // that the multiply stays a 32 × 32 one; used only if the sum fits.
+        let (v32, fits) = v.biased(b);
+        let fast = narrow(f.apply(v32), RELU);
+        *y = if fits {
             fast
+        } else {
+            requantize(v.wide(b), rq, RELU)
         };
     }
 }
 
-/// [`requantize`] of one sum with the fast form of [`requantize_into`]
-/// when it applies (the same integer).
+/// [`requantize`] of one sum, in the [`Fast`] form where it applies.
 #[inline]
 fn requantize_one(v: i64, rq: Requant, relu: bool) -> i16 {
-    let s = 31 + i32::from(rq.shift);
-    let v32 = v as i32;
-    if (32..=62).contains(&s) && v == i64::from(v32) {
-        let half = 1i64 << (s - 1);
-        let r = ((i64::from(v32) * i64::from(rq.multiplier) + half) >> 32) as i32 >> (s - 32);
-        let lo = if relu { 0 } else { i32::from(i16::MIN) };
-        r.clamp(lo, i32::from(i16::MAX)) as i16
-    } else {
-        requantize(v, rq, relu)
-    }
-}
-
-/// The fast form of [`requantize_into`] (`31 + rq.shift` in `32 ..= 62`).
-#[inline]
-fn requantize_fast<const RELU: bool>(
-    sums: &[i64],
-    b: i64,
-    rq: Requant,
-    dst: &mut [i16],
-    stride: usize,
-) {
-    let s = 31 + i32::from(rq.shift);
-    let (m, hs) = (i64::from(rq.multiplier), (s - 32).clamp(0, 31) as u32);
-    let half = 1i64 << (s - 1).clamp(0, 62);
-    for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
-        let v = v.wrapping_add(b);
-        // The fast result from the low word, computed before the test so
-        // that the multiply stays a 32 × 32 one (|v32 · m| ≤ 2^62, plus
-        // 2^61 fits; the high word fits i32); used only if v fits i32.
-        let v32 = v as i32;
-        let r = ((i64::from(v32) * m + half) >> 32) as i32 >> hs;
-        let fast = if RELU {
-            r.clamp(0, i32::from(i16::MAX)) as i16
-        } else {
-            r.clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16
-        };
-        *y = if v == i64::from(v32) {
-            fast
-        } else {
-            requantize(v, rq, RELU)
-        };
+    match (Fast::new(rq), v.biased(0)) {
+        (Some(f), (v32, true)) => narrow(f.apply(v32), relu),
+        _ => requantize(v, rq, relu),
     }
 }
 
@@ -396,7 +382,7 @@ fn blocked(
     let mut ob = o0;
     while ob < end {
         let nb = OUT_BLOCK.min(end - ob);
-        let mut bias = [0i64; OUT_BLOCK];
+        let mut bias = [0i32; OUT_BLOCK];
         let mut rq = [Requant::IDENTITY; OUT_BLOCK];
         let mut row = [0i16; SMALL_INPUTS];
         let row = row.get_mut(..d_in).unwrap_or(&mut []);
@@ -405,7 +391,7 @@ fn blocked(
                 if widen(l, ob + i, 0, row) < d_in {
                     return;
                 }
-                bias[i] = i64::from(l.bias(ob + i));
+                bias[i] = l.bias(ob + i);
                 rq[i] = l.requant(ob + i);
             } else {
                 row.iter_mut().for_each(|v| *v = 0);
@@ -434,7 +420,7 @@ fn blocked(
                 _ => {
                     for (i, &s) in sums.iter().enumerate().take(nb) {
                         if let Some(dst) = out.get_mut(at + i) {
-                            *dst = requantize_one(s.wrapping_add(bias[i]), rq[i], relu);
+                            *dst = requantize_one(s.wide(bias[i]), rq[i], relu);
                         }
                     }
                 }
@@ -444,16 +430,15 @@ fn blocked(
     }
 }
 
-/// The requantizers of one output block in lane form, for
-/// [`requantize_fast`]'s formula applied to all [`OUT_BLOCK`] outputs at
-/// once (straight-line lane arithmetic that vectorises: `VPMULDQ`,
-/// `VPSRAVD`, clamps): only when every requantizer has a right shift of 32
-/// to 62 (`None` otherwise).
+/// The requantizers of one output block in lane form, the [`Fast`] form
+/// applied to all [`OUT_BLOCK`] outputs at once (straight-line lane
+/// arithmetic that vectorises: `VPMULDQ`, `VPSRAVD`, clamps): only when
+/// every requantizer has one (`None` otherwise).
 struct Lanes {
     m: [i64; OUT_BLOCK],
     half: [i64; OUT_BLOCK],
     hs: [u32; OUT_BLOCK],
-    lo: i32,
+    relu: bool,
 }
 
 impl Lanes {
@@ -462,16 +447,11 @@ impl Lanes {
             m: [0; OUT_BLOCK],
             half: [0; OUT_BLOCK],
             hs: [0; OUT_BLOCK],
-            lo: if relu { 0 } else { i32::from(i16::MIN) },
+            relu,
         };
-        for (i, r) in rq.iter().enumerate() {
-            let s = 31 + i32::from(r.shift);
-            if !(32..=62).contains(&s) {
-                return None;
-            }
-            q.m[i] = i64::from(r.multiplier);
-            q.half[i] = 1i64 << (s - 1);
-            q.hs[i] = (s - 32) as u32;
+        for (i, &r) in rq.iter().enumerate() {
+            let f = Fast::new(r)?;
+            (q.m[i], q.half[i], q.hs[i]) = (f.m, f.half, f.hs);
         }
         Some(q)
     }
@@ -479,18 +459,18 @@ impl Lanes {
     /// The requantized block, or `None` if some sum plus bias does not
     /// fit `i32` (then the caller requantizes output by output).
     #[inline]
-    fn apply(&self, sums: &[i64; OUT_BLOCK], bias: &[i64; OUT_BLOCK]) -> Option<[i16; OUT_BLOCK]> {
+    fn apply(&self, sums: &[i64; OUT_BLOCK], bias: &[i32; OUT_BLOCK]) -> Option<[i16; OUT_BLOCK]> {
         let mut y = [0i16; OUT_BLOCK];
         let mut fits = true;
         for i in 0..OUT_BLOCK {
-            let v = sums[i].wrapping_add(bias[i]);
-            let v32 = v as i32;
-            fits &= v == i64::from(v32);
-            // As in requantize_fast: |v32 · m| ≤ 2^62, plus 2^61 fits.
-            let r = ((i64::from(v32) * self.m[i] + self.half[i]) >> 32) as i32 >> self.hs[i];
-            // max then min, not clamp: clamp's `lo ≤ hi` assertion is a
-            // panic path the optimiser cannot remove for a runtime `lo`.
-            y[i] = r.max(self.lo).min(i32::from(i16::MAX)) as i16;
+            let (v32, ok) = sums[i].biased(bias[i]);
+            fits &= ok;
+            let f = Fast {
+                m: self.m[i],
+                half: self.half[i],
+                hs: self.hs[i],
+            };
+            y[i] = narrow(f.apply(v32), self.relu);
         }
         fits.then_some(y)
     }
