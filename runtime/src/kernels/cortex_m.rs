@@ -41,6 +41,95 @@ use core::arch::asm;
 
 use super::I8_CHUNK;
 
+/// One group of four inputs of [`dot3`]: one `LDRD` of weights, three of activations, six `SMLAD`s.
+macro_rules! group_3x1 {
+    () => {
+        concat!(
+            "ldrd {w0}, {w1}, [{wp}], #8\n",
+            "ldrd {v0}, {v1}, [{p0}], #8\n",
+            "smlad {a0}, {w0}, {v0}, {a0}\n",
+            "smlad {a0}, {w1}, {v1}, {a0}\n",
+            "ldrd {v0}, {v1}, [{p1}], #8\n",
+            "smlad {a1}, {w0}, {v0}, {a1}\n",
+            "smlad {a1}, {w1}, {v1}, {a1}\n",
+            "ldrd {v0}, {v1}, [{p2}], #8\n",
+            "smlad {a2}, {w0}, {v0}, {a2}\n",
+            "smlad {a2}, {w1}, {v1}, {a2}\n",
+        )
+    };
+}
+
+/// One group of four inputs of [`dot2`].
+macro_rules! group_2x1 {
+    () => {
+        concat!(
+            "ldrd {w0}, {w1}, [{wp}], #8\n",
+            "ldrd {v0}, {v1}, [{p0}], #8\n",
+            "smlad {a0}, {w0}, {v0}, {a0}\n",
+            "smlad {a0}, {w1}, {v1}, {a0}\n",
+            "ldrd {v0}, {v1}, [{p1}], #8\n",
+            "smlad {a1}, {w0}, {v0}, {a1}\n",
+            "smlad {a1}, {w1}, {v1}, {a1}\n",
+        )
+    };
+}
+
+/// One group of four inputs of [`dot1`].
+macro_rules! group_1x1 {
+    () => {
+        concat!(
+            "ldrd {w0}, {w1}, [{wp}], #8\n",
+            "ldrd {v0}, {v1}, [{p0}], #8\n",
+            "smlad {a0}, {w0}, {v0}, {a0}\n",
+            "smlad {a0}, {w1}, {v1}, {a0}\n",
+        )
+    };
+}
+
+/// One group of four inputs of [`pass2x2`]: two `LDRD`s of weights (rows 0 and 1, interleaved), two of activations (joint 1 at the immediate offset `S`, joint 0 post-incremented), eight `SMLAD`s.
+macro_rules! group_2x2 {
+    () => {
+        concat!(
+            "ldrd {w1a}, {w1b}, [{wp}, #8]\n",
+            "ldrd {w0a}, {w0b}, [{wp}], #16\n",
+            "ldrd {v0}, {v1}, [{xp}, #{s}]\n",
+            "smlad {a01}, {w0a}, {v0}, {a01}\n",
+            "smlad {a01}, {w0b}, {v1}, {a01}\n",
+            "smlad {a11}, {w1a}, {v0}, {a11}\n",
+            "smlad {a11}, {w1b}, {v1}, {a11}\n",
+            "ldrd {v0}, {v1}, [{xp}], #8\n",
+            "smlad {a00}, {w0a}, {v0}, {a00}\n",
+            "smlad {a00}, {w0b}, {v1}, {a00}\n",
+            "smlad {a10}, {w1a}, {v0}, {a10}\n",
+            "smlad {a10}, {w1b}, {v1}, {a10}\n",
+        )
+    };
+}
+
+/// One pair of inputs of [`dot2_w16`]: one `LDR` of weights, two of activations, two `SMLALD`s.
+macro_rules! pair_w16_2 {
+    () => {
+        concat!(
+            "ldr {w}, [{wp}], #4\n",
+            "ldr {v}, [{p0}], #4\n",
+            "smlald {l0}, {h0}, {w}, {v}\n",
+            "ldr {v}, [{p1}], #4\n",
+            "smlald {l1}, {h1}, {w}, {v}\n",
+        )
+    };
+}
+
+/// One pair of inputs of [`dot1_w16`].
+macro_rules! pair_w16_1 {
+    () => {
+        concat!(
+            "ldr {w}, [{wp}], #4\n",
+            "ldr {v}, [{p0}], #4\n",
+            "smlald {l0}, {h0}, {w}, {v}\n",
+        )
+    };
+}
+
 /// Inputs per unrolled iteration of the dot-product loops (four `LDRD`
 /// groups of four `i16`).
 const UNROLL: usize = 16;
@@ -147,46 +236,10 @@ fn dot3(w: &[i16], x0: &[i16], x1: &[i16], x2: &[i16]) -> [i32; 3] {
         let end = wp.add(n);
         asm!(
             "2:",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {v0}, {v1}, [{p1}], #8",
-            "smlad {a1}, {w0}, {v0}, {a1}",
-            "smlad {a1}, {w1}, {v1}, {a1}",
-            "ldrd {v0}, {v1}, [{p2}], #8",
-            "smlad {a2}, {w0}, {v0}, {a2}",
-            "smlad {a2}, {w1}, {v1}, {a2}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {v0}, {v1}, [{p1}], #8",
-            "smlad {a1}, {w0}, {v0}, {a1}",
-            "smlad {a1}, {w1}, {v1}, {a1}",
-            "ldrd {v0}, {v1}, [{p2}], #8",
-            "smlad {a2}, {w0}, {v0}, {a2}",
-            "smlad {a2}, {w1}, {v1}, {a2}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {v0}, {v1}, [{p1}], #8",
-            "smlad {a1}, {w0}, {v0}, {a1}",
-            "smlad {a1}, {w1}, {v1}, {a1}",
-            "ldrd {v0}, {v1}, [{p2}], #8",
-            "smlad {a2}, {w0}, {v0}, {a2}",
-            "smlad {a2}, {w1}, {v1}, {a2}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {v0}, {v1}, [{p1}], #8",
-            "smlad {a1}, {w0}, {v0}, {a1}",
-            "smlad {a1}, {w1}, {v1}, {a1}",
-            "ldrd {v0}, {v1}, [{p2}], #8",
-            "smlad {a2}, {w0}, {v0}, {a2}",
-            "smlad {a2}, {w1}, {v1}, {a2}",
+            group_3x1!(),
+            group_3x1!(),
+            group_3x1!(),
+            group_3x1!(),
             "cmp {wp}, {end}",
             "bne 2b",
             wp = inout(reg) wp => _,
@@ -221,34 +274,10 @@ fn dot2(w: &[i16], x0: &[i16], x1: &[i16]) -> [i32; 2] {
         let end = wp.add(n);
         asm!(
             "2:",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {v0}, {v1}, [{p1}], #8",
-            "smlad {a1}, {w0}, {v0}, {a1}",
-            "smlad {a1}, {w1}, {v1}, {a1}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {v0}, {v1}, [{p1}], #8",
-            "smlad {a1}, {w0}, {v0}, {a1}",
-            "smlad {a1}, {w1}, {v1}, {a1}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {v0}, {v1}, [{p1}], #8",
-            "smlad {a1}, {w0}, {v0}, {a1}",
-            "smlad {a1}, {w1}, {v1}, {a1}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {v0}, {v1}, [{p1}], #8",
-            "smlad {a1}, {w0}, {v0}, {a1}",
-            "smlad {a1}, {w1}, {v1}, {a1}",
+            group_2x1!(),
+            group_2x1!(),
+            group_2x1!(),
+            group_2x1!(),
             "cmp {wp}, {end}",
             "bne 2b",
             wp = inout(reg) wp => _,
@@ -281,22 +310,10 @@ fn dot1(w: &[i16], x0: &[i16]) -> i32 {
         let end = wp.add(n);
         asm!(
             "2:",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
-            "ldrd {w0}, {w1}, [{wp}], #8",
-            "ldrd {v0}, {v1}, [{p0}], #8",
-            "smlad {a0}, {w0}, {v0}, {a0}",
-            "smlad {a0}, {w1}, {v1}, {a0}",
+            group_1x1!(),
+            group_1x1!(),
+            group_1x1!(),
+            group_1x1!(),
             "cmp {wp}, {end}",
             "bne 2b",
             wp = inout(reg) wp => _,
@@ -402,54 +419,10 @@ fn pass2x2<const S: usize>(w2: &[i16], xs: &[i16]) -> [i32; 4] {
         asm!(
             "str {w0a}, [sp, #-8]!",
             "2:",
-            "ldrd {w1a}, {w1b}, [{wp}, #8]",
-            "ldrd {w0a}, {w0b}, [{wp}], #16",
-            "ldrd {v0}, {v1}, [{xp}, #{s}]",
-            "smlad {a01}, {w0a}, {v0}, {a01}",
-            "smlad {a01}, {w0b}, {v1}, {a01}",
-            "smlad {a11}, {w1a}, {v0}, {a11}",
-            "smlad {a11}, {w1b}, {v1}, {a11}",
-            "ldrd {v0}, {v1}, [{xp}], #8",
-            "smlad {a00}, {w0a}, {v0}, {a00}",
-            "smlad {a00}, {w0b}, {v1}, {a00}",
-            "smlad {a10}, {w1a}, {v0}, {a10}",
-            "smlad {a10}, {w1b}, {v1}, {a10}",
-            "ldrd {w1a}, {w1b}, [{wp}, #8]",
-            "ldrd {w0a}, {w0b}, [{wp}], #16",
-            "ldrd {v0}, {v1}, [{xp}, #{s}]",
-            "smlad {a01}, {w0a}, {v0}, {a01}",
-            "smlad {a01}, {w0b}, {v1}, {a01}",
-            "smlad {a11}, {w1a}, {v0}, {a11}",
-            "smlad {a11}, {w1b}, {v1}, {a11}",
-            "ldrd {v0}, {v1}, [{xp}], #8",
-            "smlad {a00}, {w0a}, {v0}, {a00}",
-            "smlad {a00}, {w0b}, {v1}, {a00}",
-            "smlad {a10}, {w1a}, {v0}, {a10}",
-            "smlad {a10}, {w1b}, {v1}, {a10}",
-            "ldrd {w1a}, {w1b}, [{wp}, #8]",
-            "ldrd {w0a}, {w0b}, [{wp}], #16",
-            "ldrd {v0}, {v1}, [{xp}, #{s}]",
-            "smlad {a01}, {w0a}, {v0}, {a01}",
-            "smlad {a01}, {w0b}, {v1}, {a01}",
-            "smlad {a11}, {w1a}, {v0}, {a11}",
-            "smlad {a11}, {w1b}, {v1}, {a11}",
-            "ldrd {v0}, {v1}, [{xp}], #8",
-            "smlad {a00}, {w0a}, {v0}, {a00}",
-            "smlad {a00}, {w0b}, {v1}, {a00}",
-            "smlad {a10}, {w1a}, {v0}, {a10}",
-            "smlad {a10}, {w1b}, {v1}, {a10}",
-            "ldrd {w1a}, {w1b}, [{wp}, #8]",
-            "ldrd {w0a}, {w0b}, [{wp}], #16",
-            "ldrd {v0}, {v1}, [{xp}, #{s}]",
-            "smlad {a01}, {w0a}, {v0}, {a01}",
-            "smlad {a01}, {w0b}, {v1}, {a01}",
-            "smlad {a11}, {w1a}, {v0}, {a11}",
-            "smlad {a11}, {w1b}, {v1}, {a11}",
-            "ldrd {v0}, {v1}, [{xp}], #8",
-            "smlad {a00}, {w0a}, {v0}, {a00}",
-            "smlad {a00}, {w0b}, {v1}, {a00}",
-            "smlad {a10}, {w1a}, {v0}, {a10}",
-            "smlad {a10}, {w1b}, {v1}, {a10}",
+            group_2x2!(),
+            group_2x2!(),
+            group_2x2!(),
+            group_2x2!(),
             "ldr {w0a}, [sp]",
             "cmp {wp}, {w0a}",
             "bne 2b",
@@ -691,16 +664,8 @@ fn dot2_w16(w: &[i16], x0: &[i16], x1: &[i16]) -> [i64; 2] {
         let end = wp.add(n);
         asm!(
             "2:",
-            "ldr {w}, [{wp}], #4",
-            "ldr {v}, [{p0}], #4",
-            "smlald {l0}, {h0}, {w}, {v}",
-            "ldr {v}, [{p1}], #4",
-            "smlald {l1}, {h1}, {w}, {v}",
-            "ldr {w}, [{wp}], #4",
-            "ldr {v}, [{p0}], #4",
-            "smlald {l0}, {h0}, {w}, {v}",
-            "ldr {v}, [{p1}], #4",
-            "smlald {l1}, {h1}, {w}, {v}",
+            pair_w16_2!(),
+            pair_w16_2!(),
             "cmp {wp}, {end}",
             "bne 2b",
             wp = inout(reg) wp => _,
@@ -733,12 +698,8 @@ fn dot1_w16(w: &[i16], x0: &[i16]) -> i64 {
         let end = wp.add(n);
         asm!(
             "2:",
-            "ldr {w}, [{wp}], #4",
-            "ldr {v}, [{p0}], #4",
-            "smlald {l0}, {h0}, {w}, {v}",
-            "ldr {w}, [{wp}], #4",
-            "ldr {v}, [{p0}], #4",
-            "smlald {l0}, {h0}, {w}, {v}",
+            pair_w16_1!(),
+            pair_w16_1!(),
             "cmp {wp}, {end}",
             "bne 2b",
             wp = inout(reg) wp => _,
