@@ -15,6 +15,7 @@ use interaug_runtime::kernels::{
     dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, matmul_adjacency, pack_i8_row,
     unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
 };
+use interaug_runtime::sampler::{mix, GAMMA};
 
 const MAX_D: usize = 300;
 /// Cases per kernel (about 10 s of QEMU time in all).
@@ -26,15 +27,14 @@ const MAX_ROWS: usize = 30;
 
 static mut X: [i16; MAX_D * MAX_ROWS + 2] = [0; MAX_D * MAX_ROWS + 2];
 
-/// xorshift64*: the test's own stream (independent of the runtime).
+/// The project's test stream (SplitMix64, stepped with the sampler's
+/// `GAMMA` and `mix` like the runtime's and the host tests' streams).
 struct Rng(u64);
 
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        self.0 = self.0.wrapping_add(GAMMA);
+        mix(self.0)
     }
     fn below(&mut self, n: u64) -> usize {
         (self.next() % n.max(1)) as usize
@@ -56,6 +56,13 @@ fn length(rng: &mut Rng) -> usize {
     } else {
         rng.below(MAX_D as u64 + 1)
     }
+}
+
+/// The reference: `Σₖ w[k] · x[k]` in `i64`.
+fn exact<W: Copy + Into<i64>>(w: &[W], x: &[i16]) -> i64 {
+    w.iter()
+        .zip(x)
+        .fold(0, |a, (&p, &q)| a + p.into() * i64::from(q))
 }
 
 fn fail(what: &core::ffi::CStr) -> ! {
@@ -108,10 +115,7 @@ fn main() -> ! {
             dot_rows_w8(w, x, sums);
         }
         for (r, &s) in sums.iter().enumerate() {
-            let want = w
-                .iter()
-                .zip(&x[r * d..(r + 1) * d])
-                .fold(0i64, |a, (&p, &q)| a + i64::from(p) * i64::from(q));
+            let want = exact(w, &x[r * d..(r + 1) * d]);
             if s != want {
                 fail(if wide {
                     c"dot_rows_w16"
@@ -184,10 +188,7 @@ fn main() -> ! {
         }
         for r in 0..rows {
             for (k, s) in [(0, &s0), (1, &s1)] {
-                let want = nat2[k][..d]
-                    .iter()
-                    .zip(&x[r * d..(r + 1) * d])
-                    .fold(0i64, |a, (&p, &q)| a + i64::from(p) * i64::from(q));
+                let want = exact(&nat2[k][..d], &x[r * d..(r + 1) * d]);
                 if i64::from(s[r]) != want {
                     fail(c"dot2_rows_w8_i32");
                 }
