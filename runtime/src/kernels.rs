@@ -66,6 +66,16 @@ mod cortex_m;
 ))]
 mod x86;
 
+/// The AVX2 kernels of x86-64 builds that enable AVX2 but not AVX-512 VNNI
+/// (e.g. `-C target-cpu=native` on an AMD Zen 3): the same integers as the
+/// portable code.
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    not(target_feature = "avx512vnni")
+))]
+mod avx2;
+
 /// Products summed in one `i32` partial sum by [`dot_w8`] before widening
 /// to `i64`.
 ///
@@ -340,6 +350,56 @@ pub fn dot2_rows_w8_i32(
             }
         }
         (*s0, *s1) = (a0, a1);
+    }
+    true
+}
+
+/// Output rows of an `i8` layer taken per pass by [`dot4_packed_rows_w8_i32`].
+pub const QUAD: usize = 4;
+
+/// Whether linear layers with `i8` weights take [`QUAD`] output rows per
+/// pass straight from the packed blob rows ([`dot4_packed_rows_w8_i32`]):
+/// on x86-64 builds with AVX2 but without AVX-512 VNNI (whose builds keep
+/// the one-row `VPDPWSSD` kernel of `x86`), where the kernel widens the
+/// four rows once and shares every activation load between them. The same
+/// integers either way.
+pub const QUAD_ROWS: bool = cfg!(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    not(target_feature = "avx512vnni")
+));
+
+/// Four output rows of an `i8` layer at once, read packed (the blob
+/// layout, `d` bytes each) from `rows`: `sums[4 · r + i]` is the exact
+/// `i32` chunk sum (as [`dot_rows_w8_i32`]) of row `i` with row `r` of `x`
+/// (`[rows, d]`), for `r < m = min(x.len() / d, sums.len() / 4)`. `d` must
+/// be positive, at most [`I8_CHUNK`] and each row at least `d` bytes;
+/// otherwise nothing is written and the result is `false`.
+pub fn dot4_packed_rows_w8_i32(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &mut [i32]) -> bool {
+    if d == 0 || d > I8_CHUNK || rows.iter().any(|r| r.len() < d) {
+        return false;
+    }
+    let m = (x.len() / d).min(sums.len() / QUAD);
+    let Some(x) = x.get(..m * d) else {
+        return false;
+    };
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        not(target_feature = "avx512vnni")
+    ))]
+    if avx2::dot4_packed_rows(rows, x, d, sums) {
+        return true;
+    }
+    let mut w = [0i16; I8_CHUNK];
+    let w = &mut w[..d];
+    for (i, row) in rows.iter().enumerate() {
+        unpack_i8_row(&row[..d], w);
+        for (r, xr) in x.chunks_exact(d).enumerate() {
+            if let Some(s) = sums.get_mut(QUAD * r + i) {
+                *s = dot_chunk(w, xr);
+            }
+        }
     }
     true
 }

@@ -13,9 +13,9 @@
 use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
 use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
-    block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8,
-    dot_rows_w8_i32, dot_w16, dot_w8, packed_index, unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
-    OUT_BLOCK, PAIRED_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
+    block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot4_packed_rows_w8_i32,
+    dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, packed_index, unpack_i8_row,
+    unpack_i8_rows2, I8_CHUNK, OUT_BLOCK, PAIRED_ROWS, QUAD, QUAD_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -132,7 +132,9 @@ pub fn linear_range(
     // i8 rows of at most one chunk: the sums are exact in i32.
     let narrow = l.bits == 8 && d_in <= I8_CHUNK;
     let mut o0_single = o0;
-    if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
+    if narrow && QUAD_ROWS {
+        o0_single = quad(l, x, rows, o0, end, relu, out, stride);
+    } else if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
         o0_single = paired(l, x, rows, o0, end, relu, out, stride, scratch);
     }
     let Some(w) = scratch.get_mut(..d_in) else {
@@ -219,6 +221,70 @@ fn paired(
             r += m;
         }
         o += 2;
+    }
+    o
+}
+
+/// The four-rows-per-pass form of the `i8` path of [`linear_range`]
+/// ([`QUAD_ROWS`]): outputs `o0, o0 + 1, …` by [`QUAD`], each group read
+/// packed from the record by [`dot4_packed_rows_w8_i32`] and run against
+/// every row of `x`. Returns the first output it did not compute (`end`
+/// less the `(end − o0) mod 4` last ones, or earlier if the kernel
+/// refuses the shape); the caller does the rest one row at a time.
+/// `inputs` must be at most [`I8_CHUNK`].
+#[allow(clippy::too_many_arguments)]
+fn quad(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    let mut s = [[0i32; QUAD]; SUMS];
+    let mut o = o0;
+    while o + QUAD <= end {
+        let mut group: [&[u8]; QUAD] = [&[]; QUAD];
+        let mut bias = [0i32; QUAD];
+        let mut rq = [Requant::IDENTITY; QUAD];
+        for (i, g) in group.iter_mut().enumerate() {
+            let Some(row) = l.weight.get((o + i) * d_in..(o + i + 1) * d_in) else {
+                return o;
+            };
+            *g = row;
+            (bias[i], rq[i]) = (l.bias(o + i), l.requant(o + i));
+        }
+        let lanes = Lanes::<QUAD>::new(&rq, relu);
+        let mut r = 0;
+        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+            let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
+            let (Some(xs), Some(t)) = (xs.get(..m * d_in), s.get_mut(..m)) else {
+                return o;
+            };
+            if !dot4_packed_rows_w8_i32(group, xs, d_in, t.as_flattened_mut()) {
+                return o;
+            }
+            // Joint by joint, the four outputs are adjacent in `out`.
+            for (k, sums) in t.iter().enumerate() {
+                let at = (r + k) * stride + (o - o0);
+                let fast = lanes.as_ref().and_then(|q| q.apply(sums, &bias));
+                match (fast, out.get_mut(at..at + QUAD)) {
+                    (Some(y), Some(dst)) => dst.copy_from_slice(&y),
+                    _ => {
+                        for (i, &v) in sums.iter().enumerate() {
+                            if let Some(dst) = out.get_mut(at + i) {
+                                *dst = requantize_one(v.wide(bias[i]), rq[i], relu);
+                            }
+                        }
+                    }
+                }
+            }
+            r += m;
+        }
+        o += QUAD;
     }
     o
 }
@@ -402,7 +468,7 @@ fn blocked(
                 }
             }
         }
-        let lanes = Lanes::new(&rq, relu);
+        let lanes = Lanes::<OUT_BLOCK>::new(&rq, relu);
         for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
             let sums = if l.bits == 16 {
                 block_dot_w16(tile, xr)
@@ -434,19 +500,19 @@ fn blocked(
 /// applied to all [`OUT_BLOCK`] outputs at once (straight-line lane
 /// arithmetic that vectorises: `VPMULDQ`, `VPSRAVD`, clamps): only when
 /// every requantizer has one (`None` otherwise).
-struct Lanes {
-    m: [i64; OUT_BLOCK],
-    half: [i64; OUT_BLOCK],
-    hs: [u32; OUT_BLOCK],
+struct Lanes<const N: usize> {
+    m: [i64; N],
+    half: [i64; N],
+    hs: [u32; N],
     relu: bool,
 }
 
-impl Lanes {
-    fn new(rq: &[Requant; OUT_BLOCK], relu: bool) -> Option<Self> {
+impl<const N: usize> Lanes<N> {
+    fn new(rq: &[Requant; N], relu: bool) -> Option<Self> {
         let mut q = Self {
-            m: [0; OUT_BLOCK],
-            half: [0; OUT_BLOCK],
-            hs: [0; OUT_BLOCK],
+            m: [0; N],
+            half: [0; N],
+            hs: [0; N],
             relu,
         };
         for (i, &r) in rq.iter().enumerate() {
@@ -459,10 +525,10 @@ impl Lanes {
     /// The requantized block, or `None` if some sum plus bias does not
     /// fit `i32` (then the caller requantizes output by output).
     #[inline]
-    fn apply(&self, sums: &[i64; OUT_BLOCK], bias: &[i32; OUT_BLOCK]) -> Option<[i16; OUT_BLOCK]> {
-        let mut y = [0i16; OUT_BLOCK];
+    fn apply<S: Sum>(&self, sums: &[S; N], bias: &[i32; N]) -> Option<[i16; N]> {
+        let mut y = [0i16; N];
         let mut fits = true;
-        for i in 0..OUT_BLOCK {
+        for i in 0..N {
             let (v32, ok) = sums[i].biased(bias[i]);
             fits &= ok;
             let f = Fast {
@@ -846,6 +912,62 @@ mod tests {
                 &mut [0; 3],
             );
             assert_eq!(done, o0);
+        }
+    }
+
+    /// The four-rows-per-pass path (AVX2 builds') against the model on any
+    /// target (the portable fallback elsewhere): every output it computes
+    /// is exact, it stops before the last `n mod 4` outputs, and input
+    /// widths the AVX2 kernel refuses (not a multiple of 16) still give
+    /// exact sums through the fallback.
+    #[test]
+    fn quad_path_vs_model() {
+        let mut rng = Rng(33);
+        for case in 0..150 {
+            let rows = 1 + rng.below(40) as usize;
+            let d_in = if rng.below(4) == 0 {
+                1 + rng.below(256) as usize
+            } else {
+                16 * (1 + rng.below(16) as usize)
+            };
+            let d_out = 1 + rng.below(20) as usize;
+            let relu = rng.below(2) == 0;
+            let mut l = Layer::random(&mut rng, 8, d_out, d_in);
+            if case % 3 == 0 {
+                // Extreme weights and activations: the i32 bound.
+                for (k, b) in l.w.iter_mut().enumerate() {
+                    *b = if k % 2 == 0 { 0x80 } else { 0x7F };
+                }
+                for (k, v) in l.natural.iter_mut().enumerate() {
+                    let packed = (k / d_in) * d_in + packed_index(k % d_in, d_in);
+                    *v = i32::from(l.w[packed] as i8);
+                }
+            }
+            let x: Vec<i16> = (0..rows * d_in)
+                .map(|k| {
+                    if case % 3 == 0 {
+                        [i16::MIN, i16::MAX][k % 2]
+                    } else {
+                        rng.i16()
+                    }
+                })
+                .collect();
+            let o0 = rng.below(d_out as u64) as usize;
+            let n = d_out - o0;
+            let mut tile = vec![i16::MIN; rows * n];
+            let done = quad(&l.rec(), &x, rows, o0, d_out, relu, &mut tile, n);
+            assert_eq!(done, o0 + n / QUAD * QUAD, "case {case}");
+            for r in 0..rows {
+                for o in o0..done {
+                    let want = model(
+                        l.sum(o, &x[r * d_in..(r + 1) * d_in]),
+                        l.bias[o],
+                        l.requant[o],
+                        relu,
+                    );
+                    assert_eq!(tile[r * n + o - o0], want, "case {case} r {r} o {o}");
+                }
+            }
         }
     }
 

@@ -3,7 +3,7 @@
 //! the model folder, in this process, and prints the times as JSON.
 //!
 //! ```text
-//! interaug-hostbench --blob B --model-dir D [--template pull] [--scale 1.2] [--runs 9] [--label L]
+//! interaug-hostbench --blob B --model-dir D [--template pull] [--scale 1.2] [--runs 9] [--float-runs N] [--label L]
 //! ```
 //!
 //! Only the task call is timed: the blob and the weights are read and
@@ -26,6 +26,7 @@ struct Args {
     template: String,
     scale: f32,
     runs: usize,
+    float_runs: Option<usize>,
     label: String,
 }
 
@@ -36,6 +37,7 @@ fn parse() -> Result<Args, String> {
         template: "pull".into(),
         scale: 1.2,
         runs: 9,
+        float_runs: None,
         label: String::new(),
     };
     let mut it = std::env::args().skip(1);
@@ -47,17 +49,30 @@ fn parse() -> Result<Args, String> {
             "--template" => a.template = v()?,
             "--scale" => a.scale = v()?.parse().map_err(|e| format!("--scale: {e}"))?,
             "--runs" => a.runs = v()?.parse().map_err(|e| format!("--runs: {e}"))?,
+            "--float-runs" => {
+                a.float_runs = Some(v()?.parse().map_err(|e| format!("--float-runs: {e}"))?)
+            }
             "--label" => a.label = v()?,
             _ => return Err(format!("unknown argument {k}")),
         }
     }
     if a.blob.as_os_str().is_empty() || a.model_dir.as_os_str().is_empty() {
-        return Err("usage: interaug-hostbench --blob B --model-dir D [--template T] [--scale S] [--runs N] [--label L]".into());
+        return Err("usage: interaug-hostbench --blob B --model-dir D [--template T] [--scale S] [--runs N] [--float-runs N] [--label L]".into());
     }
     if a.runs == 0 {
         return Err("--runs must be at least 1".into());
     }
     Ok(a)
+}
+
+/// This thread's CPU time in ms (Linux `/proc/thread-self/schedstat`,
+/// nanoseconds on the CPU), or `None` elsewhere: unlike wall-clock time it
+/// does not count the time other processes of a shared machine held the
+/// core.
+fn thread_cpu_ms() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns / 1e6)
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -104,17 +119,22 @@ fn run(a: &Args) -> Result<serde_json::Value, String> {
     let b_s = vec![host::to_fixed(a.scale, frac); sizes.joints - 1];
     let mut ws = host::workspace();
     let mut fixed_ms = Vec::new();
+    let mut fixed_cpu_ms = Vec::new();
     let mut digest = 0u32;
     for _ in 0..a.runs {
         let mut bytes_out: Vec<u8> = Vec::with_capacity(2 * 6 * sizes.joints * frames as usize);
         let mut sink = |_: Character, _: u32, f: &[i16]| {
             bytes_out.extend(f.iter().flat_map(|v| v.to_le_bytes()));
         };
+        let cpu = thread_cpu_ms();
         let t = Instant::now();
         model
             .retarget(&mut ws, index, &b_s, frac, Latents::Zero, &mut sink)
             .map_err(|e| e.to_string())?;
         fixed_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        if let (Some(c0), Some(c1)) = (cpu, thread_cpu_ms()) {
+            fixed_cpu_ms.push(c1 - c0);
+        }
         digest = crc32(&bytes_out);
     }
 
@@ -124,7 +144,7 @@ fn run(a: &Args) -> Result<serde_json::Value, String> {
     let b_s_f = vec![a.scale; dir.config.joints - 1];
     let lat = FloatLatents::zero(&dir.config);
     let mut float_ms = Vec::new();
-    for _ in 0..a.runs.div_ceil(3) {
+    for _ in 0..a.float_runs.unwrap_or(a.runs.div_ceil(3)) {
         let t = Instant::now();
         let out = float
             .retarget(tpl, &b_s_f, &lat, 0)
@@ -146,8 +166,10 @@ fn run(a: &Args) -> Result<serde_json::Value, String> {
         "fixed_ms": fixed_ms,
         "fixed_median_ms": median(&fixed_ms),
         "fixed_min_ms": fixed_ms.iter().copied().fold(f64::INFINITY, f64::min),
+        "fixed_cpu_ms": fixed_cpu_ms,
+        "fixed_cpu_min_ms": fixed_cpu_ms.iter().copied().fold(f64::INFINITY, f64::min),
         "float_ms": float_ms,
-        "float_median_ms": median(&float_ms),
+        "float_median_ms": if float_ms.is_empty() { f64::NAN } else { median(&float_ms) },
     }))
 }
 
