@@ -102,7 +102,7 @@ const _: () = {
 };
 
 /// `y · 4096` at which the table saturates (`y = 8`).
-const Y_SAT: u32 = 8 << 12;
+pub(crate) const Y_SAT: u32 = 8 << 12;
 
 /// Entry `i` of `table` widened, or the last entry past the end (the index
 /// arithmetic never goes past the end; this keeps the lookup total).

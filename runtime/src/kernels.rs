@@ -43,6 +43,7 @@
 //! [`packed_index`] the position of any single weight. `i16` weights are
 //! stored in natural order (little endian).
 
+use crate::activation::{sigmoid_q11, tanh_q11};
 use crate::fixed::{round_shift_i64, saturate_i16_i64};
 
 /// The `SMLAD`/`SXTB16` kernels of Cortex-M4/M7 (DSP extension, no MVE):
@@ -563,6 +564,227 @@ pub fn block_dot_w16(tile: &[[i16; OUT_BLOCK]], x: &[i16]) -> [i64; OUT_BLOCK] {
     acc
 }
 
+/// The fast requantizers of a group of [`QUAD`] output rows (the `Fast`
+/// form of `layers`: for a right shift `s` of 32 to 62 bits and a biased
+/// sum `v` that fits `i32`, `y = ((v · mult + half) >> 32) >> hs`,
+/// `half = 2^(s−1)`, `hs = s − 32`, then saturated to `i16` and clamped at
+/// `lo`, 0 for relu layers or `-32768`).
+#[derive(Clone, Copy, Debug)]
+pub struct QuadRequant {
+    /// Per row: the bias.
+    pub bias: [i32; QUAD],
+    /// Per row: the multiplier.
+    pub mult: [i32; QUAD],
+    /// Per row: `2^(s−1)`.
+    pub half: [i64; QUAD],
+    /// Per row: `s − 32`.
+    pub hs: [u32; QUAD],
+    /// The lower clamp (`0` or `-32768`).
+    pub lo: i16,
+}
+
+/// Requantizes the sums of [`dot4_packed_rows_w8_i32`] (`sums[r]`: joint
+/// `r`'s four rows) into `out[start + r · stride .. + 4]`, joint by joint
+/// from the first, and returns how many joints it did; the caller does
+/// the rest (on builds without a vector form, all of them). A joint is
+/// left to the caller, and the kernel stops, where a biased sum leaves
+/// `i32` or its four outputs do not fit `out`.
+pub fn requant_quads(
+    sums: &[[i32; QUAD]],
+    q: &QuadRequant,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) -> usize {
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        not(target_feature = "avx512vnni")
+    ))]
+    {
+        avx2::requant_quads(sums, q, out, start, stride)
+    }
+    #[cfg(not(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        not(target_feature = "avx512vnni")
+    )))]
+    {
+        let _ = (sums, q, out, start, stride);
+        0
+    }
+}
+
+/// The G-GRU's gates `r` and `u`: `a[i] = σ(a[i] + b[i])` (the sum
+/// saturated to `i16`, Q4.11; [`sigmoid_q11`]) over the common prefix.
+pub fn gate_sigmoid(a: &mut [i16], b: &[i16]) {
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        not(target_feature = "avx512vnni")
+    ))]
+    let (a, b) = {
+        let done = avx2::gate_sigmoid(a, b);
+        (
+            a.get_mut(done..).unwrap_or(&mut []),
+            b.get(done..).unwrap_or(&[]),
+        )
+    };
+    for (a, &b) in a.iter_mut().zip(b) {
+        *a = sigmoid_q11(a.saturating_add(b));
+    }
+}
+
+/// The G-GRU's candidate: `c[i] = tanh(x[i] + round(r[i] · c[i] / 2¹⁵))`
+/// (`r` Q0.15 in `[0, 32767]`, the sum saturated to `i16`, Q4.11;
+/// [`tanh_q11`]) over the common prefix.
+pub fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) {
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        not(target_feature = "avx512vnni")
+    ))]
+    let (c, x, r) = {
+        let done = avx2::gate_tanh(c, x, r);
+        (
+            c.get_mut(done..).unwrap_or(&mut []),
+            x.get(done..).unwrap_or(&[]),
+            r.get(done..).unwrap_or(&[]),
+        )
+    };
+    for ((c, &xc), &rr) in c.iter_mut().zip(x).zip(r) {
+        let rhc = round_shift_i64(i64::from(rr) * i64::from(*c), 15);
+        *c = tanh_q11(saturate_i16_i64(i64::from(xc) + rhc));
+    }
+}
+
+/// The G-GRU's state update `h ← u ⊙ h + (1 − u) ⊙ c`: `h[i] =
+/// sat16(round((8 · u[i] · h[i] + (32768 − u[i]) · c[i]) / 2¹⁸))` (`u`
+/// Q0.15 in `[0, 32767]`, `h` Q3.12, `c` Q0.15) over the common prefix.
+pub fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) {
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        not(target_feature = "avx512vnni")
+    ))]
+    let (h, u, c) = {
+        let done = avx2::gru_update(h, u, c);
+        (
+            h.get_mut(done..).unwrap_or(&mut []),
+            u.get(done..).unwrap_or(&[]),
+            c.get(done..).unwrap_or(&[]),
+        )
+    };
+    for ((h, &u), &c) in h.iter_mut().zip(u).zip(c) {
+        let u = i64::from(u);
+        let v = 8 * u * i64::from(*h) + (32768 - u) * i64::from(c);
+        *h = saturate_i16_i64(round_shift_i64(v, 18));
+    }
+}
+
+/// Input pairs of a [`SplitBlock`].
+const SPLIT_PAIRS: usize = SMALL_INPUTS / 2;
+
+/// Whether the output-blocked `i16` layers run through [`SplitBlock`]
+/// (x86-64 builds with AVX2 but not AVX-512 VNNI, the builds of the AVX2
+/// kernels); elsewhere [`block_dot_w16`]. The same integers either way.
+pub const SPLIT_W16: bool = cfg!(all(
+    target_arch = "x86_64",
+    target_feature = "avx2",
+    not(target_feature = "avx512vnni")
+));
+
+/// An output block of `i16` weights ([`OUT_BLOCK`] outputs, at most
+/// [`SMALL_INPUTS`] inputs) split for exact pairwise 16-bit products:
+/// each weight `w = 256 · hi + lo` with `hi = w >> 8` (`-128 ..= 127`)
+/// and `lo = w & 255` (`0 ..= 255`), stored per pair of inputs `(2p, 2p
+/// + 1)` and output `o` as the words `2o, 2o + 1` of the `hi` and `lo`
+///   rows. A pair of either part times a pair of `i16` activations is below
+///   `2²⁴` in magnitude (`VPMADDWD` forms it exactly), so the two parts'
+///   sums over 16 pairs stay below `2²⁸` in `i32`, and `256 · Σhi + Σlo`
+///   is the exact `i64` sum.
+pub struct SplitBlock {
+    /// `[pair][hi, lo][2 · OUT_BLOCK]`.
+    parts: [[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS],
+    /// Inputs (`≤ SMALL_INPUTS`).
+    inputs: usize,
+}
+
+impl Default for SplitBlock {
+    fn default() -> Self {
+        Self {
+            parts: [[[0; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS],
+            inputs: 0,
+        }
+    }
+}
+
+impl SplitBlock {
+    /// Loads a transposed block (`tile[k][o]` the weight of output `o`,
+    /// input `k`; at most [`SMALL_INPUTS`] inputs are taken).
+    pub fn load(&mut self, tile: &[[i16; OUT_BLOCK]]) {
+        let n = tile.len().min(SMALL_INPUTS);
+        self.inputs = n;
+        for (k, t) in tile.iter().enumerate().take(n) {
+            let (p, e) = (k / 2, k % 2);
+            if let Some([hi, lo]) = self.parts.get_mut(p) {
+                for (o, &w) in t.iter().enumerate() {
+                    hi[2 * o + e] = w >> 8;
+                    lo[2 * o + e] = w & 0xFF;
+                }
+            }
+        }
+        // An odd width: the last pair's second input has weight 0.
+        if n % 2 == 1 {
+            if let Some([hi, lo]) = self.parts.get_mut(n / 2) {
+                for o in 0..OUT_BLOCK {
+                    (hi[2 * o + 1], lo[2 * o + 1]) = (0, 0);
+                }
+            }
+        }
+    }
+
+    /// The block's exact sums with the input row `x` (its first `inputs`
+    /// values; missing ones count as 0): the same integers as
+    /// [`block_dot_w16`] of the loaded tile.
+    pub fn dot(&self, x: &[i16]) -> [i64; OUT_BLOCK] {
+        let x = x.get(..self.inputs).unwrap_or(x);
+        #[cfg(all(
+            target_arch = "x86_64",
+            target_feature = "avx2",
+            not(target_feature = "avx512vnni")
+        ))]
+        {
+            avx2::split_block_dot(&self.parts, x)
+        }
+        #[cfg(not(all(
+            target_arch = "x86_64",
+            target_feature = "avx2",
+            not(target_feature = "avx512vnni")
+        )))]
+        {
+            let mut hi = [0i32; OUT_BLOCK];
+            let mut lo = [0i32; OUT_BLOCK];
+            for (p, part) in self.parts.iter().enumerate().take(x.len().div_ceil(2)) {
+                let x0 = i32::from(x.get(2 * p).copied().unwrap_or(0));
+                let x1 = i32::from(x.get(2 * p + 1).copied().unwrap_or(0));
+                for o in 0..OUT_BLOCK {
+                    let pair = |w: &[i16; 2 * OUT_BLOCK]| {
+                        i32::from(w[2 * o]) * x0 + i32::from(w[2 * o + 1]) * x1
+                    };
+                    hi[o] = hi[o].wrapping_add(pair(&part[0]));
+                    lo[o] = lo[o].wrapping_add(pair(&part[1]));
+                }
+            }
+            let mut out = [0i64; OUT_BLOCK];
+            for (o, v) in out.iter_mut().enumerate() {
+                *v = (i64::from(hi[o]) << 8) + i64::from(lo[o]);
+            }
+            out
+        }
+    }
+}
+
 /// `Σₖ w[k] · x[k]` over the common prefix, exact, for any `i16` weights:
 /// each product fits `i32` (`|w · x| ≤ 2³⁰`), the sum is `i64` (exact for
 /// lengths below `2³³`).
@@ -954,6 +1176,103 @@ mod tests {
             for o in 0..OUT_BLOCK {
                 assert_eq!(i128::from(a8[o]), exact(&t8, o), "case {case} o {o}");
                 assert_eq!(i128::from(a16[o]), exact(&t16, o), "case {case} o {o}");
+            }
+        }
+    }
+
+    /// [`SplitBlock`] (the AVX2 form of the `i16` blocks on native builds,
+    /// the portable one elsewhere) against the exact sums: every width up
+    /// to [`SMALL_INPUTS`] (odd ones leave half a pair), random and extreme
+    /// weights and activations (`-32768 · -32768` pairs), and a row longer
+    /// than the block (only its first `inputs` values count).
+    #[test]
+    fn split_block_vs_i128() {
+        let mut rng = Rng(24);
+        for case in 0..300 {
+            let d = rng.below(SMALL_INPUTS as u64 + 1) as usize;
+            let extreme = case % 4 == 0;
+            let pick = |rng: &mut Rng| {
+                if extreme {
+                    [i16::MIN, i16::MAX, -1, 0][rng.below(4) as usize]
+                } else {
+                    rng.i16()
+                }
+            };
+            let x: Vec<i16> = (0..d + 3).map(|_| pick(&mut rng)).collect();
+            let t: Vec<[i16; OUT_BLOCK]> = (0..d)
+                .map(|_| core::array::from_fn(|_| pick(&mut rng)))
+                .collect();
+            let mut b = SplitBlock::default();
+            b.load(&t);
+            let got = b.dot(&x);
+            for (o, &g) in got.iter().enumerate() {
+                let want: i128 = t
+                    .iter()
+                    .zip(&x)
+                    .map(|(w, &v)| i128::from(w[o]) * i128::from(v))
+                    .sum();
+                assert_eq!(i128::from(g), want, "case {case} d {d} o {o}");
+            }
+            assert_eq!(got, block_dot_w16(&t, &x[..d]), "case {case}");
+        }
+    }
+
+    /// The gate kernels (AVX2 on native builds) against the scalar
+    /// formulas: every `i16` activation input, random operands with the
+    /// saturating cases, the state update's extremes, and lengths that
+    /// leave a tail for the portable loop.
+    #[test]
+    fn gates_vs_scalar() {
+        let all: Vec<i16> = (i16::MIN..=i16::MAX).collect();
+        let mut a = all.clone();
+        gate_sigmoid(&mut a, &vec![0; all.len()]);
+        for (&x, &y) in all.iter().zip(&a) {
+            assert_eq!(y, sigmoid_q11(x), "sigmoid({x})");
+        }
+        let mut c = all.clone();
+        gate_tanh(&mut c, &all, &vec![0; all.len()]);
+        for (&x, &y) in all.iter().zip(&c) {
+            assert_eq!(y, tanh_q11(x), "tanh({x})");
+        }
+        let mut rng = Rng(25);
+        for case in 0..400 {
+            let n = rng.below(70) as usize;
+            let pick = |rng: &mut Rng| match rng.below(4) {
+                0 => [i16::MIN, i16::MAX, 0, -1, 1][rng.below(5) as usize],
+                _ => rng.i16(),
+            };
+            let gate = |rng: &mut Rng| match rng.below(4) {
+                0 => [0, i16::MAX, 1, 16384][rng.below(4) as usize],
+                _ => (rng.next() & 0x7FFF) as i16,
+            };
+            let a0: Vec<i16> = (0..n).map(|_| pick(&mut rng)).collect();
+            let b: Vec<i16> = (0..n).map(|_| pick(&mut rng)).collect();
+            let g: Vec<i16> = (0..n).map(|_| gate(&mut rng)).collect();
+            let mut a = a0.clone();
+            gate_sigmoid(&mut a, &b);
+            for i in 0..n {
+                assert_eq!(a[i], sigmoid_q11(a0[i].saturating_add(b[i])), "case {case}");
+            }
+            let mut c = a0.clone();
+            gate_tanh(&mut c, &b, &g);
+            for i in 0..n {
+                let rhc = round_shift_i64(i64::from(g[i]) * i64::from(a0[i]), 15);
+                let want = tanh_q11(saturate_i16_i64(i64::from(b[i]) + rhc));
+                assert_eq!(c[i], want, "case {case} tanh");
+            }
+            let mut h = a0.clone();
+            // Negative u (never produced by σ) must still be exact.
+            let u: Vec<i16> = if case % 10 == 0 { b.clone() } else { g.clone() };
+            gru_update(&mut h, &u, &b);
+            for i in 0..n {
+                let uu = i64::from(u[i]);
+                let v = 8 * uu * i64::from(a0[i]) + (32768 - uu) * i64::from(b[i]);
+                let want = saturate_i16_i64(round_shift_i64(v, 18));
+                assert_eq!(
+                    h[i], want,
+                    "case {case} update u {} h {} c {}",
+                    u[i], a0[i], b[i]
+                );
             }
         }
     }

@@ -14,8 +14,9 @@ use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
 use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
     block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot4_packed_rows_w8_i32,
-    dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, packed_index, unpack_i8_row,
-    unpack_i8_rows2, I8_CHUNK, OUT_BLOCK, PAIRED_ROWS, QUAD, QUAD_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
+    dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, packed_index, requant_quads,
+    unpack_i8_row, unpack_i8_rows2, QuadRequant, SplitBlock, I8_CHUNK, OUT_BLOCK, PAIRED_ROWS,
+    QUAD, QUAD_ROWS, ROWS_FOR_W16, SMALL_INPUTS, SPLIT_W16,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -124,7 +125,11 @@ pub fn linear_range(
     }
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
     {
-        blocked(l, x, rows, o0, end, relu, out, stride, scratch);
+        if SPLIT_W16 && l.bits == 16 {
+            blocked_split(l, x, rows, o0, end, relu, out, stride, scratch);
+        } else {
+            blocked(l, x, rows, o0, end, relu, out, stride, scratch, None);
+        }
         return;
     }
     let mut sums = [0i64; SUMS];
@@ -258,6 +263,13 @@ fn quad(
             (bias[i], rq[i]) = (l.bias(o + i), l.requant(o + i));
         }
         let lanes = Lanes::<QUAD>::new(&rq, relu);
+        let vector = lanes.as_ref().map(|q| QuadRequant {
+            bias,
+            mult: q.m.map(|m| m as i32),
+            half: q.half,
+            hs: q.hs,
+            lo: if relu { 0 } else { i16::MIN },
+        });
         let mut r = 0;
         for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
             let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
@@ -267,8 +279,11 @@ fn quad(
             if !dot4_packed_rows_w8_i32(group, xs, d_in, t.as_flattened_mut()) {
                 return o;
             }
-            // Joint by joint, the four outputs are adjacent in `out`.
-            for (k, sums) in t.iter().enumerate() {
+            // Joint by joint, the four outputs are adjacent in `out`; the
+            // vector form first, where there is one.
+            let at0 = r * stride + (o - o0);
+            let done = vector.map_or(0, |q| requant_quads(t, &q, out, at0, stride));
+            for (k, sums) in t.iter().enumerate().skip(done) {
                 let at = (r + k) * stride + (o - o0);
                 let fast = lanes.as_ref().and_then(|q| q.apply(sums, &bias));
                 match (fast, out.get_mut(at..at + QUAD)) {
@@ -427,7 +442,8 @@ const SUMS: usize = 32;
 
 /// The output-blocked path of [`linear_range`] for outputs `o0 .. end`:
 /// [`OUT_BLOCK`] weight rows widened into a transposed block in `scratch`,
-/// then every row of `x` against the whole block.
+/// then every row of `x` against the whole block (through `split`, the
+/// [`SplitBlock`] form, when given).
 #[allow(clippy::too_many_arguments)]
 fn blocked(
     l: &Linear<'_>,
@@ -439,6 +455,7 @@ fn blocked(
     out: &mut [i16],
     stride: usize,
     scratch: &mut [i16],
+    mut split: Option<&mut SplitBlock>,
 ) {
     let d_in = usize::from(l.inputs);
     let (tile, _) = scratch.as_chunks_mut::<OUT_BLOCK>();
@@ -468,32 +485,100 @@ fn blocked(
                 }
             }
         }
-        let lanes = Lanes::<OUT_BLOCK>::new(&rq, relu);
-        for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
-            let sums = if l.bits == 16 {
-                block_dot_w16(tile, xr)
-            } else {
-                block_dot_w8(tile, xr)
-            };
-            let at = r * stride + (ob - o0);
-            let fast = lanes.as_ref().and_then(|q| q.apply(&sums, &bias));
-            match (fast, out.get_mut(at..at + nb)) {
-                (Some(y), Some(dst)) => {
-                    for (d, &v) in dst.iter_mut().zip(&y) {
-                        *d = v;
-                    }
+        let b = Block {
+            lanes: Lanes::<OUT_BLOCK>::new(&rq, relu),
+            bias,
+            rq,
+            relu,
+            n: nb,
+            col: ob - o0,
+        };
+        if let Some(block) = split.as_deref_mut() {
+            block.load(tile);
+            block_rows(|xr| block.dot(xr), x, d_in, rows, &b, out, stride);
+        } else if l.bits == 16 {
+            block_rows(|xr| block_dot_w16(tile, xr), x, d_in, rows, &b, out, stride);
+        } else {
+            block_rows(|xr| block_dot_w8(tile, xr), x, d_in, rows, &b, out, stride);
+        }
+        ob += nb;
+    }
+}
+
+/// One output block of [`blocked`]: its requantization and where it goes.
+struct Block {
+    lanes: Option<Lanes<OUT_BLOCK>>,
+    bias: [i32; OUT_BLOCK],
+    rq: [Requant; OUT_BLOCK],
+    relu: bool,
+    /// Outputs of the block that exist (`≤ OUT_BLOCK`).
+    n: usize,
+    /// The block's first column in `out`.
+    col: usize,
+}
+
+/// Every row of `x` against one output block: `sums(row)` its exact sums,
+/// requantized into `out[r · stride + col ..]`.
+#[inline]
+fn block_rows(
+    sums: impl Fn(&[i16]) -> [i64; OUT_BLOCK],
+    x: &[i16],
+    d_in: usize,
+    rows: usize,
+    b: &Block,
+    out: &mut [i16],
+    stride: usize,
+) {
+    for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
+        let sums = sums(xr);
+        let at = r * stride + b.col;
+        let fast = b.lanes.as_ref().and_then(|q| q.apply(&sums, &b.bias));
+        match (fast, out.get_mut(at..at + b.n)) {
+            (Some(y), Some(dst)) => {
+                for (d, &v) in dst.iter_mut().zip(&y) {
+                    *d = v;
                 }
-                _ => {
-                    for (i, &s) in sums.iter().enumerate().take(nb) {
-                        if let Some(dst) = out.get_mut(at + i) {
-                            *dst = requantize_one(s.wide(bias[i]), rq[i], relu);
-                        }
+            }
+            _ => {
+                for (i, &s) in sums.iter().enumerate().take(b.n) {
+                    if let Some(dst) = out.get_mut(at + i) {
+                        *dst = requantize_one(s.wide(b.bias[i]), b.rq[i], b.relu);
                     }
                 }
             }
         }
-        ob += nb;
     }
+}
+
+/// [`blocked`] of an `i16` layer through [`SplitBlock`] ([`SPLIT_W16`]
+/// builds), in its own frame so that other builds never reserve the 2 KB
+/// block on their stack.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn blocked_split(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
+    let mut block = SplitBlock::default();
+    blocked(
+        l,
+        x,
+        rows,
+        o0,
+        end,
+        relu,
+        out,
+        stride,
+        scratch,
+        Some(&mut block),
+    );
 }
 
 /// The requantizers of one output block in lane form, the [`Fast`] form
@@ -942,6 +1027,11 @@ mod tests {
                     let packed = (k / d_in) * d_in + packed_index(k % d_in, d_in);
                     *v = i32::from(l.w[packed] as i8);
                 }
+                // Biases at the i32 limits: some biased sums leave i32.
+                for (o, b) in l.bias.iter_mut().enumerate() {
+                    *b = [i32::MAX - o as i32, i32::MIN + o as i32, 7][o % 3];
+                }
+                l.b = l.bias.iter().flat_map(|v| v.to_le_bytes()).collect();
             }
             let x: Vec<i16> = (0..rows * d_in)
                 .map(|k| {

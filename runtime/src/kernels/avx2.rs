@@ -25,13 +25,22 @@
 #![allow(unsafe_code)]
 
 use core::arch::x86_64::{
-    __m128i, __m256i, _mm256_add_epi32, _mm256_castsi256_si128, _mm256_cvtepi8_epi16,
-    _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_loadu_si256, _mm256_madd_epi16,
-    _mm256_setzero_si256, _mm256_storeu_si256, _mm_add_epi32, _mm_loadu_si128, _mm_setr_epi8,
-    _mm_shuffle_epi8, _mm_storeu_si128,
+    __m128i, __m256i, _mm256_abs_epi32, _mm256_add_epi32, _mm256_add_epi64, _mm256_and_si256,
+    _mm256_andnot_si256, _mm256_blend_epi32, _mm256_blendv_epi8, _mm256_castsi256_ps,
+    _mm256_castsi256_si128, _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64,
+    _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_i32gather_epi32,
+    _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi32, _mm256_min_epi32,
+    _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mullo_epi32,
+    _mm256_set1_epi32, _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi32,
+    _mm256_slli_epi64, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
+    _mm256_storeu_si256, _mm256_sub_epi32, _mm256_xor_si256, _mm_add_epi32, _mm_adds_epi16,
+    _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32, _mm_setr_epi8, _mm_shuffle_epi8,
+    _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
 };
 
-use super::{I8_CHUNK, QUAD};
+use super::{QuadRequant, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS};
+use crate::activation::{TANH_TABLE, TANH_TABLE_LEN, Y_SAT};
+use crate::fixed::Q15_MAX;
 
 /// `i16` words per vector.
 const LANES16: usize = 16;
@@ -45,10 +54,11 @@ const PASS_ROWS: usize = 2;
 /// product fit the 16 vector registers with none spilled (4 × 3 spills).
 const QUAD_JOINTS: usize = 5;
 
-/// [`super::dot4_packed_rows_w8_i32`]: the four packed rows are widened
-/// once into a stack buffer ([`widen`], 2 KB), then run against every
+/// [`super::dot4_packed_rows_w8_i32`]: the four packed rows against every
 /// joint, [`PASS_ROWS`] rows × [`QUAD_JOINTS`] joints per pass: per 16
-/// inputs, two weight and five activation loads for ten `VPMADDWD`s. Returns `false`, having written nothing,
+/// inputs, two weight vectors widened in registers ([`widen16`]) and five
+/// activation loads for ten `VPMADDWD`s. No buffer: the rows are read
+/// from the blob as they are. Returns `false`, having written nothing,
 /// unless `d` is a positive multiple of 16, at most [`I8_CHUNK`], and
 /// each row holds `d` bytes.
 pub(super) fn dot4_packed_rows(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &mut [i32]) -> bool {
@@ -56,20 +66,16 @@ pub(super) fn dot4_packed_rows(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &
         return false;
     }
     let m = (x.len() / d).min(sums.len() / QUAD);
-    let mut buf = [[0i16; I8_CHUNK]; QUAD];
-    for (b, r) in buf.iter_mut().zip(rows) {
-        // SAFETY: the features are enabled for the whole build (module cfg).
-        unsafe { widen(&r[..d], &mut b[..d]) };
-    }
-    for (p, pair) in buf.chunks_exact(PASS_ROWS).enumerate() {
-        let w = [&pair[0][..d], &pair[1][..d]];
+    for p in 0..QUAD / PASS_ROWS {
+        let w = [&rows[PASS_ROWS * p][..d], &rows[PASS_ROWS * p + 1][..d]];
         let mut r0 = 0;
         while r0 < m {
             let nj = (m - r0).min(QUAD_JOINTS);
             let Some(xs) = x.get(r0 * d..(r0 + nj) * d) else {
                 return false;
             };
-            // SAFETY: as above.
+            // SAFETY: the features these functions enable are enabled for
+            // the whole build (this module's cfg).
             let s = unsafe {
                 match nj {
                     5 => pass::<5>(w, xs),
@@ -92,31 +98,27 @@ pub(super) fn dot4_packed_rows(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &
     true
 }
 
-/// One packed row (a multiple of 16 bytes) widened into natural order:
-/// per 16 bytes one `VPSHUFB` (the blob's group order `0, 2, 1, 3` is its
-/// own inverse) and one `VPMOVSXBW`.
+/// 16 packed weights at `p` widened into natural order: one `VPSHUFB`
+/// (the blob's group order `0, 2, 1, 3` is its own inverse) and one
+/// `VPMOVSXBW`.
+///
+/// # Safety
+/// `p .. p + 16` must lie inside one slice of bytes.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn widen(packed: &[u8], out: &mut [i16]) {
-    let n = packed.len().min(out.len()) / LANES16 * LANES16;
+unsafe fn widen16(p: *const u8) -> __m256i {
     let order = _mm_setr_epi8(0, 2, 1, 3, 4, 6, 5, 7, 8, 10, 9, 11, 12, 14, 13, 15);
-    let mut k = 0;
-    while k < n {
-        // SAFETY: `k + 16 ≤ n`: 16 bytes of `packed`, 16 words of `out`.
-        unsafe {
-            let b = _mm_loadu_si128(packed.as_ptr().add(k).cast::<__m128i>());
-            let v = _mm256_cvtepi8_epi16(_mm_shuffle_epi8(b, order));
-            _mm256_storeu_si256(out.as_mut_ptr().add(k).cast::<__m256i>(), v);
-        }
-        k += LANES16;
-    }
+    // SAFETY: the caller's contract; `loadu` needs no alignment.
+    let b = unsafe { _mm_loadu_si128(p.cast::<__m128i>()) };
+    _mm256_cvtepi8_epi16(_mm_shuffle_epi8(b, order))
 }
 
-/// One pass over `NJ ≤ 5` joints (`xs`: `NJ · d` words, `d = w[i].len()`
-/// a multiple of 16): `[joint][row]` sums.
+/// One pass over `NJ ≤ 5` joints (`xs`: `NJ · d` words; `w`: two packed
+/// rows of `d` bytes, `d` a multiple of 16, widened in registers as the
+/// pass goes): `[joint][row]` sums.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn pass<const NJ: usize>(w: [&[i16]; PASS_ROWS], xs: &[i16]) -> [[i32; PASS_ROWS]; QUAD_JOINTS] {
+fn pass<const NJ: usize>(w: [&[u8]; PASS_ROWS], xs: &[i16]) -> [[i32; PASS_ROWS]; QUAD_JOINTS] {
     let d = w[0].len();
     let mut out = [[0i32; PASS_ROWS]; QUAD_JOINTS];
     if NJ > QUAD_JOINTS
@@ -130,11 +132,11 @@ fn pass<const NJ: usize>(w: [&[i16]; PASS_ROWS], xs: &[i16]) -> [[i32; PASS_ROWS
     let mut acc = [[_mm256_setzero_si256(); PASS_ROWS]; NJ];
     let mut k = 0;
     while k < d {
-        // SAFETY: `k + 16 ≤ d`: 16 words inside each row of `w` (`d`
-        // words) and, for `j < NJ`, inside `xs` (`NJ · d` words).
+        // SAFETY: `k + 16 ≤ d`: 16 bytes inside each row of `w` (`d`
+        // bytes) and, for `j < NJ`, 16 words inside `xs` (`NJ · d` words).
         unsafe {
-            let w0 = _mm256_loadu_si256(w[0].as_ptr().add(k).cast::<__m256i>());
-            let w1 = _mm256_loadu_si256(w[1].as_ptr().add(k).cast::<__m256i>());
+            let w0 = widen16(w[0].as_ptr().add(k));
+            let w1 = widen16(w[1].as_ptr().add(k));
             for (j, aj) in acc.iter_mut().enumerate() {
                 let xv = _mm256_loadu_si256(xp.add(j * d + k).cast::<__m256i>());
                 aj[0] = _mm256_add_epi32(aj[0], _mm256_madd_epi16(w0, xv));
@@ -170,4 +172,346 @@ fn reduce4(a: [__m256i; QUAD]) -> [i32; QUAD] {
     // SAFETY: 16 bytes into the 16-byte array `out`.
     unsafe { _mm_storeu_si128(out.as_mut_ptr().cast::<__m128i>(), s) };
     out
+}
+
+/// [`super::SplitBlock::dot`]: per input pair one broadcast of the two
+/// activations and four `VPMADDWD`s (16 outputs × the `hi` and `lo`
+/// parts), then `256 · hi + lo` in `i64` lanes. `x` holds at most
+/// `2 · SPLIT_PAIRS` inputs (a missing last one counts as 0).
+#[inline]
+pub(super) fn split_block_dot(
+    parts: &[[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS],
+    x: &[i16],
+) -> [i64; OUT_BLOCK] {
+    // SAFETY: the features are enabled for the whole build (module cfg).
+    unsafe { split_dot(parts, x) }
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn split_dot(parts: &[[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS], x: &[i16]) -> [i64; OUT_BLOCK] {
+    let mut acc = [_mm256_setzero_si256(); 4];
+    for (p, part) in parts.iter().enumerate().take(x.len().div_ceil(2)) {
+        let x0 = x.get(2 * p).copied().unwrap_or(0) as u16;
+        let x1 = x.get(2 * p + 1).copied().unwrap_or(0) as u16;
+        let xv = _mm256_set1_epi32((u32::from(x0) | (u32::from(x1) << 16)) as i32);
+        for (h, row) in part.iter().enumerate() {
+            // SAFETY: words 0 .. 16 and 16 .. 32 of a 32-word array.
+            let (a, b) = unsafe {
+                (
+                    _mm256_loadu_si256(row.as_ptr().cast::<__m256i>()),
+                    _mm256_loadu_si256(row.as_ptr().add(16).cast::<__m256i>()),
+                )
+            };
+            acc[2 * h] = _mm256_add_epi32(acc[2 * h], _mm256_madd_epi16(a, xv));
+            acc[2 * h + 1] = _mm256_add_epi32(acc[2 * h + 1], _mm256_madd_epi16(b, xv));
+        }
+    }
+    let mut out = [0i64; OUT_BLOCK];
+    // Outputs 0 .. 8 are in acc[0] (hi) / acc[2] (lo), 8 .. 16 in acc[1] / acc[3].
+    for half in 0..2 {
+        for q in 0..2 {
+            let pick = |v: __m256i| {
+                if q == 0 {
+                    _mm256_castsi256_si128(v)
+                } else {
+                    _mm256_extracti128_si256::<1>(v)
+                }
+            };
+            let hi = _mm256_cvtepi32_epi64(pick(acc[half]));
+            let lo = _mm256_cvtepi32_epi64(pick(acc[2 + half]));
+            let v = _mm256_add_epi64(_mm256_slli_epi64::<8>(hi), lo);
+            let at = 8 * half + 4 * q;
+            // SAFETY: `at + 4 ≤ 16`: four i64 inside `out`.
+            unsafe { _mm256_storeu_si256(out.as_mut_ptr().add(at).cast::<__m256i>(), v) };
+        }
+    }
+    out
+}
+
+/// The activation table at a fixed address, for the gathers.
+static TABLE: [u16; TANH_TABLE_LEN] = TANH_TABLE;
+
+/// Elements per activation vector (`i32` lanes).
+const LANES32: usize = 8;
+
+/// [`super::gate_sigmoid`] on whole groups of 8; returns how many it did.
+#[inline]
+pub(super) fn gate_sigmoid(a: &mut [i16], b: &[i16]) -> usize {
+    let n = a.len().min(b.len()) / LANES32 * LANES32;
+    let mut k = 0;
+    while k < n {
+        // SAFETY: `k + 8 ≤ n`: 8 words of `a` and `b`; the features are
+        // enabled for the whole build (module cfg).
+        unsafe {
+            let x = _mm_adds_epi16(load8(a.as_ptr().add(k)), load8(b.as_ptr().add(k)));
+            store8(a.as_mut_ptr().add(k), sigmoid8(x));
+        }
+        k += LANES32;
+    }
+    n
+}
+
+/// [`super::gate_tanh`] on whole groups of 8; returns how many it did.
+#[inline]
+pub(super) fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
+    let n = c.len().min(x.len()).min(r.len()) / LANES32 * LANES32;
+    let mut k = 0;
+    while k < n {
+        // SAFETY: `k + 8 ≤ n`: 8 words of `c`, `x` and `r`; features as above.
+        unsafe {
+            let cv = load8(c.as_ptr().add(k));
+            // VPMULHRSW: (r · c + 2¹⁴) >> 15, the round-half-up product
+            // (exact for r ≥ 0, which never makes the one wrapping case
+            // -32768 · -32768).
+            let rhc = _mm_mulhrs_epi16(load8(r.as_ptr().add(k)), cv);
+            let pre = _mm_adds_epi16(load8(x.as_ptr().add(k)), rhc);
+            store8(c.as_mut_ptr().add(k), tanh8(pre));
+        }
+        k += LANES32;
+    }
+    n
+}
+
+/// [`super::gru_update`] on whole groups of 8; returns how many it did.
+/// Exact in `i32` lanes: with `P = u · h = 2¹⁵ · Ph + Pl` (`0 ≤ Pl <
+/// 2¹⁵`) and `Q = (32768 − u) · c` (`|Q| ≤ 2³⁰`), `⌊(8P + Q + 2¹⁷) /
+/// 2¹⁸⌋ = Ph + ⌊(8 · Pl + Q + 2¹⁷) / 2¹⁸⌋`, whose numerator is below
+/// `2³¹`. Needs `0 ≤ u ≤ 32767`; groups holding any other `u` are left
+/// to the portable loop (the return value stops before the first).
+#[inline]
+pub(super) fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
+    let n = h.len().min(u.len()).min(c.len()) / LANES32 * LANES32;
+    let mut k = 0;
+    while k < n {
+        // SAFETY: `k + 8 ≤ n`: 8 words of `h`, `u` and `c`; features as above.
+        let done = unsafe { update8(h.as_mut_ptr().add(k), u.as_ptr().add(k), c.as_ptr().add(k)) };
+        if !done {
+            return k;
+        }
+        k += LANES32;
+    }
+    n
+}
+
+/// 8 words at `p`.
+///
+/// # Safety
+/// `p .. p + 8` must lie inside one slice of `i16`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn load8(p: *const i16) -> __m128i {
+    // SAFETY: the caller's contract.
+    unsafe { _mm_loadu_si128(p.cast::<__m128i>()) }
+}
+
+/// Stores 8 words at `p`.
+///
+/// # Safety
+/// `p .. p + 8` must lie inside one mutable slice of `i16`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn store8(p: *mut i16, v: __m128i) {
+    // SAFETY: the caller's contract.
+    unsafe { _mm_storeu_si128(p.cast::<__m128i>(), v) }
+}
+
+/// `tanh(y / 4096) · 2²⁵` of `activation::interp_q25` on 8 lanes of
+/// `0 ≤ y ≤ 65536`: the segment's knot and fraction chosen by compares,
+/// both knots read by one 32-bit gather of the `u16` table at byte `2i`
+/// (`i ≤ 223`, so the 4 bytes end inside the 450-byte table), the
+/// saturated end blended in for `y ≥ 8 · 4096`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn interp8(y: __m256i) -> __m256i {
+    let ysat = _mm256_set1_epi32(Y_SAT as i32);
+    let sat = _mm256_cmpgt_epi32(y, _mm256_sub_epi32(ysat, _mm256_set1_epi32(1)));
+    let yc = _mm256_min_epi32(y, _mm256_set1_epi32(Y_SAT as i32 - 1));
+    // Segment 0: y < 2 · 4096, step 64.
+    let i0 = _mm256_srli_epi32::<6>(yc);
+    let f0 = _mm256_slli_epi32::<3>(_mm256_and_si256(yc, _mm256_set1_epi32(63)));
+    // Segment 1: y < 4 · 4096, step 128.
+    let z1 = _mm256_sub_epi32(yc, _mm256_set1_epi32(2 << 12));
+    let i1 = _mm256_add_epi32(_mm256_set1_epi32(128), _mm256_srai_epi32::<7>(z1));
+    let f1 = _mm256_slli_epi32::<2>(_mm256_and_si256(z1, _mm256_set1_epi32(127)));
+    // Segment 2: step 512.
+    let z2 = _mm256_sub_epi32(yc, _mm256_set1_epi32(4 << 12));
+    let i2 = _mm256_add_epi32(_mm256_set1_epi32(192), _mm256_srai_epi32::<9>(z2));
+    let f2 = _mm256_and_si256(z2, _mm256_set1_epi32(511));
+    let in0 = _mm256_cmpgt_epi32(_mm256_set1_epi32(2 << 12), yc);
+    let in1 = _mm256_cmpgt_epi32(_mm256_set1_epi32(4 << 12), yc);
+    let i = _mm256_blendv_epi8(_mm256_blendv_epi8(i2, i1, in1), i0, in0);
+    let f = _mm256_blendv_epi8(_mm256_blendv_epi8(f2, f1, in1), f0, in0);
+    // SAFETY: every lane of `i` is in 0 ..= 223 (yc < 8 · 4096), so each
+    // gather reads bytes 2i .. 2i + 4 ≤ 450 of the table.
+    let pair = unsafe {
+        _mm256_i32gather_epi32::<1>(TABLE.as_ptr().cast::<i32>(), _mm256_add_epi32(i, i))
+    };
+    let lo = _mm256_and_si256(pair, _mm256_set1_epi32(0xFFFF));
+    let hi = _mm256_srli_epi32::<16>(pair);
+    let v = _mm256_add_epi32(
+        _mm256_slli_epi32::<9>(lo),
+        _mm256_mullo_epi32(_mm256_sub_epi32(hi, lo), f),
+    );
+    let top = _mm256_set1_epi32(i32::from(TANH_TABLE[TANH_TABLE_LEN - 1]) << 9);
+    _mm256_blendv_epi8(v, top, sat)
+}
+
+/// `activation::sigmoid_q11` of 8 Q4.11 values.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn sigmoid8(x: __m128i) -> __m128i {
+    let x = _mm256_cvtepi16_epi32(x);
+    let v = interp8(_mm256_abs_epi32(x));
+    let one = _mm256_set1_epi32(1 << 25);
+    let neg = _mm256_cmpgt_epi32(_mm256_setzero_si256(), x);
+    let twice = _mm256_blendv_epi8(_mm256_add_epi32(one, v), _mm256_sub_epi32(one, v), neg);
+    let out = _mm256_srai_epi32::<11>(_mm256_add_epi32(twice, _mm256_set1_epi32(1 << 10)));
+    pack8(_mm256_min_epi32(out, _mm256_set1_epi32(i32::from(Q15_MAX))))
+}
+
+/// `activation::tanh_q11` of 8 Q4.11 values.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn tanh8(x: __m128i) -> __m128i {
+    let x = _mm256_cvtepi16_epi32(x);
+    let mag = _mm256_abs_epi32(x);
+    let v = interp8(_mm256_add_epi32(mag, mag));
+    let out = _mm256_srai_epi32::<10>(_mm256_add_epi32(v, _mm256_set1_epi32(1 << 9)));
+    let out = _mm256_min_epi32(out, _mm256_set1_epi32(i32::from(Q15_MAX)));
+    // The sign of x (0 stays 0).
+    pack8(_mm256_sign_epi32(out, x))
+}
+
+/// The state update of 8 lanes ([`gru_update`]); `false`, having stored
+/// nothing, if some `u` is negative.
+///
+/// # Safety
+/// `h .. h + 8`, `u .. u + 8`, `c .. c + 8` must each lie inside one
+/// slice of `i16` (`h`'s mutable).
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn update8(h: *mut i16, u: *const i16, c: *const i16) -> bool {
+    // SAFETY: the caller's contract.
+    let (hv, uv, cv) = unsafe { (load8(h), load8(u), load8(c)) };
+    let (h32, u32_, c32) = (
+        _mm256_cvtepi16_epi32(hv),
+        _mm256_cvtepi16_epi32(uv),
+        _mm256_cvtepi16_epi32(cv),
+    );
+    if _mm256_movemask_epi8(_mm256_cmpgt_epi32(_mm256_setzero_si256(), u32_)) != 0 {
+        return false;
+    }
+    let p = _mm256_mullo_epi32(u32_, h32);
+    let q = _mm256_mullo_epi32(_mm256_sub_epi32(_mm256_set1_epi32(32768), u32_), c32);
+    let ph = _mm256_srai_epi32::<15>(p);
+    let pl = _mm256_and_si256(p, _mm256_set1_epi32(0x7FFF));
+    let num = _mm256_add_epi32(
+        _mm256_add_epi32(_mm256_slli_epi32::<3>(pl), q),
+        _mm256_set1_epi32(1 << 17),
+    );
+    let r = _mm256_add_epi32(ph, _mm256_srai_epi32::<18>(num));
+    // SAFETY: the caller's contract.
+    unsafe { store8(h, pack8(r)) };
+    true
+}
+
+/// 8 `i32` lanes saturated to `i16` (`VPACKSSDW`), in order.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn pack8(v: __m256i) -> __m128i {
+    _mm_packs_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v))
+}
+
+/// [`super::requant_quads`]: two joints (8 outputs) per pass. The biased
+/// sums wrap in `i32` lanes and a pair with a wrapped one (same signs in,
+/// another sign out) is left to the caller; the products are `VPMULDQ`
+/// of the even and the odd lanes, whose high words (`v · m + half) >> 32`
+/// are merged, shifted by `VPSRAVD`, clamped below and saturated by
+/// `VPACKSSDW`.
+#[inline]
+pub(super) fn requant_quads(
+    sums: &[[i32; QUAD]],
+    q: &QuadRequant,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) -> usize {
+    // SAFETY: the features are enabled for the whole build (module cfg).
+    unsafe { requant_pairs(sums, q, out, start, stride) }
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn requant_pairs(
+    sums: &[[i32; QUAD]],
+    q: &QuadRequant,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) -> usize {
+    let dup4 = |a: [i32; QUAD]| [a[0], a[1], a[2], a[3], a[0], a[1], a[2], a[3]];
+    // SAFETY (the four array loads): 8 × 4 bytes of an 8-element array.
+    let load = |a: &[i32; 8]| unsafe { _mm256_loadu_si256(a.as_ptr().cast::<__m256i>()) };
+    let bias = load(&dup4(q.bias));
+    let mult = load(&dup4(q.mult));
+    let mult_odd = _mm256_srli_epi64::<32>(mult);
+    let hs = load(&dup4(q.hs.map(|v| v as i32)));
+    let h = [q.half[0], q.half[1], q.half[2], q.half[3]];
+    // The even lanes' halves (rows 0, 2) and the odd lanes' (rows 1, 3), as i64 × 4.
+    // SAFETY: 4 × 8 bytes of 4-element arrays.
+    let (half_even, half_odd) = unsafe {
+        (
+            _mm256_loadu_si256([h[0], h[2], h[0], h[2]].as_ptr().cast::<__m256i>()),
+            _mm256_loadu_si256([h[1], h[3], h[1], h[3]].as_ptr().cast::<__m256i>()),
+        )
+    };
+    let lo = _mm256_set1_epi32(i32::from(q.lo));
+    let mut r = 0;
+    while r + 2 <= sums.len() {
+        let (a0, a1) = (start + r * stride, start + (r + 1) * stride);
+        if a0 + QUAD > out.len() || a1 + QUAD > out.len() {
+            return r;
+        }
+        let pair = [sums[r], sums[r + 1]].concat_arrays();
+        let s = load(&pair);
+        let v = _mm256_add_epi32(s, bias);
+        // Wrapped: s and bias of one sign, v of the other.
+        let wrapped = _mm256_andnot_si256(_mm256_xor_si256(s, bias), _mm256_xor_si256(s, v));
+        if _mm256_movemask_ps(_mm256_castsi256_ps(wrapped)) != 0 {
+            return r;
+        }
+        let pe = _mm256_add_epi64(_mm256_mul_epi32(v, mult), half_even);
+        let po = _mm256_add_epi64(
+            _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), mult_odd),
+            half_odd,
+        );
+        // High words: the even lanes' moved down, the odd lanes' in place.
+        let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
+        let y = _mm256_max_epi32(_mm256_srav_epi32(hi, hs), lo);
+        let y = pack8(y);
+        // SAFETY: `a0 + 4`, `a1 + 4 ≤ out.len()` (checked above): 8 bytes each.
+        unsafe {
+            _mm_storel_epi64(out.as_mut_ptr().add(a0).cast::<__m128i>(), y);
+            _mm_storel_epi64(
+                out.as_mut_ptr().add(a1).cast::<__m128i>(),
+                _mm_unpackhi_epi64(y, y),
+            );
+        }
+        r += 2;
+    }
+    r
+}
+
+/// Two arrays of four as one of eight.
+trait Concat {
+    fn concat_arrays(self) -> [i32; 8];
+}
+
+impl Concat for [[i32; QUAD]; 2] {
+    #[inline]
+    fn concat_arrays(self) -> [i32; 8] {
+        let [a, b] = self;
+        [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]]
+    }
 }
