@@ -67,14 +67,11 @@ mod cortex_m;
 ))]
 mod x86;
 
-/// The AVX2 kernels of x86-64 builds that enable AVX2 but not AVX-512 VNNI
-/// (e.g. `-C target-cpu=native` on an AMD Zen 3): the same integers as the
-/// portable code.
-#[cfg(all(
-    target_arch = "x86_64",
-    target_feature = "avx2",
-    not(target_feature = "avx512vnni")
-))]
+/// The AVX2 kernels of x86-64 builds that enable AVX2 (e.g. `-C
+/// target-cpu=native` on an AMD Zen 3): the same integers as the portable
+/// code. Builds with AVX-512 VNNI keep `x86`'s one-row `i8` kernel
+/// ([`QUAD_ROWS`] is off there) and use these for the rest.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 mod avx2;
 
 /// Products summed in one `i32` partial sum by [`dot_w8`] before widening
@@ -384,11 +381,7 @@ pub fn dot4_packed_rows_w8_i32(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &
     let Some(x) = x.get(..m * d) else {
         return false;
     };
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        not(target_feature = "avx512vnni")
-    ))]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     if avx2::dot4_packed_rows(rows, x, d, sums) {
         return true;
     }
@@ -596,19 +589,11 @@ pub fn requant_quads(
     start: usize,
     stride: usize,
 ) -> usize {
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        not(target_feature = "avx512vnni")
-    ))]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     {
         avx2::requant_quads(sums, q, out, start, stride)
     }
-    #[cfg(not(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        not(target_feature = "avx512vnni")
-    )))]
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
     {
         let _ = (sums, q, out, start, stride);
         0
@@ -618,11 +603,7 @@ pub fn requant_quads(
 /// The G-GRU's gates `r` and `u`: `a[i] = σ(a[i] + b[i])` (the sum
 /// saturated to `i16`, Q4.11; [`sigmoid_q11`]) over the common prefix.
 pub fn gate_sigmoid(a: &mut [i16], b: &[i16]) {
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        not(target_feature = "avx512vnni")
-    ))]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (a, b) = {
         let done = avx2::gate_sigmoid(a, b);
         (
@@ -639,11 +620,7 @@ pub fn gate_sigmoid(a: &mut [i16], b: &[i16]) {
 /// (`r` Q0.15 in `[0, 32767]`, the sum saturated to `i16`, Q4.11;
 /// [`tanh_q11`]) over the common prefix.
 pub fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) {
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        not(target_feature = "avx512vnni")
-    ))]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (c, x, r) = {
         let done = avx2::gate_tanh(c, x, r);
         (
@@ -662,11 +639,7 @@ pub fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) {
 /// sat16(round((8 · u[i] · h[i] + (32768 − u[i]) · c[i]) / 2¹⁸))` (`u`
 /// Q0.15 in `[0, 32767]`, `h` Q3.12, `c` Q0.15) over the common prefix.
 pub fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) {
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        not(target_feature = "avx512vnni")
-    ))]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (h, u, c) = {
         let done = avx2::gru_update(h, u, c);
         (
@@ -686,13 +659,9 @@ pub fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) {
 const SPLIT_PAIRS: usize = SMALL_INPUTS / 2;
 
 /// Whether the output-blocked `i16` layers run through [`SplitBlock`]
-/// (x86-64 builds with AVX2 but not AVX-512 VNNI, the builds of the AVX2
-/// kernels); elsewhere [`block_dot_w16`]. The same integers either way.
-pub const SPLIT_W16: bool = cfg!(all(
-    target_arch = "x86_64",
-    target_feature = "avx2",
-    not(target_feature = "avx512vnni")
-));
+/// (x86-64 builds with AVX2, the builds of the AVX2 kernels); elsewhere
+/// [`block_dot_w16`]. The same integers either way.
+pub const SPLIT_W16: bool = cfg!(all(target_arch = "x86_64", target_feature = "avx2"));
 
 /// An output block of `i16` weights ([`OUT_BLOCK`] outputs, at most
 /// [`SMALL_INPUTS`] inputs) split for exact pairwise 16-bit products:
@@ -749,19 +718,11 @@ impl SplitBlock {
     /// [`block_dot_w16`] of the loaded tile.
     pub fn dot(&self, x: &[i16]) -> [i64; OUT_BLOCK] {
         let x = x.get(..self.inputs).unwrap_or(x);
-        #[cfg(all(
-            target_arch = "x86_64",
-            target_feature = "avx2",
-            not(target_feature = "avx512vnni")
-        ))]
+        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
         {
             avx2::split_block_dot(&self.parts, x)
         }
-        #[cfg(not(all(
-            target_arch = "x86_64",
-            target_feature = "avx2",
-            not(target_feature = "avx512vnni")
-        )))]
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
         {
             let mut hi = [0i32; OUT_BLOCK];
             let mut lo = [0i32; OUT_BLOCK];

@@ -2,9 +2,9 @@
 //! `kernels::x86`, one of the three modules of the runtime with `unsafe`
 //! code.
 //!
-//! Built only when the build enables AVX2 and not AVX-512 VNNI (`-C
-//! target-cpu=native` on an AMD Zen 3 or an Intel core without AVX-512;
-//! builds with VNNI run `kernels::x86` instead). The runtime is `no_std`,
+//! Built only when the build enables AVX2 (`-C target-cpu=native` on an
+//! AMD Zen 3 or any recent Intel core); builds that also have AVX-512 VNNI
+//! take their `i8` layers through `kernels::x86` instead (`QUAD_ROWS`). The runtime is `no_std`,
 //! so there is no run-time detection: a default x86-64 build runs the
 //! portable kernels. Every function here computes **exactly the integer**
 //! of its portable twin: `VPMADDWD` forms the two signed 16 × 16 products
