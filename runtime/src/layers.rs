@@ -265,7 +265,7 @@ fn quad(
         let lanes = Lanes::<QUAD>::new(&rq, relu);
         let vector = lanes.as_ref().map(|q| QuadRequant {
             bias,
-            mult: q.m.map(|m| m as i32),
+            mult: q.m,
             half: q.half,
             hs: q.hs,
             lo: if relu { 0 } else { i16::MIN },
@@ -312,7 +312,9 @@ fn quad(
 /// [`Requant::apply`], which takes every other case.
 #[derive(Clone, Copy)]
 struct Fast {
-    m: i64,
+    /// The multiplier, kept `i32` so that the product is a 32 × 32 → 64
+    /// one (`SMULL`, `VPMULDQ`) where the compiler sees it.
+    m: i32,
     half: i64,
     hs: u32,
 }
@@ -323,7 +325,7 @@ impl Fast {
     fn new(rq: Requant) -> Option<Self> {
         let s = 31 + i32::from(rq.shift);
         (32..=62).contains(&s).then(|| Self {
-            m: i64::from(rq.multiplier),
+            m: rq.multiplier,
             half: 1i64 << (s - 1),
             hs: (s - 32) as u32,
         })
@@ -333,7 +335,7 @@ impl Fast {
     #[inline]
     fn apply(self, v32: i32) -> i32 {
         // |v32 · m| ≤ 2^62, plus 2^61 fits; the high word fits i32.
-        ((i64::from(v32) * self.m + self.half) >> 32) as i32 >> self.hs
+        ((i64::from(v32) * i64::from(self.m) + self.half) >> 32) as i32 >> self.hs
     }
 }
 
@@ -586,7 +588,7 @@ fn blocked_split(
 /// arithmetic that vectorises: `VPMULDQ`, `VPSRAVD`, clamps): only when
 /// every requantizer has one (`None` otherwise).
 struct Lanes<const N: usize> {
-    m: [i64; N],
+    m: [i32; N],
     half: [i64; N],
     hs: [u32; N],
     relu: bool,
