@@ -1,7 +1,8 @@
 /* bench/pcprof: ../shared/tools/qemu-insn-count/insn_count.c with one more
- * counter per code address (first 2 MiB), written at exit to $PCPROF_OUT
- * (default pcs.txt) as "hexaddr count" lines; bench/pcprof/report.py reads
- * them. Everything else (total, windows, symbols) is the shared tool's. */
+ * counter per code address (the first 2 MiB from $PCPROF_BASE, default 0;
+ * 0x10000000 for the MPS3 AN547's Cortex-M55 code memory), written at exit
+ * to $PCPROF_OUT (default pcs.txt) as "hexaddr count" lines;
+ * bench/pcprof/report.py reads them. Everything else (total, windows, symbols) is the shared tool's. */
 /* Exact executed-instruction counter for Debian qemu-system-arm 7.2 (plugin API v1).
  *  - total instructions executed
  *  - flat per-ELF-symbol profile (qemu_plugin_insn_symbol uses the -kernel ELF symtab)
@@ -42,8 +43,9 @@ static uint64_t *slot_for(const char *name)
 static void on_start(unsigned int vcpu, void *u) { t_start = total; }
 static void on_stop(unsigned int vcpu, void *u) { if (nwin < MAXWIN) windows[nwin++] = total - t_start; }
 
-/* per-address counts of the first 2 MiB of code (Thumb: 2-byte steps) */
+/* per-address counts of the first 2 MiB of code from base (Thumb: 2-byte steps) */
 static uint64_t pcs[1u << 20];
+static uint64_t base;
 static void tb_trans(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
 {
     size_t n = qemu_plugin_tb_n_insns(tb);
@@ -55,7 +57,7 @@ static void tb_trans(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
         if (pc == stop_addr)
             qemu_plugin_register_vcpu_insn_exec_cb(insn, on_stop, QEMU_PLUGIN_CB_NO_REGS, NULL);
         qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64, &total, 1);
-        if (pc < (1u << 21)) qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64, &pcs[pc >> 1], 1);
+        if (pc >= base && pc - base < (1u << 21)) qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64, &pcs[(pc - base) >> 1], 1);
         qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64,
                                                    slot_for(qemu_plugin_insn_symbol(insn)), 1);
     }
@@ -76,7 +78,7 @@ static void at_exit(qemu_plugin_id_t id, void *p)
         snprintf(buf, sizeof buf, "insn_count: window[%d] %llu\n", i, (unsigned long long)windows[i]);
         qemu_plugin_outs(buf);
     }
-    { FILE *f = fopen(getenv("PCPROF_OUT") ? getenv("PCPROF_OUT") : "pcs.txt", "w"); for (unsigned i = 0; i < (1u<<20); i++) if (pcs[i]) fprintf(f, "%x %llu\n", i << 1, (unsigned long long)pcs[i]); fclose(f); }
+    { FILE *f = fopen(getenv("PCPROF_OUT") ? getenv("PCPROF_OUT") : "pcs.txt", "w"); for (unsigned i = 0; i < (1u<<20); i++) if (pcs[i]) fprintf(f, "%llx %llu\n", (unsigned long long)(base + (i << 1)), (unsigned long long)pcs[i]); fclose(f); }
     qsort(syms, nsyms, sizeof syms[0], by_count);
     for (int i = 0; i < nsyms && i < 12; i++) {
         snprintf(buf, sizeof buf, "insn_count: sym %12llu  %s\n", (unsigned long long)syms[i].count, syms[i].name);
@@ -87,6 +89,7 @@ static void at_exit(qemu_plugin_id_t id, void *p)
 QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_t *info,
                                            int argc, char **argv)
 {
+    if (getenv("PCPROF_BASE")) base = strtoull(getenv("PCPROF_BASE"), NULL, 0);
     for (int i = 0; i < argc; i++) {
         if (!strncmp(argv[i], "start=", 6)) start_addr = strtoull(argv[i] + 6, NULL, 0) & ~1ull;
         else if (!strncmp(argv[i], "stop=", 5)) stop_addr = strtoull(argv[i] + 5, NULL, 0) & ~1ull;

@@ -1,7 +1,10 @@
 """Maps per-address instruction counts (pc_count.c) to functions and to the
 hottest straight runs of instructions (usually loop bodies) of an ELF.
 
-usage: python3 bench/pcprof/report.py <elf> <pcs.txt> [runs]"""
+usage: python3 bench/pcprof/report.py <elf> <pcs.txt> [runs]
+(PCPROF_OBJDUMP_ARCH, e.g. armv8.1-m.main, is passed to objdump as -m so that
+it decodes MVE; profile.sh sets it for the Cortex-M55.)"""
+import os
 import bisect
 import collections
 import re
@@ -37,11 +40,12 @@ print(f"total {total}")
 print("by function:")
 for name, c in by_fn.most_common(top):
     print(f"  {100 * c / total:5.1f} %  {c:>14}  {name[:100]}")
-dis = subprocess.run(["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", elf],
+arch = os.environ.get("PCPROF_OBJDUMP_ARCH")
+dis = subprocess.run(["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", *(["-m", arch] if arch else []), elf],
                      capture_output=True, text=True).stdout
 runs, cur = [], None
 for line in dis.splitlines():
-    m = re.match(r"^\s+([0-9a-f]+):\s+(.*)", line)
+    m = re.match(r"^\s*([0-9a-f]+):\s+(.*)", line)
     if not m:
         continue
     a = int(m.group(1), 16)
