@@ -9,7 +9,7 @@
 #   build     build golden/paced/bench/kernels (M4/M7 ELF) and the no-panic link check
 #   kernels   the kernels' on-target test (assembly vs an i64 reference) on M4 and M7
 #   m4 m7     run the golden cases on mps2-an386 (Cortex-M4F) / mps2-an500 (Cortex-M7)
-#   m55       build for thumbv8m.main (Cortex-M55, MVE) and run on mps3-an547
+#   m55       build for thumbv8m.main (Cortex-M55, MVE): kernels and golden on mps3-an547
 #   nopanic   run the link-checked build (same digests, no log)
 #   paced     the integration example: paced retarget streamed to the UART
 #   size      the memory report (arm-none-eabi-size)
@@ -73,8 +73,11 @@ step_m4() { ./qemu.sh mps2-an386 cortex-m4 "$elf/golden"; }
 step_m7() { ./qemu.sh mps2-an500 cortex-m7 "$elf/golden"; }
 
 step_m55() {
-    # 512 KB of code memory on this board: cmu25-small only.
-    "${fw_cargo[@]}" build --release --bin golden --target thumbv8m.main-none-eabihf
+    # 512 KB of code memory on this board: cmu25-small only. The kernels'
+    # test first (the MVE assembly against an i64 reference), then the
+    # golden cases.
+    "${fw_cargo[@]}" build --release --bin golden --bin kernels --target thumbv8m.main-none-eabihf
+    ./qemu.sh mps3-an547 cortex-m55 "$elf55/kernels"
     ./qemu.sh mps3-an547 cortex-m55 "$elf55/golden"
 }
 

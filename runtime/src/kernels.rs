@@ -4,8 +4,9 @@
 //! # Common contract
 //!
 //! - Integer only, no allocation, no float; no `unsafe` except the
-//!   Cortex-M4/M7 assembly of `cortex_m` and the AVX-512 VNNI loads of
-//!   `x86` (private modules, same integers).
+//!   Cortex-M4/M7 assembly of `cortex_m`, the Cortex-M55 MVE assembly of
+//!   `mve` and the AVX-512 VNNI loads of `x86` (private modules, same
+//!   integers).
 //! - **Lengths are validated once by the caller** (the model loader). The
 //!   kernels derive their dimensions from the slices as documented on each
 //!   function and stay safe if the lengths disagree anyway: they then process
@@ -54,6 +55,17 @@ use crate::fixed::{round_shift_i64, saturate_i16_i64};
     not(target_feature = "neon")
 ))]
 mod cortex_m;
+
+/// The MVE (Helium) kernels of Cortex-M55 (Armv8.1-M with MVE, which Rust
+/// reports as `target_feature = "neon"` on an M-profile target): the same
+/// integers as the portable code, which they fall back to when a
+/// precondition fails.
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "mclass",
+    target_feature = "neon"
+))]
+mod mve;
 
 /// The AVX-512 VNNI kernel of x86-64 builds that enable it (e.g. `-C
 /// target-cpu=native` on such a machine): the same integers as the
@@ -143,6 +155,20 @@ pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
             out.get_mut(done..).unwrap_or(&mut []),
         )
     };
+    // With MVE the whole groups are widened with VLDRB.S16 + a scattering
+    // VSTRH.
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    let (packed, out) = {
+        let done = mve::unpack_i8_groups(packed, out);
+        (
+            packed.get(done..).unwrap_or(&[]),
+            out.get_mut(done..).unwrap_or(&mut []),
+        )
+    };
     // With AVX-512 the whole 32-weight blocks are widened with VPMOVSXBW +
     // VPERMW (a multiple of four, so the groups stay aligned).
     #[cfg(all(
@@ -177,6 +203,14 @@ pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
 /// Decodes one row of `i16` little-endian weights: `out[k]` from bytes
 /// `2k, 2k + 1` of `bytes`, for `k < min(bytes.len() / 2, out.len())`.
 pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    if mve::decode_i16_row(bytes, out) {
+        return;
+    }
     let (pairs, _) = bytes.as_chunks::<2>();
     for (o, p) in out.iter_mut().zip(pairs) {
         *o = i16::from_le_bytes(*p);
@@ -234,6 +268,14 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
         return true;
     }
     #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    if mve::dot_rows_w8(w, x, sums) {
+        return true;
+    }
+    #[cfg(all(
         target_arch = "x86_64",
         target_feature = "avx512f",
         target_feature = "avx512bw",
@@ -250,6 +292,46 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
         *s = dot_chunk(w, xr);
     }
     true
+}
+
+/// The requantization of one output channel over `i32` sums, where the
+/// build has a vector form of it (MVE on Cortex-M55; everywhere else this
+/// returns `false` at once): `out[k · stride] = clamp(⌊((sums[k] + b) · m +
+/// 2^(s−1)) / 2^s⌋, lo, 32767)` for `k < sums.len()`, with `lo = 0` if
+/// `relu` and `-32768` otherwise, for a total right shift `s` of 32 to 62
+/// (`crate::layers`' fast form of [`crate::fixed::Requant::apply`] on
+/// `sums[k] + b` computed in `i32`).
+///
+/// Returns `true` if it did all of it. `false` means the caller must
+/// requantize every output itself: either nothing was written (`s` out of
+/// range, no sums, `stride = 0`, `out` shorter than `(sums.len() − 1) ·
+/// stride + 1`, no vector form), or some `sums[k] + b` overflowed `i32`, in
+/// which case outputs were written from the wrapped value.
+#[inline]
+pub fn requantize_i32(
+    sums: &[i32],
+    b: i32,
+    m: i32,
+    s: u32,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+) -> bool {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    return mve::requantize_i32(sums, b, m, s, relu, out, stride);
+    #[cfg(not(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    )))]
+    {
+        let _ = (sums, b, m, s, relu, out, stride);
+        false
+    }
 }
 
 /// Whether linear layers with `i8` weights take two output rows per pass
@@ -364,6 +446,77 @@ pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
     }
 }
 
+/// [`dot_rows_w16`] as `i32`, where the build has a kernel for it (MVE on
+/// Cortex-M55; everywhere else this returns `false` at once): `sums[r] =
+/// Σₖ w[k] · x[r][k]` for `r < min(rows, sums.len())`, `true` only if
+/// every one of these sums fits `i32` (otherwise `sums` holds nothing
+/// useful and the caller takes [`dot_rows_w16`]).
+#[inline]
+pub fn dot_rows_w16_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    return mve::dot_rows_w16_i32(w, x, sums);
+    #[cfg(not(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    )))]
+    {
+        let _ = (w, x, sums);
+        false
+    }
+}
+
+/// `a[i] = sigmoid_q11(a[i].saturating_add(b[i]))` for `i < min(a.len(),
+/// b.len())` ([`crate::activation::sigmoid_q11`]: the G-GRU's `r` and `u`
+/// gates), where the build has a vector form of it (MVE on Cortex-M55;
+/// everywhere else this returns `false` at once). `true` if it did it.
+#[inline]
+pub fn sigmoid_add_q11(a: &mut [i16], b: &[i16]) -> bool {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    return mve::sigmoid_add_q11(a, b);
+    #[cfg(not(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    )))]
+    {
+        let _ = (a, b);
+        false
+    }
+}
+
+/// The G-GRU's candidate gate, `c[i] = tanh_q11(sat16(x[i] + round(r[i]
+/// · c[i] / 2¹⁵)))` (rounding half up) for `i < min(c.len(), x.len(),
+/// r.len())` ([`crate::activation::tanh_q11`]), where the build has a
+/// vector form of it (MVE on Cortex-M55; everywhere else this returns
+/// `false` at once). `true` if it did it.
+#[inline]
+pub fn tanh_gate_q11(c: &mut [i16], x: &[i16], r: &[i16]) -> bool {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    return mve::tanh_gate_q11(c, x, r);
+    #[cfg(not(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    )))]
+    {
+        let _ = (c, x, r);
+        false
+    }
+}
+
 /// One `i32` partial sum of [`dot_w8`] (at most [`I8_CHUNK`] products).
 ///
 /// Kept out of line: as the whole body of a function this reduction is
@@ -458,12 +611,10 @@ pub const SMALL_INPUTS: usize = 32;
 /// Whether `i16`-weight layers with few inputs also run row by row
 /// ([`dot_rows_w16`]) instead of output-blocked: on Cortex-M4/M7, where
 /// the row kernel is `SMLALD` (two exact products per instruction) and the
-/// blocked one would keep sixteen `i64` sums. The same integers either way.
-pub const ROWS_FOR_W16: bool = cfg!(all(
-    target_arch = "arm",
-    target_feature = "dsp",
-    not(target_feature = "neon")
-));
+/// blocked one would keep sixteen `i64` sums, and on Cortex-M55, where it is
+/// `VMLALDAVA` (eight) and LLVM's blocked form spills its `i64` lanes. The
+/// same integers either way.
+pub const ROWS_FOR_W16: bool = cfg!(all(target_arch = "arm", target_feature = "dsp"));
 
 /// `OUT_BLOCK` dot products at once for layers with few inputs: `tile[k]`
 /// holds input `k`'s widened weights of `OUT_BLOCK` outputs (the
@@ -559,13 +710,9 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
 
 /// An accumulator type of [`matmul_adjacency`].
 trait Acc: Copy + Default {
-    /// `i32` sums (the Cortex-M4/M7 kernel's width; read only there).
+    /// `i32` sums (the Cortex-M4/M7 and M55 kernels' width; read only there).
     #[cfg_attr(
-        not(all(
-            target_arch = "arm",
-            target_feature = "dsp",
-            not(target_feature = "neon")
-        )),
+        not(all(target_arch = "arm", target_feature = "dsp")),
         allow(dead_code)
     )]
     const NARROW: bool;
@@ -631,6 +778,22 @@ fn adjacency_row<T: Acc>(a_row: &[i16], h: &[i16], d: usize, frac_bits: u32, out
                 }
                 continue;
             }
+        }
+        #[cfg(all(
+            target_arch = "arm",
+            target_feature = "mclass",
+            target_feature = "neon"
+        ))]
+        if T::NARROW && mve::adjacency_block16(a_row, h, d, c0, frac_bits, out_block) {
+            continue;
+        }
+        #[cfg(all(
+            target_arch = "arm",
+            target_feature = "mclass",
+            target_feature = "neon"
+        ))]
+        if !T::NARROW && mve::adjacency_block16_wide(a_row, h, d, c0, frac_bits, out_block) {
+            continue;
         }
         let mut acc = [T::default(); CHANNEL_BLOCK];
         for (&aij, h_row) in a_row.iter().zip(h.chunks_exact(d)) {

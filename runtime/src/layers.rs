@@ -13,9 +13,9 @@
 use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
 use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
-    block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8,
-    dot_rows_w8_i32, dot_w16, dot_w8, packed_index, unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
-    OUT_BLOCK, PAIRED_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
+    block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32,
+    dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, packed_index, requantize_i32, unpack_i8_row,
+    unpack_i8_rows2, I8_CHUNK, OUT_BLOCK, PAIRED_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -153,6 +153,9 @@ pub fn linear_range(
                 let sums = &mut sums32[..m];
                 dot_rows_w8_i32(w, xs, sums);
                 requantize_into(sums, b, rq, relu, out, at, stride);
+            } else if l.bits == 16 && dot_rows_w16_i32(w, xs, &mut sums32[..m]) {
+                // Every sum fits i32 (a kernel that can tell, Cortex-M55).
+                requantize_into(&sums32[..m], b, rq, relu, out, at, stride);
             } else {
                 let sums = &mut sums[..m];
                 if l.bits == 16 {
@@ -272,6 +275,8 @@ trait Sum: Copy {
     fn biased(self, b: i32) -> (i32, bool);
     /// `self + b`, exact.
     fn wide(self, b: i32) -> i64;
+    /// The sums as `i32`, if that is their type ([`requantize_i32`]).
+    fn as_i32(sums: &[Self]) -> Option<&[i32]>;
 }
 
 impl Sum for i32 {
@@ -284,6 +289,10 @@ impl Sum for i32 {
     fn wide(self, b: i32) -> i64 {
         i64::from(self) + i64::from(b)
     }
+    #[inline]
+    fn as_i32(sums: &[Self]) -> Option<&[i32]> {
+        Some(sums)
+    }
 }
 
 impl Sum for i64 {
@@ -295,6 +304,10 @@ impl Sum for i64 {
     #[inline]
     fn wide(self, b: i32) -> i64 {
         self.wrapping_add(i64::from(b))
+    }
+    #[inline]
+    fn as_i32(_: &[Self]) -> Option<&[i32]> {
+        None
     }
 }
 
@@ -313,6 +326,13 @@ fn requantize_into<S: Sum>(
 ) {
     let dst = out.get_mut(start..).unwrap_or(&mut []);
     let stride = stride.max(1);
+    // The vector form where the build has one (Cortex-M55), else below.
+    if let (Some(_), Some(v)) = (Fast::new(rq), S::as_i32(sums)) {
+        let s = (31 + i32::from(rq.shift)) as u32;
+        if requantize_i32(v, b, rq.multiplier, s, relu, dst, stride) {
+            return;
+        }
+    }
     match (Fast::new(rq), relu) {
         (Some(f), true) => requantize_fast::<S, true>(sums, b, rq, f, dst, stride),
         (Some(f), false) => requantize_fast::<S, false>(sums, b, rq, f, dst, stride),

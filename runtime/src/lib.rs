@@ -27,14 +27,16 @@
 //! - `defmt`: derives `defmt::Format` for [`Error`] and its parts. No
 //!   feature changes numerics. Default: none.
 //!
-//! The crate uses no `alloc`. Its only `unsafe` code is in two kernel
+//! The crate uses no `alloc`. Its only `unsafe` code is in three kernel
 //! modules, each audited in its documentation: the inline assembly of the
 //! Cortex-M4/M7 kernels (`kernels/cortex_m.rs`, built only for Arm with the
-//! DSP extension and without MVE) and the AVX-512 VNNI loads of the x86-64
-//! kernel (`kernels/x86.rs`, built only when the build enables those
-//! features). Both read only the slices they are given, never write the
-//! blob, and compute the same integers as the portable kernels every other
-//! target runs.
+//! DSP extension and without MVE), the inline MVE assembly of the
+//! Cortex-M55 kernels (`kernels/mve.rs`, built only for M-profile Arm with
+//! MVE) and the AVX-512 VNNI loads of the x86-64 kernel (`kernels/x86.rs`,
+//! built only when the build enables those features). All read only the
+//! slices they are given and write only the output slices they are given,
+//! never the blob, and compute the same integers as the portable kernels
+//! every other target runs.
 #![no_std]
 #![deny(missing_docs)]
 

@@ -1,7 +1,9 @@
 //! On-target test of the runtime's integer kernels: on Cortex-M4/M7 the
 //! dispatching kernels (`dot_rows_w8_i32`, `dot_rows_w16`, `unpack_i8_row`)
 //! run the `SMLAD`/`SMLALD`/`SXTB16` assembly where its preconditions hold
-//! and the portable code elsewhere; here both are held to a plain `i64`
+//! and the portable code elsewhere, on the Cortex-M55 the MVE assembly
+//! (`dot_rows_w8_i32`, `dot_rows_w16_i32`, `requantize_i32`,
+//! `unpack_i8_row`, `decode_i16_row`, `matmul_adjacency`); here both are held to a plain `i64`
 //! reference on seeded random shapes: lengths around the unrolling
 //! boundaries and above the 256-term chunk, 0 to 30 rows, and slices
 //! starting at odd `i16` / byte offsets (the unaligned fall-backs).
@@ -11,9 +13,11 @@
 
 use cortex_m_rt::entry;
 use interaug_firmware::board::{exit, write0};
+use interaug_runtime::activation::{sigmoid_q11, tanh_q11};
 use interaug_runtime::kernels::{
-    dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, matmul_adjacency, pack_i8_row,
-    unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
+    decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32,
+    matmul_adjacency, pack_i8_row, requantize_i32, sigmoid_add_q11, tanh_gate_q11, unpack_i8_row,
+    unpack_i8_rows2, I8_CHUNK,
 };
 use interaug_runtime::sampler::{mix, GAMMA};
 
@@ -23,6 +27,9 @@ const DOTS: usize = 6000;
 const UNPACKS: usize = 3000;
 const PAIRS: usize = 3000;
 const ADJACENCIES: usize = 600;
+const REQUANTS: usize = 3000;
+/// 768 exhaustive (256 inputs each, three kinds) and the rest random.
+const GATES: usize = 1800;
 const MAX_ROWS: usize = 30;
 
 static mut X: [i16; MAX_D * MAX_ROWS + 2] = [0; MAX_D * MAX_ROWS + 2];
@@ -86,9 +93,15 @@ fn main() -> ! {
         // Offsets 0 or 1 element: 4-byte aligned or not.
         let (wo, xo) = (rng.below(2), rng.below(2));
         let wide = rng.below(2) == 0;
+        // i16 weights: full range, or small enough for i32 sums.
+        let small = if rng.below(2) == 0 { 9 } else { 0 };
         let w = &mut wbuf[wo..wo + d];
         for v in w.iter_mut() {
-            *v = if wide { rng.i16() } else { i16::from(rng.i8()) };
+            *v = if wide {
+                rng.i16() >> small
+            } else {
+                i16::from(rng.i8())
+            };
         }
         let x = &mut xbuf[xo..xo + rows * d];
         // Mostly full range; sometimes all-extreme values (the i32 chunk bound).
@@ -102,6 +115,23 @@ fn main() -> ! {
         let sums = &mut sums[..rows];
         if wide {
             dot_rows_w16(w, x, sums);
+            // The i32 form (MVE on the M55; elsewhere it declines): only
+            // when every sum fits, then the same sums.
+            let s32 = &mut sums32[..rows];
+            if dot_rows_w16_i32(w, x, s32) {
+                if sums
+                    .iter()
+                    .zip(s32.iter())
+                    .any(|(&a, &b)| a != i64::from(b))
+                {
+                    fail(c"dot_rows_w16_i32");
+                }
+            } else if cfg!(target_feature = "neon")
+                && d > 0
+                && sums.iter().all(|&v| v == i64::from(v as i32))
+            {
+                fail(c"dot_rows_w16_i32 declined sums that fit i32");
+            }
         } else if d <= I8_CHUNK {
             // The i32 chunk sum (the assembly's form), widened to compare.
             let s32 = &mut sums32[..rows];
@@ -143,6 +173,15 @@ fn main() -> ! {
             .any(|(&a, &b)| a != i16::from(b))
         {
             fail(c"unpack_i8_row");
+        }
+        // The i16 rows' decoder on the same bytes (any byte offset, odd
+        // lengths leave the last byte unused).
+        let bytes = &packed[po..po + d];
+        decode_i16_row(bytes, &mut out[oo..oo + d / 2]);
+        for (k, &v) in out[oo..oo + d / 2].iter().enumerate() {
+            if v != i16::from_le_bytes([bytes[2 * k], bytes[2 * k + 1]]) {
+                fail(c"decode_i16_row");
+            }
         }
     }
     // Two rows per pass: packed rows at any byte offset, d a multiple of 4
@@ -197,13 +236,14 @@ fn main() -> ! {
     }
     // The adjacency product (the SMLABB kernel takes the rows with small
     // Σ|a|, 4-channel blocks of 4-byte aligned rows): J up to 25, d up to
-    // 256 (tails of 1 to 3 channels), h at any i16 offset, frac 0 to 15.
+    // 256 (tails of 1 to 3 channels), h at any i16 offset, frac 0 to 40
+    // (the M55 takes the large-Σ|a| rows too, for frac ≥ 9).
     let mut a = [0i16; 25 * 25];
     let mut out = [0i16; 25 * 256];
     for _case in 0..ADJACENCIES {
         let j = 1 + rng.below(25);
         let d = [4, 16, 64, 256, 7, 66][rng.below(6)];
-        let frac = rng.below(16) as u32;
+        let frac = rng.below(41) as u32;
         let small = rng.below(4) != 0;
         for v in a[..j * j].iter_mut() {
             *v = if small { rng.i16() >> 7 } else { rng.i16() };
@@ -230,6 +270,120 @@ fn main() -> ! {
             }
         }
     }
-    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row and 600 adjacency cases match the i64 reference\n");
+    // The vector requantization of i32 sums (MVE on the M55; elsewhere it
+    // declines): sums of any size (some overflow with the bias, which must
+    // make it decline), 1 to 40 outputs at strides 1 to 20, s = 32 to 62.
+    let mut outq = [0i16; 40 * 20 + 1];
+    let mut sq = [0i32; 40];
+    let mut vector = 0usize;
+    for _case in 0..REQUANTS {
+        let n = 1 + rng.below(40);
+        let stride = 1 + rng.below(20);
+        let s = 32 + rng.below(31) as u32;
+        let m = (1i32 << 30) + (rng.next() >> 34) as i32;
+        let m = if rng.below(8) == 0 { -m } else { m };
+        let relu = rng.below(2) == 0;
+        let big = rng.below(4) == 0;
+        let b = if big {
+            rng.next() as i32
+        } else {
+            (rng.next() as i32) >> (8 + rng.below(24))
+        };
+        for v in sq[..n].iter_mut() {
+            *v = if big {
+                rng.next() as i32
+            } else {
+                (rng.next() as i32) >> (1 + rng.below(31))
+            };
+        }
+        let span = (n - 1) * stride + 1;
+        outq.iter_mut().for_each(|v| *v = 0x5A5A);
+        let fits = sq[..n].iter().all(|&v| v.checked_add(b).is_some());
+        if requantize_i32(&sq[..n], b, m, s, relu, &mut outq[..span], stride) {
+            vector += 1;
+            if !fits {
+                fail(c"requantize_i32 took a sum that overflows i32");
+            }
+            for (k, y) in outq[..span].iter().enumerate() {
+                let want = if k % stride == 0 {
+                    let v = i64::from(sq[k / stride] + b) * i64::from(m);
+                    let r = (i128::from(v) + (1i128 << (s - 1))) >> s;
+                    let lo = if relu { 0 } else { -32768 };
+                    r.clamp(lo, 32767) as i16
+                } else {
+                    0x5A5A
+                };
+                if *y != want {
+                    fail(c"requantize_i32");
+                }
+            }
+        } else if fits && cfg!(target_feature = "neon") {
+            fail(c"requantize_i32 declined on MVE");
+        }
+    }
+    if cfg!(target_feature = "neon") && vector == 0 {
+        fail(c"requantize_i32 never ran");
+    }
+    // The gate activations (MVE on the M55; elsewhere they decline): every
+    // i16 input once (as a + b with a random split, and with b = 0, and as
+    // the candidate gate's pre-activation with r = 0), then random gates,
+    // at random lengths and offsets.
+    let mut ga = [0i16; 260];
+    let mut gb = [0i16; 260];
+    let mut gr = [0i16; 260];
+    let mut want = [0i16; 260];
+    let mut vector = 0usize;
+    let mut x0 = i32::from(i16::MIN);
+    for case in 0..GATES {
+        let exhaustive = x0 <= i32::from(i16::MAX);
+        let n = if exhaustive { 256 } else { 1 + rng.below(256) };
+        let off = if exhaustive { 0 } else { rng.below(4) };
+        let kind = case % 3;
+        for i in 0..n {
+            let x = if exhaustive {
+                (x0 + i as i32).min(i32::from(i16::MAX)) as i16
+            } else {
+                rng.i16()
+            };
+            let b = if kind == 0 { 0 } else { rng.i16() };
+            ga[off + i] = x;
+            gb[off + i] = b;
+            gr[off + i] = if exhaustive && kind == 2 {
+                0
+            } else {
+                (rng.next() % 32768) as i16
+            };
+            want[i] = if kind == 2 {
+                let rhc = (i32::from(gr[off + i]) * i32::from(b) + (1 << 14)) >> 15;
+                let pre = (i32::from(x) + rhc).clamp(-32768, 32767) as i16;
+                // The candidate gate: c = b, x_c = x.
+                tanh_q11(pre)
+            } else {
+                sigmoid_q11(x.saturating_add(b))
+            };
+        }
+        if exhaustive && case % 3 == 2 {
+            x0 += 256;
+        }
+        let done = if kind == 2 {
+            // c = gb (the h_c' output), x_c = ga, r = gr.
+            let done = tanh_gate_q11(&mut gb[off..off + n], &ga[off..off + n], &gr[off..off + n]);
+            if done && gb[off..off + n] != want[..n] {
+                fail(c"tanh_gate_q11");
+            }
+            done
+        } else {
+            let done = sigmoid_add_q11(&mut ga[off..off + n], &gb[off..off + n]);
+            if done && ga[off..off + n] != want[..n] {
+                fail(c"sigmoid_add_q11");
+            }
+            done
+        };
+        vector += usize::from(done);
+    }
+    if cfg!(target_feature = "neon") && vector != GATES {
+        fail(c"a gate kernel declined on MVE");
+    }
+    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 600 adjacency, 3000 requantization and 1800 gate cases match the reference\n");
     exit(0)
 }

@@ -1,5 +1,5 @@
 //! The x86-64 AVX-512 VNNI kernel (`VPDPWSSD`): with `kernels::cortex_m`
-//! the only module of the runtime with `unsafe` code.
+//! and `kernels::mve` the only modules of the runtime with `unsafe` code.
 //!
 //! Built only when the build enables AVX-512 F/BW and VNNI
 //! (`-C target-cpu=native` on such a machine, or `-C
