@@ -294,6 +294,16 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     true
 }
 
+/// Whether the build has the Cortex-M55 MVE kernels: the dispatchers that
+/// only they implement ([`requantize_i32`], [`dot_rows_w16_i32`],
+/// [`sigmoid_add_q11`], [`tanh_gate_q11`]) return `false` everywhere else,
+/// and callers test this first so that other targets compile none of it.
+pub const MVE: bool = cfg!(all(
+    target_arch = "arm",
+    target_feature = "mclass",
+    target_feature = "neon"
+));
+
 /// The requantization of one output channel over `i32` sums, where the
 /// build has a vector form of it (MVE on Cortex-M55; everywhere else this
 /// returns `false` at once): `out[k · stride] = clamp(⌊((sums[k] + b) · m +

@@ -15,7 +15,7 @@ use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
     block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32,
     dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, packed_index, requantize_i32, unpack_i8_row,
-    unpack_i8_rows2, I8_CHUNK, OUT_BLOCK, PAIRED_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
+    unpack_i8_rows2, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -153,7 +153,7 @@ pub fn linear_range(
                 let sums = &mut sums32[..m];
                 dot_rows_w8_i32(w, xs, sums);
                 requantize_into(sums, b, rq, relu, out, at, stride);
-            } else if l.bits == 16 && dot_rows_w16_i32(w, xs, &mut sums32[..m]) {
+            } else if MVE && l.bits == 16 && dot_rows_w16_i32(w, xs, &mut sums32[..m]) {
                 // Every sum fits i32 (a kernel that can tell, Cortex-M55).
                 requantize_into(&sums32[..m], b, rq, relu, out, at, stride);
             } else {
@@ -327,10 +327,12 @@ fn requantize_into<S: Sum>(
     let dst = out.get_mut(start..).unwrap_or(&mut []);
     let stride = stride.max(1);
     // The vector form where the build has one (Cortex-M55), else below.
-    if let (Some(_), Some(v)) = (Fast::new(rq), S::as_i32(sums)) {
-        let s = (31 + i32::from(rq.shift)) as u32;
-        if requantize_i32(v, b, rq.multiplier, s, relu, dst, stride) {
-            return;
+    if MVE {
+        if let (Some(_), Some(v)) = (Fast::new(rq), S::as_i32(sums)) {
+            let s = (31 + i32::from(rq.shift)) as u32;
+            if requantize_i32(v, b, rq.multiplier, s, relu, dst, stride) {
+                return;
+            }
         }
     }
     match (Fast::new(rq), relu) {

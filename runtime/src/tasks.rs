@@ -52,7 +52,7 @@ use crate::fixed::{round_shift_i64, saturate_i16_i64};
 use crate::format::{
     read_i16, GGru, Linear, Sizes, Template, GATE_FRAC, H_FRAC, LINEAR_CHUNK, MAX_BLOCKS, REGIONS,
 };
-use crate::kernels::{matmul_adjacency, sigmoid_add_q11, tanh_gate_q11};
+use crate::kernels::{matmul_adjacency, sigmoid_add_q11, tanh_gate_q11, MVE};
 use crate::layers::{accumulate, affine_relu, convert, decode_i16, finish, linear, linear_range};
 use crate::model::{Model, Workspace};
 use crate::sampler::LatentLayout;
@@ -315,7 +315,7 @@ impl Rollout<'_, '_> {
             // r = σ(x_r(X) + h_r'(G)) → t0
             lin(&g.x[0], r.x, t0, r.scratch);
             lin(&g.h[0], r.g, t1, r.scratch);
-            if !sigmoid_add_q11(t0.get_mut(..jn).unwrap_or(&mut []), t1) {
+            if !(MVE && sigmoid_add_q11(t0.get_mut(..jn).unwrap_or(&mut []), t1)) {
                 for (a, &b) in t0.iter_mut().zip(t1.iter()).take(jn) {
                     *a = sigmoid_q11(a.saturating_add(b));
                 }
@@ -323,7 +323,7 @@ impl Rollout<'_, '_> {
             // u = σ(x_u(X) + h_u'(G)) → t1
             lin(&g.x[1], r.x, t1, r.scratch);
             lin(&g.h[1], r.g, t2, r.scratch);
-            if !sigmoid_add_q11(t1.get_mut(..jn).unwrap_or(&mut []), t2) {
+            if !(MVE && sigmoid_add_q11(t1.get_mut(..jn).unwrap_or(&mut []), t2)) {
                 for (a, &b) in t1.iter_mut().zip(t2.iter()).take(jn) {
                     *a = sigmoid_q11(a.saturating_add(b));
                 }
@@ -331,7 +331,7 @@ impl Rollout<'_, '_> {
             // c = tanh(x_c(X) + r ⊙ h_c'(G)) → t2
             lin(&g.h[2], r.g, t2, r.scratch);
             lin(&g.x[2], r.x, t3, r.scratch);
-            if !tanh_gate_q11(t2.get_mut(..jn).unwrap_or(&mut []), t3, t0) {
+            if !(MVE && tanh_gate_q11(t2.get_mut(..jn).unwrap_or(&mut []), t3, t0)) {
                 for ((c, &xc), &rr) in t2.iter_mut().zip(t3.iter()).zip(t0.iter()).take(jn) {
                     let rhc = round_shift_i64(i64::from(rr) * i64::from(*c), 15);
                     let pre = saturate_i16_i64(i64::from(xc) + rhc);
