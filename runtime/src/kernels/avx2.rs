@@ -1,6 +1,6 @@
-//! The x86-64 AVX2 kernels (`VPMADDWD`): with `kernels::cortex_m` and
-//! `kernels::x86`, one of the three modules of the runtime with `unsafe`
-//! code.
+//! The x86-64 AVX2 kernels (`VPMADDWD`): with `kernels::cortex_m`,
+//! `kernels::mve` and `kernels::x86`, one of the four modules of the
+//! runtime with `unsafe` code.
 //!
 //! Built only when the build enables AVX2 (`-C target-cpu=native` on an
 //! AMD Zen 3 or any recent Intel core); builds that also have AVX-512 VNNI
