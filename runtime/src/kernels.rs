@@ -344,6 +344,268 @@ pub fn dot2_rows_w8_i32(
     true
 }
 
+/// One output's requantizer in the form the fused kernels take
+/// ([`pair_requant_w8`]): for an `i32` sum `v` (bias included, see
+/// [`FastRequant::apply`]), `⌊(v · m + 2^(31 + hs)) / 2^(32 + hs)⌋`, i.e.
+/// a total right shift `s = 32 + hs` of 33 to 62 bits with round half up:
+/// `((v · m) >> 32) + 2^(hs − 1)` then `>> hs` (the high word of the
+/// product floors, and `2^(31 + hs)` is a whole multiple of `2³²`). The
+/// same integer as `crate::layers`' fast requantization of the same shift
+/// (and so as [`crate::fixed::Requant::apply`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FastRequant {
+    /// Added to the dot product in `i32`; the fused kernels take only
+    /// biases with which no sum can overflow ([`bias_fits`]).
+    pub bias: i32,
+    /// The Q31 multiplier.
+    pub m: i32,
+    /// The shift past 32 bits, `1 ..= 30`.
+    pub hs: u32,
+}
+
+impl FastRequant {
+    /// Whether `hs` is in the range the kernels take (`1 ..= 30`).
+    #[inline]
+    pub const fn valid(self) -> bool {
+        self.hs >= 1 && self.hs <= 30
+    }
+
+    /// The rounded, shifted value of `v` (bias already added), before
+    /// saturation: `|v · m| ≤ 2⁶²`, so the high word is at most `2³⁰` in
+    /// magnitude and adding `2^(hs − 1) ≤ 2²⁹` stays in `i32`.
+    #[inline]
+    pub fn apply(self, v: i32) -> i32 {
+        let hs = self.hs.clamp(1, 30);
+        let hi = ((i64::from(v) * i64::from(self.m)) >> 32) as i32;
+        hi.wrapping_add(1 << (hs - 1)) >> hs
+    }
+
+    /// `apply(sum + bias)` saturated to `i16` (to `[0, 32767]` with
+    /// `relu`), or `None` if `sum + bias` overflows `i32`.
+    #[inline]
+    pub fn output(self, sum: i32, relu: bool) -> Option<i16> {
+        let (v, overflow) = sum.overflowing_add(self.bias);
+        if overflow {
+            return None;
+        }
+        let lo = if relu { 0 } else { i32::from(i16::MIN) };
+        Some(self.apply(v).max(lo).min(i32::from(i16::MAX)) as i16)
+    }
+}
+
+/// Whether no `i8`-weight sum of `d` inputs plus `bias` can overflow
+/// `i32`: `|Σ w · x| ≤ d · 128 · 32768 = d · 2²²`, so `|bias| + d · 2²² <
+/// 2³¹` suffices (`d ≤ 256`: `|bias| < 2³⁰`; calibrated biases are far
+/// smaller).
+#[inline]
+pub fn bias_fits(bias: i32, d: usize) -> bool {
+    (bias.unsigned_abs() as u64) + ((d as u64) << 22) < 1 << 31
+}
+
+/// Two output rows of an `i8` layer with their requantization fused:
+/// `rows2` holds packed weight rows `o` and `o + 1` (`2 · d` bytes, the
+/// blob's layout: consecutive rows are adjacent), `x` is `[n, d]`, and for
+/// every joint `r < n`
+///
+/// ```text
+/// out[at + r · stride + i] = q[i].output(Σₖ w_i[k] · x[r][k], relu)
+/// ```
+///
+/// for `i = 0, 1` (the exact `i32` sum, `|w| ≤ 128`). `scratch` (`2 · d`
+/// words) receives the two rows widened ([`unpack_i8_rows2`]'s layout).
+///
+/// Returns `false`, having written nothing to `out`, if it does not
+/// apply: `n = 0`, `d` not a positive multiple of four or above
+/// [`I8_CHUNK`], a slice too short for the stated shape, `stride < 2`, a
+/// requantizer with `hs` outside `1 ..= 30`, or a bias with which a sum
+/// could overflow `i32` ([`bias_fits`]); the caller computes those two
+/// columns another way (e.g. [`dot2_rows_w8_i32`] and the general
+/// requantization).
+#[allow(clippy::too_many_arguments)]
+pub fn pair_requant_w8(
+    rows2: &[u8],
+    d: usize,
+    x: &[i16],
+    n: usize,
+    q: [FastRequant; 2],
+    relu: bool,
+    out: &mut [i16],
+    at: usize,
+    stride: usize,
+    scratch: &mut [i16],
+) -> bool {
+    if d == 0 || !d.is_multiple_of(PACK_GROUP) || d > I8_CHUNK || stride < 2 || n == 0 {
+        return false;
+    }
+    if !q[0].valid() || !q[1].valid() || rows2.len() < 2 * d || x.len() < n * d {
+        return false;
+    }
+    if !bias_fits(q[0].bias, d) || !bias_fits(q[1].bias, d) {
+        return false;
+    }
+    let last = (n - 1)
+        .checked_mul(stride)
+        .and_then(|v| v.checked_add(at + 2));
+    if last.is_none_or(|l| l > out.len()) {
+        return false;
+    }
+    let Some(w2) = scratch.get_mut(..2 * d) else {
+        return false;
+    };
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    if let Some(ok) = cortex_m::pair_requant_w8(rows2, d, x, n, q, relu, out, at, stride, w2) {
+        return ok;
+    }
+    // With the bias bound no sum overflows, so every `output` is `Some`.
+    if !unpack_i8_rows2(&rows2[..d], &rows2[d..2 * d], w2) {
+        return false;
+    }
+    let w2 = &*w2;
+    for (r, xr) in x.chunks_exact(d).take(n).enumerate() {
+        let (mut s0, mut s1) = ([0i32; 1], [0i32; 1]);
+        if !dot2_rows_w8_i32(w2, xr, d, &mut s0, &mut s1) {
+            return false;
+        }
+        let (Some(y0), Some(y1)) = (q[0].output(s0[0], relu), q[1].output(s1[0], relu)) else {
+            return false;
+        };
+        let o = at + r * stride;
+        if let Some([a, b]) = out.get_mut(o..o + 2) {
+            (*a, *b) = (y0, y1);
+        }
+    }
+    true
+}
+
+/// One output's requantizer in the form [`pair_requant_w16`] takes: a
+/// total right shift `s = 32 + hs` (`hs` in `1 ..= 31`) of an exact `i64`
+/// sum `v` (bias included), `⌊(v · m + 2^(s − 1)) / 2^s⌋`, computed as
+/// `T = (v >> 32) · m + ⌊(v mod 2³²) · m / 2³²⌋` (that is `⌊v · m /
+/// 2³²⌋`, with `m ≥ 0`), then `(T + 2^(hs − 1)) >> hs`. Only for
+/// requantizers where that value cannot leave `i32` for any sum of the
+/// layer ([`WideRequant::fits`]): then it is the same integer as
+/// [`crate::fixed::Requant::apply`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WideRequant {
+    /// Added to the `i64` sum.
+    pub bias: i32,
+    /// The Q31 multiplier, `≥ 0`.
+    pub m: i32,
+    /// The shift past 32 bits, `1 ..= 31`.
+    pub hs: u32,
+}
+
+impl WideRequant {
+    /// Whether, for every `i16 × i16` sum of `d` inputs plus the bias
+    /// (`|v| ≤ d · 2³⁰ + |bias|`), the shifted value stays inside `i32`
+    /// (so the kernels' 32-bit result is exact before the `i16`
+    /// saturation), `m ≥ 0` and `hs` is in range.
+    pub fn fits(self, d: usize) -> bool {
+        if self.m < 0 || !(1..=31).contains(&self.hs) || d > 1 << 16 {
+            return false;
+        }
+        let v = ((d as u128) << 30) + u128::from(self.bias.unsigned_abs());
+        let t = ((v * self.m as u128) >> 32) + 1 + (1 << (self.hs - 1));
+        t < 1u128 << (31 + self.hs)
+    }
+
+    /// The value for the sum `v` (bias included), saturated to `i16` (to
+    /// `[0, 32767]` with `relu`), by the split of the kernels. Exact when
+    /// [`WideRequant::fits`] holds for the layer.
+    #[inline]
+    pub fn output(self, v: i64, relu: bool) -> i16 {
+        let hs = self.hs.clamp(1, 31);
+        let m = i64::from(self.m);
+        let hi = (v >> 32).wrapping_mul(m);
+        let lo = ((v as u32 as u64).wrapping_mul(self.m as u32 as u64) >> 32) as i64;
+        let t = hi.wrapping_add(lo).wrapping_add(1 << (hs - 1)) >> hs;
+        let lo_bound = if relu { 0 } else { i64::from(i16::MIN) };
+        t.max(lo_bound).min(i64::from(i16::MAX)) as i16
+    }
+}
+
+/// Two output rows of an `i16` layer of `d` inputs with their
+/// requantization fused: `rows2` holds rows `o` and `o + 1` (`4 · d`
+/// bytes, little endian, adjacent as in the blob), `x` is `[n, d]`, and
+/// for every joint `r < n`
+///
+/// ```text
+/// out[at + r · stride + i] = q[i].output(Σₖ w_i[k] · x[r][k] + q[i].bias, relu)
+/// ```
+///
+/// (the exact `i64` sum). Returns `false`, having written nothing, if it
+/// does not apply: `n = 0` or `d = 0`, a slice too short for the stated
+/// shape, `stride < 2`, or a requantizer that does not
+/// [fit](WideRequant::fits) the layer.
+#[allow(clippy::too_many_arguments)]
+pub fn pair_requant_w16(
+    rows2: &[u8],
+    d: usize,
+    x: &[i16],
+    n: usize,
+    q: [WideRequant; 2],
+    relu: bool,
+    out: &mut [i16],
+    at: usize,
+    stride: usize,
+) -> bool {
+    if d == 0 || n == 0 || stride < 2 || !q[0].fits(d) || !q[1].fits(d) {
+        return false;
+    }
+    if rows2.len() < 4 * d || x.len() < n * d {
+        return false;
+    }
+    let last = (n - 1)
+        .checked_mul(stride)
+        .and_then(|v| v.checked_add(at + 2));
+    if last.is_none_or(|l| l > out.len()) {
+        return false;
+    }
+    let (r0, r1) = rows2[..4 * d].split_at(2 * d);
+    // The whole pairs of joints in assembly where it applies.
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    let first = cortex_m::pair_requant_w16(rows2, d, x, n, q, relu, out, at, stride).unwrap_or(0);
+    #[cfg(not(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )))]
+    let first = 0;
+    let w = |row: &[u8], k: usize| i64::from(read_le_i16(row, k));
+    for r in first..n {
+        let Some(xr) = x.get(r * d..(r + 1) * d) else {
+            break;
+        };
+        let (mut s0, mut s1) = (i64::from(q[0].bias), i64::from(q[1].bias));
+        for (k, &xv) in xr.iter().enumerate() {
+            s0 += w(r0, k) * i64::from(xv);
+            s1 += w(r1, k) * i64::from(xv);
+        }
+        let o = at + r * stride;
+        if let Some([a, b]) = out.get_mut(o..o + 2) {
+            (*a, *b) = (q[0].output(s0, relu), q[1].output(s1, relu));
+        }
+    }
+    true
+}
+
+/// Weight `k` of an `i16` little-endian row (0 past its end).
+#[inline]
+fn read_le_i16(row: &[u8], k: usize) -> i16 {
+    match row.get(2 * k..2 * k + 2) {
+        Some(&[a, b]) => i16::from_le_bytes([a, b]),
+        _ => 0,
+    }
+}
+
 /// [`dot_rows_w8`] with [`dot_w16`] (any `i16` weights).
 pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
     #[cfg(all(

@@ -14,8 +14,9 @@ use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
 use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
     block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8,
-    dot_rows_w8_i32, dot_w16, dot_w8, packed_index, unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
-    OUT_BLOCK, PAIRED_ROWS, ROWS_FOR_W16, SMALL_INPUTS,
+    dot_rows_w8_i32, dot_w16, dot_w8, packed_index, pair_requant_w16, pair_requant_w8,
+    unpack_i8_row, unpack_i8_rows2, FastRequant, WideRequant, I8_CHUNK, OUT_BLOCK, PAIRED_ROWS,
+    ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -135,6 +136,9 @@ pub fn linear_range(
     if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
         o0_single = paired(l, x, rows, o0, end, relu, out, stride, scratch);
     }
+    if l.bits == 16 && PAIRED_ROWS {
+        o0_single = paired16(l, x, rows, o0, end, relu, out, stride);
+    }
     let Some(w) = scratch.get_mut(..d_in) else {
         return;
     };
@@ -201,11 +205,23 @@ fn paired(
         ) else {
             return o;
         };
+        let (b0, b1) = (l.bias(o), l.bias(o + 1));
+        let (q0, q1) = (l.requant(o), l.requant(o + 1));
+        // The fused kernel (widening, dot products, requantization and
+        // stores in one pass) where both requantizers have the fast form it
+        // takes.
+        if let (Some(f0), Some(f1)) = (fused(b0, q0), fused(b1, q1)) {
+            let n = rows.min(x.len() / d_in);
+            if let Some(rows2) = l.weight.get(o * d_in..(o + 2) * d_in) {
+                if pair_requant_w8(rows2, d_in, x, n, [f0, f1], relu, out, o - o0, stride, w2) {
+                    o += 2;
+                    continue;
+                }
+            }
+        }
         if !unpack_i8_rows2(r0, r1, w2) {
             return o;
         }
-        let (b0, b1) = (l.bias(o), l.bias(o + 1));
-        let (q0, q1) = (l.requant(o), l.requant(o + 1));
         let mut r = 0;
         for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
             let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
@@ -221,6 +237,72 @@ fn paired(
         o += 2;
     }
     o
+}
+
+/// The `i16` path of [`linear_range`] on Cortex-M4/M7 ([`PAIRED_ROWS`]):
+/// outputs `o0, o0 + 1, …` in pairs, each pair's dot products,
+/// requantization and stores in one pass over the rows of `x`
+/// ([`pair_requant_w16`], weights read straight from the blob). Returns
+/// the first output it did not compute (a pair whose requantizers do not
+/// have the kernel's form, or one before `end` for an odd count); the
+/// caller does the rest one row at a time.
+#[allow(clippy::too_many_arguments)]
+fn paired16(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    if !w16_pair_takes(d_in) {
+        return o0;
+    }
+    let Some(n) = x.len().checked_div(d_in) else {
+        return o0;
+    };
+    let n = n.min(rows);
+    let mut o = o0;
+    while o + 1 < end {
+        let (Some(f0), Some(f1)) = (
+            wide(l.bias(o), l.requant(o)),
+            wide(l.bias(o + 1), l.requant(o + 1)),
+        ) else {
+            return o;
+        };
+        let Some(rows2) = l.weight.get(2 * o * d_in..2 * (o + 2) * d_in) else {
+            return o;
+        };
+        if !pair_requant_w16(rows2, d_in, x, n, [f0, f1], relu, out, o - o0, stride) {
+            return o;
+        }
+        o += 2;
+    }
+    o
+}
+
+/// Whether [`paired16`] takes a layer of `d_in` inputs: on Cortex-M4/M7
+/// the widths of the assembly (the portable form of [`pair_requant_w16`]
+/// is slower there than the `SMLALD` row path); elsewhere (the host
+/// tests) every width.
+#[inline]
+const fn w16_pair_takes(d_in: usize) -> bool {
+    !PAIRED_ROWS || matches!(d_in, 10 | 25)
+}
+
+/// The [`WideRequant`] of bias `b` and requantizer `rq` (a shift of 33
+/// to 63 bits; whether it fits a layer is [`WideRequant::fits`]).
+#[inline]
+fn wide(b: i32, rq: Requant) -> Option<WideRequant> {
+    let s = 31 + i32::from(rq.shift);
+    (33..=63).contains(&s).then(|| WideRequant {
+        bias: b,
+        m: rq.multiplier,
+        hs: (s - 32) as u32,
+    })
 }
 
 /// The usual requantizer in its fast form: for a right shift `s` of 32 to
@@ -254,6 +336,18 @@ impl Fast {
         // |v32 · m| ≤ 2^62, plus 2^61 fits; the high word fits i32.
         ((i64::from(v32) * self.m + self.half) >> 32) as i32 >> self.hs
     }
+}
+
+/// The [`FastRequant`] of bias `b` and requantizer `rq`: the [`Fast`]
+/// form with a shift of 33 to 62 bits (`None` otherwise).
+#[inline]
+fn fused(b: i32, rq: Requant) -> Option<FastRequant> {
+    let s = 31 + i32::from(rq.shift);
+    (33..=62).contains(&s).then(|| FastRequant {
+        bias: b,
+        m: rq.multiplier,
+        hs: (s - 32) as u32,
+    })
 }
 
 /// `r` saturated to `i16`, then `max(·, 0)` if `relu`. `max` then `min`,
@@ -846,6 +940,37 @@ mod tests {
                 &mut [0; 3],
             );
             assert_eq!(done, o0);
+        }
+    }
+
+    /// The fused `i16` pair path (Cortex-M4/M7's) against the model on any
+    /// target, at the G-GRUs' widths and others.
+    #[test]
+    fn paired16_path_vs_model() {
+        let mut rng = Rng(33);
+        for case in 0..150 {
+            let rows = 1 + rng.below(30) as usize;
+            let d_in = [10, 25, 1, 7, 40][rng.below(5) as usize];
+            let d_out = 1 + rng.below(20) as usize;
+            let relu = rng.below(2) == 0;
+            let l = Layer::random(&mut rng, 16, d_out, d_in);
+            let x: Vec<i16> = (0..rows * d_in).map(|_| rng.i16()).collect();
+            let o0 = rng.below(d_out as u64) as usize;
+            let n = d_out - o0;
+            let mut tile = vec![i16::MIN; rows * n];
+            let done = paired16(&l.rec(), &x, rows, o0, d_out, relu, &mut tile, n);
+            assert!(done >= o0 && done <= d_out, "case {case}");
+            for r in 0..rows {
+                for o in o0..done {
+                    let want = model(
+                        l.sum(o, &x[r * d_in..(r + 1) * d_in]),
+                        l.bias[o],
+                        l.requant[o],
+                        relu,
+                    );
+                    assert_eq!(tile[r * n + o - o0], want, "case {case} r {r} o {o}");
+                }
+            }
         }
     }
 

@@ -11,9 +11,11 @@
 
 use cortex_m_rt::entry;
 use interaug_firmware::board::{exit, write0};
+use interaug_runtime::fixed::{saturate_i16, Requant};
 use interaug_runtime::kernels::{
     dot2_rows_w8_i32, dot_rows_w16, dot_rows_w8, dot_rows_w8_i32, matmul_adjacency, pack_i8_row,
-    unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
+    pair_requant_w16, pair_requant_w8, unpack_i8_row, unpack_i8_rows2, FastRequant, WideRequant,
+    I8_CHUNK,
 };
 use interaug_runtime::sampler::{mix, GAMMA};
 
@@ -23,6 +25,7 @@ const DOTS: usize = 6000;
 const UNPACKS: usize = 3000;
 const PAIRS: usize = 3000;
 const ADJACENCIES: usize = 600;
+const FUSED: usize = 3000;
 const MAX_ROWS: usize = 30;
 
 static mut X: [i16; MAX_D * MAX_ROWS + 2] = [0; MAX_D * MAX_ROWS + 2];
@@ -195,6 +198,173 @@ fn main() -> ! {
             }
         }
     }
+    // Two rows with the requantization fused: the rows adjacent at any
+    // byte offset, x and out at any i16 offset, strides even and odd,
+    // shifts inside and outside 1 ..= 30, biases near the bound with which
+    // no sum can overflow (beyond it the kernel must refuse), relu or not.
+    let mut packed_pair = [0u8; 2 * 256 + 3];
+    let mut y = [0i16; 2 * (MAX_ROWS * 40 + 4)];
+    for _case in 0..FUSED {
+        const D: [usize; 5] = [64, 128, 256, 100, 4];
+        let d = if rng.below(4) == 0 {
+            4 * rng.below(65)
+        } else {
+            D[rng.below(5)]
+        };
+        let n = rng.below(MAX_ROWS as u64 + 1);
+        let (po, xo, oo) = (rng.below(4), rng.below(2), rng.below(2));
+        let stride = [2, 16, 32, 17, 40, 1, 3][rng.below(7)];
+        let relu = rng.below(2) == 0;
+        let extreme = rng.below(8) == 0;
+        for k in 0..2 {
+            for v in nat2[k][..d].iter_mut() {
+                *v = if extreme { -128 } else { rng.i8() };
+            }
+            pack_i8_row(
+                &nat2[k][..d],
+                &mut packed_pair[po + k * d..po + (k + 1) * d],
+            );
+        }
+        let x = &mut xbuf[xo..xo + n * d];
+        for v in x.iter_mut() {
+            *v = if extreme { i16::MIN } else { rng.i16() };
+        }
+        let q: [FastRequant; 2] = core::array::from_fn(|_| FastRequant {
+            bias: match rng.below(4) {
+                // The largest |bias| that fits is 2^31 − 1 − d · 2^22.
+                0 => ((1i64 << 31) - ((d as i64) << 22) - rng.below(3) as i64)
+                    .min(i64::from(i32::MAX)) as i32,
+                1 => -((1i64 << 31) - ((d as i64) << 22) - rng.below(3) as i64) as i32,
+                _ => (rng.next() as i32) >> rng.below(32),
+            },
+            m: (1 << 30) + (rng.next() >> 34) as i32,
+            hs: if rng.below(10) == 0 {
+                [0, 31, 32][rng.below(3)]
+            } else {
+                1 + rng.below(30) as u32
+            },
+        });
+        y.iter_mut().for_each(|v| *v = 0x5A5A);
+        let len = if n == 0 { 0 } else { oo + (n - 1) * stride + 2 };
+        let ok = pair_requant_w8(
+            &packed_pair[po..po + 2 * d],
+            d,
+            x,
+            n,
+            q,
+            relu,
+            &mut y[..len],
+            oo,
+            stride,
+            &mut w2[xo..xo + 2 * d],
+        );
+        // Whether it must apply: the shape, the shifts and the bias bound.
+        let shape = d > 0
+            && d % 4 == 0
+            && n > 0
+            && stride >= 2
+            && q.iter().all(|f| {
+                (1..=30).contains(&f.hs) && i64::from(f.bias).abs() + ((d as i64) << 22) < 1 << 31
+            });
+        if ok != shape {
+            fail(c"pair_requant_w8 accepted or refused wrongly");
+        }
+        if !ok {
+            if y.iter().any(|&v| v != 0x5A5A) {
+                fail(c"pair_requant_w8 wrote on a refusal");
+            }
+            continue;
+        }
+        for (i, &v) in y[..len].iter().enumerate() {
+            let (r, c) = ((i.wrapping_sub(oo)) / stride, (i.wrapping_sub(oo)) % stride);
+            let want = if i >= oo && c < 2 && r < n {
+                let v = exact(&nat2[c][..d], &x[r * d..(r + 1) * d]) + i64::from(q[c].bias);
+                let s = 32 + q[c].hs;
+                let t = (v * i64::from(q[c].m) + (1i64 << (s - 1))) >> s;
+                t.clamp(if relu { 0 } else { -32768 }, 32767) as i16
+            } else {
+                0x5A5A
+            };
+            if v != want {
+                fail(c"pair_requant_w8");
+            }
+        }
+    }
+    // The fused i16 pair: d = 10 and 25 take the assembly, others the
+    // portable code; rows and x at any 2-byte offset, out at any i16
+    // offset, strides even and odd, shifts that fit and that do not.
+    let mut wbytes = [0u8; 4 * 32 + 2];
+    let mut wnat = [[0i16; 32]; 2];
+    for _case in 0..FUSED {
+        let d = [10, 25, 10, 25, 1, 7, 32][rng.below(7)];
+        let n = rng.below(MAX_ROWS as u64 + 1);
+        let (po, xo, oo) = (2 * rng.below(2), rng.below(2), rng.below(2));
+        let stride = [2, 16, 32, 17, 40, 1, 3][rng.below(7)];
+        let relu = rng.below(2) == 0;
+        let extreme = rng.below(8) == 0;
+        for k in 0..2 {
+            for (i, v) in wnat[k][..d].iter_mut().enumerate() {
+                *v = if extreme { i16::MIN } else { rng.i16() };
+                let b = v.to_le_bytes();
+                wbytes[po + 2 * (k * d + i)] = b[0];
+                wbytes[po + 2 * (k * d + i) + 1] = b[1];
+            }
+        }
+        let x = &mut xbuf[xo..xo + n * d];
+        for v in x.iter_mut() {
+            *v = if extreme { i16::MIN } else { rng.i16() };
+        }
+        let q: [WideRequant; 2] = core::array::from_fn(|_| WideRequant {
+            bias: (rng.next() as i32) >> rng.below(32),
+            m: (1 << 30) + (rng.next() >> 34) as i32,
+            hs: if rng.below(10) == 0 {
+                [0, 32][rng.below(2)]
+            } else {
+                1 + rng.below(31) as u32
+            },
+        });
+        y.iter_mut().for_each(|v| *v = 0x5A5A);
+        let len = if n == 0 { 0 } else { oo + (n - 1) * stride + 2 };
+        let ok = pair_requant_w16(
+            &wbytes[po..po + 4 * d],
+            d,
+            x,
+            n,
+            q,
+            relu,
+            &mut y[..len],
+            oo,
+            stride,
+        );
+        let shape = n > 0 && stride >= 2 && q.iter().all(|f| f.fits(d));
+        if ok != shape {
+            fail(c"pair_requant_w16 accepted or refused wrongly");
+        }
+        for (i, &v) in y[..len].iter().enumerate() {
+            let (r, c) = ((i.wrapping_sub(oo)) / stride, (i.wrapping_sub(oo)) % stride);
+            let want = if ok && i >= oo && c < 2 && r < n {
+                let v = exact(&wnat[c][..d], &x[r * d..(r + 1) * d]) + i64::from(q[c].bias);
+                let s = 32 + q[c].hs;
+                let t = (i128::from(v) * i128::from(q[c].m) + (1i128 << (s - 1))) >> s;
+                t.clamp(if relu { 0 } else { -32768 }, 32767) as i16
+            } else {
+                0x5A5A
+            };
+            if v != want {
+                fail(c"pair_requant_w16");
+            }
+        }
+        // Where it fits, it agrees with the blob's requantizer.
+        if ok && n > 0 {
+            let rq = Requant::new(q[0].m, (q[0].hs + 1) as i8);
+            let v = exact(&wnat[0][..d], &x[..d]) + i64::from(q[0].bias);
+            let want = saturate_i16(rq.apply(v));
+            let want = if relu { want.max(0) } else { want };
+            if y[oo] != want {
+                fail(c"pair_requant_w16 vs Requant::apply");
+            }
+        }
+    }
     // The adjacency product (the SMLABB kernel takes the rows with small
     // Σ|a|, 4-channel blocks of 4-byte aligned rows): J up to 25, d up to
     // 256 (tails of 1 to 3 channels), h at any i16 offset, frac 0 to 15.
@@ -230,6 +400,6 @@ fn main() -> ! {
             }
         }
     }
-    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row and 600 adjacency cases match the i64 reference\n");
+    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 3000 fused two-row i8, 3000 fused two-row i16 and 600 adjacency cases match the i64 reference\n");
     exit(0)
 }

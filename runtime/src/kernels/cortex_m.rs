@@ -763,3 +763,607 @@ pub(super) fn unpack_i8_groups(packed: &[u8], out: &mut [i16]) -> usize {
     }
     4 * groups
 }
+
+/// One group of four inputs of [`pair3`]: one `LDM` of the two widened
+/// rows' four words (`r8`, `r9`: row 0; `r10`, `r11`: row 1), one `LDRD`
+/// per joint (joint 0 at `−S`, joint 2 at `+S` bytes from joint 1, which
+/// is post-incremented), twelve `SMLAD`s: 16 instructions per 24 MACs.
+macro_rules! group_2x3 {
+    () => {
+        concat!(
+            "ldm r6!, {{r8, r9, r10, r11}}\n",
+            "ldrd r12, lr, [r7, #-{s}]\n",
+            "smlad r0, r8, r12, r0\n",
+            "smlad r0, r9, lr, r0\n",
+            "smlad r3, r10, r12, r3\n",
+            "smlad r3, r11, lr, r3\n",
+            "ldrd r12, lr, [r7, #{s}]\n",
+            "smlad r2, r8, r12, r2\n",
+            "smlad r2, r9, lr, r2\n",
+            "smlad r5, r10, r12, r5\n",
+            "smlad r5, r11, lr, r5\n",
+            "ldrd r12, lr, [r7], #8\n",
+            "smlad r1, r8, r12, r1\n",
+            "smlad r1, r9, lr, r1\n",
+            "smlad r4, r10, r12, r4\n",
+            "smlad r4, r11, lr, r4\n",
+        )
+    };
+}
+
+/// One group of four inputs of the single joints of [`pair3`]: one `LDM`
+/// of the two rows' words, one `LDRD` of the joint's (post-incremented),
+/// four `SMLAD`s: 6 instructions per 8 MACs.
+macro_rules! group_2x1 {
+    () => {
+        concat!(
+            "ldm r6!, {{r8, r9, r10, r11}}\n",
+            "ldrd r1, r2, [r7], #8\n",
+            "smlad r0, r8, r1, r0\n",
+            "smlad r0, r9, r2, r0\n",
+            "smlad r3, r10, r1, r3\n",
+            "smlad r3, r11, r2, r3\n",
+        )
+    };
+}
+
+/// Four groups of [`group_2x1`] (16 inputs).
+macro_rules! groups4_2x1 {
+    () => {
+        concat!(group_2x1!(), group_2x1!(), group_2x1!(), group_2x1!())
+    };
+}
+
+/// Four groups of [`group_2x3`] (16 inputs).
+macro_rules! groups4_2x3 {
+    () => {
+        concat!(group_2x3!(), group_2x3!(), group_2x3!(), group_2x3!())
+    };
+}
+
+/// The arguments block of [`pair3`], read and updated by the assembly at
+/// the byte offsets noted (`#[repr(C)]`, all fields 4 bytes).
+#[repr(C)]
+struct PairArgs {
+    /// 0: packed row 0 (`d` bytes); row 1 follows at `+d`.
+    w: *const u8,
+    /// 4: `d`, the inputs per row (bytes of a packed row).
+    d: u32,
+    /// 8: the widened rows (`2 · d` i16, 4-byte aligned).
+    sc: *mut i16,
+    /// 12: joint 1 of the next triple of `x` (4-byte aligned).
+    xp: *const i16,
+    /// 16: the output of row 0 of the next triple's first joint (4-byte
+    /// aligned; row 1 is the next `i16`).
+    out: *mut i16,
+    /// 20: bytes from one joint's outputs to the next's (even, so every
+    /// joint's pair is 4-byte aligned).
+    stride: u32,
+    /// 24: biases of rows 0, 1.
+    bias: [i32; 2],
+    /// 32: multipliers.
+    m: [i32; 2],
+    /// 40: `2^(hs − 1)`.
+    k: [i32; 2],
+    /// 48: `hs`.
+    hs: [u32; 2],
+    /// 56: triples left (at least 1 on entry).
+    count: u32,
+    /// 60: single joints left after the triples (0, 1 or 2).
+    singles: u32,
+}
+
+/// The body of [`pair3`] for one saturation instruction (`ssat …, #16` or,
+/// with relu, `usat …, #15`, which is `max(0, ·)` and the clamp at 32767
+/// in one).
+macro_rules! pair3_asm {
+    ($args:expr, $s:expr, $sat:literal, $bits:literal) => {
+        asm!(
+            // Widen both packed rows into the scratch, interleaved by
+            // groups of four (row 0's two words, then row 1's): LDR
+            // (possibly unaligned), SXTB16 pairs, one STM; two groups per
+            // iteration (d is a multiple of 64).
+            "ldr r1, [r0, #0]",
+            "ldr r2, [r0, #4]",
+            "ldr r3, [r0, #8]",
+            "add r4, r1, r2",
+            "1:",
+            "ldr r8, [r1, r2]",
+            "ldr r9, [r1], #4",
+            "sxtb16 r10, r9",
+            "sxtb16 r11, r9, ror #8",
+            "sxtb16 r12, r8",
+            "sxtb16 lr, r8, ror #8",
+            "stm r3!, {{r10, r11, r12, lr}}",
+            "ldr r8, [r1, r2]",
+            "ldr r9, [r1], #4",
+            "sxtb16 r10, r9",
+            "sxtb16 r11, r9, ror #8",
+            "sxtb16 r12, r8",
+            "sxtb16 lr, r8, ror #8",
+            "stm r3!, {{r10, r11, r12, lr}}",
+            "cmp r1, r4",
+            "bne 1b",
+            // [sp] = args, [sp, #4] = end of the scratch; r6, r7 saved.
+            "mov r1, r3",
+            "push {{r0, r1, r6, r7}}",
+            // One triple of joints per pass.
+            "3:",
+            "ldr r12, [sp]",
+            "ldr r6, [r12, #8]",
+            "ldr r7, [r12, #12]",
+            "movs r0, #0",
+            "movs r1, #0",
+            "movs r2, #0",
+            "movs r3, #0",
+            "movs r4, #0",
+            "movs r5, #0",
+            "2:",
+            groups4_2x3!(),
+            groups4_2x3!(),
+            groups4_2x3!(),
+            groups4_2x3!(),
+            "ldr r12, [sp, #4]",
+            "cmp r6, r12",
+            "bne 2b",
+            // r7 is now joint 2's start: the next triple's joint 1 is 2·S on.
+            "add r7, r7, #{s2}",
+            "ldr r12, [sp]",
+            "str r7, [r12, #12]",
+            // Requantize: the bias (no overflow, see `pair_requant_w8`),
+            // SMMLA (high word of v · m, plus 2^(hs − 1)), ASR hs, saturation.
+            "ldrd r8, r9, [r12, #24]",
+            "add r0, r0, r8",
+            "add r1, r1, r8",
+            "add r2, r2, r8",
+            "add r3, r3, r9",
+            "add r4, r4, r9",
+            "add r5, r5, r9",
+            "ldrd r8, r9, [r12, #32]",
+            "ldrd r10, r11, [r12, #40]",
+            "smmla r0, r0, r8, r10",
+            "smmla r1, r1, r8, r10",
+            "smmla r2, r2, r8, r10",
+            "smmla r3, r3, r9, r11",
+            "smmla r4, r4, r9, r11",
+            "smmla r5, r5, r9, r11",
+            "ldrd r8, r9, [r12, #48]",
+            "asr r0, r0, r8",
+            "asr r1, r1, r8",
+            "asr r2, r2, r8",
+            "asr r3, r3, r9",
+            "asr r4, r4, r9",
+            "asr r5, r5, r9",
+            concat!($sat, " r0, #", $bits, ", r0"),
+            concat!($sat, " r1, #", $bits, ", r1"),
+            concat!($sat, " r2, #", $bits, ", r2"),
+            concat!($sat, " r3, #", $bits, ", r3"),
+            concat!($sat, " r4, #", $bits, ", r4"),
+            concat!($sat, " r5, #", $bits, ", r5"),
+            // Row 0 in the low half, row 1 in the high half: one word per joint.
+            "pkhbt r0, r0, r3, lsl #16",
+            "pkhbt r1, r1, r4, lsl #16",
+            "pkhbt r2, r2, r5, lsl #16",
+            "ldrd r8, r9, [r12, #16]",
+            "str r0, [r8]",
+            "str r1, [r8, r9]",
+            "add r8, r8, r9, lsl #1",
+            "str r2, [r8]",
+            "add r8, r8, r9",
+            "str r8, [r12, #16]",
+            "ldr r10, [r12, #56]",
+            "subs r10, r10, #1",
+            "str r10, [r12, #56]",
+            "bne 3b",
+            // The one or two joints left, one per pass (r12 = args).
+            "ldr r10, [r12, #60]",
+            "cmp r10, #0",
+            "beq 5f",
+            "ldr r7, [r12, #12]",
+            "sub r7, r7, #{s}",
+            "4:",
+            "ldr r6, [r12, #8]",
+            "movs r0, #0",
+            "movs r3, #0",
+            "6:",
+            groups4_2x1!(),
+            groups4_2x1!(),
+            groups4_2x1!(),
+            groups4_2x1!(),
+            "ldr r1, [sp, #4]",
+            "cmp r6, r1",
+            "bne 6b",
+            // r7 is now the next joint's start.
+            "ldr r12, [sp]",
+            "ldrd r8, r9, [r12, #24]",
+            "add r0, r0, r8",
+            "add r3, r3, r9",
+            "ldrd r8, r9, [r12, #32]",
+            "ldrd r10, r11, [r12, #40]",
+            "smmla r0, r0, r8, r10",
+            "smmla r3, r3, r9, r11",
+            "ldrd r8, r9, [r12, #48]",
+            "asr r0, r0, r8",
+            "asr r3, r3, r9",
+            concat!($sat, " r0, #", $bits, ", r0"),
+            concat!($sat, " r3, #", $bits, ", r3"),
+            "pkhbt r0, r0, r3, lsl #16",
+            "ldrd r8, r9, [r12, #16]",
+            "str r0, [r8]",
+            "add r8, r8, r9",
+            "str r8, [r12, #16]",
+            "ldr r10, [r12, #60]",
+            "subs r10, r10, #1",
+            "str r10, [r12, #60]",
+            "bne 4b",
+            "5:",
+            "pop {{r0, r1, r6, r7}}",
+            s = const $s,
+            s2 = const 2 * $s,
+            inout("r0") $args => _,
+            out("r1") _,
+            out("r2") _,
+            out("r3") _,
+            out("r4") _,
+            out("r5") _,
+            out("r8") _,
+            out("r9") _,
+            out("r10") _,
+            out("r11") _,
+            out("r12") _,
+            out("lr") _,
+        )
+    };
+}
+
+/// The joints of [`pair_requant_w8`]: widens the two rows into `args.sc`,
+/// then for each of the `args.count` triples forms the six sums (two rows
+/// × three joints, [`group_2x3`]), requantizes and stores them, then the
+/// same for the `args.singles` joints left one at a time ([`group_2x1`]),
+/// all in one assembly block. `S = 2 · d` bytes (one row of `x`).
+///
+/// # Safety
+///
+/// `args` must describe valid memory as its field docs state: `w` readable
+/// for `2 · d` bytes, `sc` writable for `2 · d` i16 and 4-byte aligned,
+/// `x` (from `xp − S`) readable for `3 · count + singles` rows of `d` i16
+/// and 4-byte aligned, `out` writable at `out + k · stride` bytes for 4
+/// bytes for every `k < 3 · count + singles` and 4-byte aligned with
+/// `stride` even, `count ≥ 1`, `d = S / 2` a multiple of 64, and no other live reference to the
+/// memory written. (The sums plus biases must fit `i32` for the result to
+/// be the fused kernel's; that is not a memory-safety condition.)
+#[inline]
+unsafe fn pair3<const S: usize>(args: &mut PairArgs, relu: bool) {
+    let p: *mut PairArgs = args;
+    // SAFETY: the caller's contract; the block uses r6 and r7, which Rust
+    // reserves (base and frame pointer) and inline assembly may not name
+    // as operands: they are pushed to the stack before their first use and
+    // popped after their last, with r0 and the scratch end (16 bytes, so
+    // sp stays 8-byte aligned), and nothing between reads or writes
+    // through them anything but our own values. Interrupts see a valid sp
+    // throughout (the pushes are below it). Everything else the block
+    // changes is declared (all other allocatable registers, the flags,
+    // including the sticky Q flag that a saturating SSAT/USAT sets), and it
+    // writes memory only through `args` (`xp`, `out`, `count`), `sc` and
+    // `out` as stated.
+    unsafe {
+        if relu {
+            pair3_asm!(p, S, "usat", "15");
+        } else {
+            pair3_asm!(p, S, "ssat", "16");
+        }
+    }
+}
+
+/// [`super::pair_requant_w8`] on Cortex-M4/M7: the triples of joints in
+/// [`pair3`] (widening, 0.67 instructions per MAC in the loop,
+/// requantization and stores in the same block), the one or two joints
+/// left in the same block one at a time (0.75 per MAC). `None` if the assembly's
+/// preconditions do not hold (`d` not 64, 128 or 256, fewer than three
+/// joints, `scratch`, `x` or `out[at]` not 4-byte aligned, `stride` odd);
+/// the caller then runs the portable code. The caller has checked the
+/// shapes (lengths, `hs`, `stride ≥ 2`) and the bias bound (`|b| +
+/// d · 2²² < 2³¹`, so `sum + b` cannot overflow and a plain `ADD` is the
+/// exact sum); they are checked again here, so this is safe and exact on
+/// its own.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn pair_requant_w8(
+    rows2: &[u8],
+    d: usize,
+    x: &[i16],
+    n: usize,
+    q: [super::FastRequant; 2],
+    relu: bool,
+    out: &mut [i16],
+    at: usize,
+    stride: usize,
+    scratch: &mut [i16],
+) -> Option<bool> {
+    if !matches!(d, 64 | 128 | 256) || n < 3 || !stride.is_multiple_of(2) {
+        return None;
+    }
+    if !q[0].valid()
+        || !q[1].valid()
+        || !super::bias_fits(q[0].bias, d)
+        || !super::bias_fits(q[1].bias, d)
+    {
+        return None;
+    }
+    let rows2 = rows2.get(..2 * d)?;
+    let x = x.get(..n * d)?;
+    let w2 = scratch.get_mut(..2 * d)?;
+    let out = out.get_mut(at..at + (n - 1) * stride + 2)?;
+    if !aligned(w2.as_ptr()) || !aligned(x.as_ptr()) || !aligned(out.as_ptr()) {
+        return None;
+    }
+    let triples = n / 3;
+    let mut args = PairArgs {
+        w: rows2.as_ptr(),
+        d: d as u32,
+        sc: w2.as_mut_ptr(),
+        // Joint 1 (d i16 in): in bounds, n ≥ 3.
+        xp: x.as_ptr().wrapping_add(d),
+        out: out.as_mut_ptr(),
+        stride: (2 * stride) as u32,
+        bias: [q[0].bias, q[1].bias],
+        m: [q[0].m, q[1].m],
+        k: [1 << (q[0].hs - 1), 1 << (q[1].hs - 1)],
+        hs: [q[0].hs, q[1].hs],
+        count: triples as u32,
+        singles: (n - 3 * triples) as u32,
+    };
+    // SAFETY: `rows2` holds 2·d bytes, `w2` 2·d aligned i16, `x` n·d
+    // aligned i16 (rows of even d stay aligned), all n = 3·triples +
+    // singles rows read, `out` spans the last joint's pair (at + (n−1)·stride
+    // + 2, checked above), aligned with an even stride; d is 64, 128 or
+    // 256; `triples ≥ 1`. `w2` and `out` are `&mut`, `rows2`, `x` shared
+    // borrows that are not written.
+    unsafe {
+        match d {
+            64 => pair3::<128>(&mut args, relu),
+            128 => pair3::<256>(&mut args, relu),
+            _ => pair3::<512>(&mut args, relu),
+        }
+    }
+    Some(true)
+}
+
+/// The arguments block of [`pair16`], read and updated by the assembly at
+/// the byte offsets noted (`#[repr(C)]`, all fields 4 bytes).
+#[repr(C)]
+struct Pair16Args {
+    /// 0: row 0 of the weights (`d` little-endian i16, any 2-byte
+    /// alignment); row 1 follows at `+2d` bytes.
+    w: *const u8,
+    /// 4: joint 0 of the next pair of `x` (any 2-byte alignment); joint 1
+    /// follows at `+2d` bytes.
+    x: *const i16,
+    /// 8: the output of row 0 of the next pair's first joint (4-byte
+    /// aligned; row 1 is the next `i16`).
+    out: *mut i16,
+    /// 12: bytes from one joint's outputs to the next's (even).
+    stride: u32,
+    /// 16: biases of rows 0, 1.
+    bias: [i32; 2],
+    /// 24: row 0's multiplier, `2^(hs − 1)`, `hs`, `32 − hs`.
+    q0: [u32; 4],
+    /// 40: row 1's.
+    q1: [u32; 4],
+    /// 56: pairs of joints left (at least 1 on entry).
+    count: u32,
+}
+
+/// The body of [`pair16`] for one saturation instruction (see
+/// [`pair3_asm`]). Per pair of joints: the four `i64` sums start at the
+/// sign-extended biases; per two inputs two `LDR`s of weights (row 1 at
+/// `+S`), two of activations (joint 1 at `+S`, both possibly unaligned,
+/// which Armv7-M performs) and four `SMLALD`s, all `D / 2` pairs unrolled
+/// (`.rept`), an odd last input with `LDRH` and `SMLALBB`; then per output
+/// `UMULL` of the low word, `SMULL` of the high word (`⌊v · m / 2³²⌋` in
+/// 64 bits), the rounding constant, the 64-bit right shift by `hs` (its low
+/// word, exact by [`super::WideRequant::fits`]) and the saturation.
+macro_rules! pair16_asm {
+    ($args:expr, $d:expr, $sat:literal, $bits:literal) => {
+        asm!(
+            "push {{r0, r1, r6, r7}}",
+            "ldr r6, [r0, #0]",
+            "ldr r7, [r0, #4]",
+            "3:",
+            "ldr r12, [sp]",
+            "ldrd r10, r11, [r12, #16]",
+            "mov r0, r10",
+            "asr r1, r10, #31",
+            "mov r2, r10",
+            "mov r3, r1",
+            "mov r4, r11",
+            "asr r5, r11, #31",
+            "mov r8, r11",
+            "mov r9, r5",
+            ".rept {pairs}",
+            "ldr r11, [r6, #{s}]",
+            "ldr r10, [r6], #4",
+            "ldr lr, [r7, #{s}]",
+            "ldr r12, [r7], #4",
+            "smlald r0, r1, r10, r12",
+            "smlald r2, r3, r10, lr",
+            "smlald r4, r5, r11, r12",
+            "smlald r8, r9, r11, lr",
+            ".endr",
+            ".rept {odd}",
+            "ldrh r11, [r6, #{s}]",
+            "ldrh r10, [r6], #2",
+            "ldrh lr, [r7, #{s}]",
+            "ldrh r12, [r7], #2",
+            "smlalbb r0, r1, r10, r12",
+            "smlalbb r2, r3, r10, lr",
+            "smlalbb r4, r5, r11, r12",
+            "smlalbb r8, r9, r11, lr",
+            ".endr",
+            // Back to row 0's start; r7 is at joint 1's start, the next
+            // pair is one row on.
+            "sub r6, r6, #{s}",
+            "add r7, r7, #{s}",
+            // Row 0 (r0:r1 joint 0, r2:r3 joint 1).
+            "ldr lr, [sp]",
+            "ldr r12, [lr, #24]",
+            "umull r10, r11, r0, r12",
+            "smull r0, r1, r1, r12",
+            "adds r0, r0, r11",
+            "adc r1, r1, #0",
+            "umull r10, r11, r2, r12",
+            "smull r2, r3, r3, r12",
+            "adds r2, r2, r11",
+            "adc r3, r3, #0",
+            "ldr r12, [lr, #28]",
+            "adds r0, r0, r12",
+            "adc r1, r1, #0",
+            "adds r2, r2, r12",
+            "adc r3, r3, #0",
+            "ldrd r10, r11, [lr, #32]",
+            "lsr r0, r0, r10",
+            "lsl r1, r1, r11",
+            "orr r0, r0, r1",
+            "lsr r2, r2, r10",
+            "lsl r3, r3, r11",
+            "orr r2, r2, r3",
+            concat!($sat, " r0, #", $bits, ", r0"),
+            concat!($sat, " r2, #", $bits, ", r2"),
+            // Row 1 (r4:r5 joint 0, r8:r9 joint 1).
+            "ldr r12, [lr, #40]",
+            "umull r10, r11, r4, r12",
+            "smull r4, r5, r5, r12",
+            "adds r4, r4, r11",
+            "adc r5, r5, #0",
+            "umull r10, r11, r8, r12",
+            "smull r8, r9, r9, r12",
+            "adds r8, r8, r11",
+            "adc r9, r9, #0",
+            "ldr r12, [lr, #44]",
+            "adds r4, r4, r12",
+            "adc r5, r5, #0",
+            "adds r8, r8, r12",
+            "adc r9, r9, #0",
+            "ldrd r10, r11, [lr, #48]",
+            "lsr r4, r4, r10",
+            "lsl r5, r5, r11",
+            "orr r4, r4, r5",
+            "lsr r8, r8, r10",
+            "lsl r9, r9, r11",
+            "orr r8, r8, r9",
+            concat!($sat, " r4, #", $bits, ", r4"),
+            concat!($sat, " r8, #", $bits, ", r8"),
+            // Row 0 in the low half, row 1 in the high half.
+            "pkhbt r0, r0, r4, lsl #16",
+            "pkhbt r2, r2, r8, lsl #16",
+            "ldrd r10, r11, [lr, #8]",
+            "str r0, [r10]",
+            "str r2, [r10, r11]",
+            "add r10, r10, r11, lsl #1",
+            "str r10, [lr, #8]",
+            "ldr r10, [lr, #56]",
+            "subs r10, r10, #1",
+            "str r10, [lr, #56]",
+            "bne 3b",
+            "pop {{r0, r1, r6, r7}}",
+            s = const 2 * $d,
+            pairs = const $d / 2,
+            odd = const $d % 2,
+            inout("r0") $args => _,
+            out("r1") _,
+            out("r2") _,
+            out("r3") _,
+            out("r4") _,
+            out("r5") _,
+            out("r8") _,
+            out("r9") _,
+            out("r10") _,
+            out("r11") _,
+            out("r12") _,
+            out("lr") _,
+        )
+    };
+}
+
+/// The pairs of joints of [`pair_requant_w16`] for `D` inputs, in one
+/// assembly block (see [`pair16_asm`]).
+///
+/// # Safety
+///
+/// `args` must describe valid memory as its field docs state: `w`
+/// readable for `4 · D` bytes, `x` readable for `2 · count` rows of `D`
+/// i16, `out` writable at `out + k · stride` bytes for 4 bytes for every
+/// `k < 2 · count`, 4-byte aligned with `stride` even, `count ≥ 1`, and no
+/// other live reference to the memory written. (The requantizers must
+/// [fit](super::WideRequant::fits) for the result to be exact; that is
+/// not a memory-safety condition.)
+#[inline]
+unsafe fn pair16<const D: usize>(args: &mut Pair16Args, relu: bool) {
+    let p: *mut Pair16Args = args;
+    // SAFETY: the caller's contract; r6 and r7 are saved and restored as
+    // in `pair3` (16 bytes pushed, sp stays 8-byte aligned), every other
+    // register the block changes is declared, and it writes memory only
+    // through `args` (`out`, `count`) and `out` as stated.
+    unsafe {
+        if relu {
+            pair16_asm!(p, D, "usat", "15");
+        } else {
+            pair16_asm!(p, D, "ssat", "16");
+        }
+    }
+}
+
+/// [`super::pair_requant_w16`] on Cortex-M4/M7 for the whole pairs of
+/// joints: returns how many joints it did (`2 · ⌊n / 2⌋`), or `None`
+/// (nothing written) unless `d` is 10 or 25 (the G-GRUs' `x_*` layers,
+/// `d_in = 10` and `d_c + 9`), `n ≥ 2`, `out[at]` is 4-byte aligned and
+/// `stride` even. The caller has checked the shapes and that both
+/// requantizers fit; they are checked again here.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn pair_requant_w16(
+    rows2: &[u8],
+    d: usize,
+    x: &[i16],
+    n: usize,
+    q: [super::WideRequant; 2],
+    relu: bool,
+    out: &mut [i16],
+    at: usize,
+    stride: usize,
+) -> Option<usize> {
+    if !matches!(d, 10 | 25) || n < 2 || !stride.is_multiple_of(2) {
+        return None;
+    }
+    if !q[0].fits(d) || !q[1].fits(d) {
+        return None;
+    }
+    let rows2 = rows2.get(..4 * d)?;
+    let x = x.get(..n * d)?;
+    let out = out.get_mut(at..at + (n - 1) * stride + 2)?;
+    if !aligned(out.as_ptr()) {
+        return None;
+    }
+    let pairs = n / 2;
+    let word = |r: super::WideRequant| [r.m as u32, 1 << (r.hs - 1), r.hs, 32 - r.hs];
+    let mut args = Pair16Args {
+        w: rows2.as_ptr(),
+        x: x.as_ptr(),
+        out: out.as_mut_ptr(),
+        stride: (2 * stride) as u32,
+        bias: [q[0].bias, q[1].bias],
+        q0: word(q[0]),
+        q1: word(q[1]),
+        count: pairs as u32,
+    };
+    // SAFETY: `rows2` holds the 4·d bytes of both rows, `x` n·d i16 of
+    // which the first 2·pairs rows are read, `out` spans the last joint's
+    // pair (checked above), aligned with an even stride; `pairs ≥ 1`.
+    // `out` is `&mut`, `rows2` and `x` shared borrows that are not written.
+    unsafe {
+        if d == 10 {
+            pair16::<10>(&mut args, relu);
+        } else {
+            pair16::<25>(&mut args, relu);
+        }
+    }
+    Some(2 * pairs)
+}
