@@ -79,6 +79,12 @@ pub trait FrameSink {
     /// `c_B` (`[J, d_c]` with `frac` fraction bits), once, before A's
     /// frames.
     fn condition(&mut self, _c_b: &[i16], _frac: u8) {}
+
+    /// B's frame `t` has entered the streaming encoder (after its
+    /// [`FrameSink::frame`], before B's next step), in every task: lets a
+    /// caller tell the G-GRU1 steps from the encoder's work (the firmware's
+    /// instruction-count bench counts them apart).
+    fn encoded(&mut self, _t: u32) {}
 }
 
 impl<F: FnMut(Character, u32, &[i16])> FrameSink for F {
@@ -676,6 +682,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
                 *d = s;
             }
             enc.push(&mut r);
+            sink.encoded(t);
         }
         self.run_a(&mut r, &mut enc, &tpl, latents, sink);
         Ok(())
@@ -717,6 +724,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
                 *d = s;
             }
             enc.push(r);
+            sink.encoded(t as u32);
         }
         self.run_a(r, &mut enc, tpl, latents, sink);
     }

@@ -3,11 +3,16 @@
 //!
 //! Window 0 is empty: the cost of the marker calls, to subtract. Then for
 //! every embedded model, on a zero-latent uniform-1.1 retarget of the
-//! shortest template, three windows in this order:
-//! 1. one G-GRU1 step (B's frame 10 to frame 11: cell, head, the emitted
-//!    frame, and that frame's push into the streaming encoder),
-//! 2. one G-GRU2 step (A's frame 10 to 11: cell, head, emitted frame),
-//! 3. the whole task (`retarget`: G-GRU1, ST-GCN3, G-GRU2 over T frames).
+//! shortest template, four windows in this order:
+//! 1. one G-GRU1 step (from B's frame 10 having entered the streaming
+//!    encoder, `FrameSink::encoded`, to B's frame 11: cell, head, the
+//!    emitted frame),
+//! 2. the streaming encoder's work for that frame (from B's frame 11 to its
+//!    `encoded`: the copy and the push through ST-GCN3's blocks; not part
+//!    of a G-GRU step, counted apart; windows 1 + 2 are what earlier
+//!    versions of this bench reported as the G-GRU1 step),
+//! 3. one G-GRU2 step (A's frame 10 to 11: cell, head, emitted frame),
+//! 4. the whole task (`retarget`: G-GRU1, ST-GCN3, G-GRU2 over T frames).
 //!
 //! It prints, per model, the sizes and MACs needed to turn the counts
 //! into instructions per MAC.
@@ -52,7 +57,20 @@ struct Marks {
 
 impl FrameSink for Marks {
     fn frame(&mut self, who: Character, t: u32, _frame: &[i16]) {
-        if Some(who) == self.who {
+        match (self.who, who) {
+            // G-GRU1's step ends at B's frame; the encoder's window opens.
+            (Some(Character::B), Character::B) if t == STEP_AT + 1 => {
+                cm_stop();
+                cm_start();
+            }
+            (Some(Character::A), Character::A) if t == STEP_AT => cm_start(),
+            (Some(Character::A), Character::A) if t == STEP_AT + 1 => cm_stop(),
+            _ => {}
+        }
+    }
+
+    fn encoded(&mut self, t: u32) {
+        if self.who == Some(Character::B) {
             if t == STEP_AT {
                 cm_start();
             } else if t == STEP_AT + 1 {
