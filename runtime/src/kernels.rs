@@ -501,16 +501,20 @@ pub struct WideRequant {
 
 impl WideRequant {
     /// Whether, for every `i16 × i16` sum of `d` inputs plus the bias
-    /// (`|v| ≤ d · 2³⁰ + |bias|`), the shifted value stays inside `i32`
+    /// (`|v| ≤ V = d · 2³⁰ + |bias|`), the shifted value stays inside `i32`
     /// (so the kernels' 32-bit result is exact before the `i16`
-    /// saturation), `m ≥ 0` and `hs` is in range.
+    /// saturation), `m ≥ 0` and `hs` is in range: `|⌊v · m / 2³²⌋| + 2^(hs
+    /// − 1) < 2^(31 + hs)`, checked in `u64` with the upper bound
+    /// `(⌊V / 2¹⁶⌋ + 1) · m / 2¹⁶` of `V · m / 2³²` (plus one for the
+    /// floor).
+    #[inline]
     pub fn fits(self, d: usize) -> bool {
         if self.m < 0 || !(1..=31).contains(&self.hs) || d > 1 << 16 {
             return false;
         }
-        let v = ((d as u128) << 30) + u128::from(self.bias.unsigned_abs());
-        let t = ((v * self.m as u128) >> 32) + 1 + (1 << (self.hs - 1));
-        t < 1u128 << (31 + self.hs)
+        let v = ((d as u64) << 30) + u64::from(self.bias.unsigned_abs()); // < 2^47
+        let t = ((((v >> 16) + 1) * self.m as u64) >> 16) + 1 + (1 << (self.hs - 1));
+        t < 1u64 << (31 + self.hs)
     }
 
     /// The value for the sum `v` (bias included), saturated to `i16` (to
@@ -878,6 +882,15 @@ impl Acc for i64 {
 /// One output row of [`matmul_adjacency`]; `h` is `[joints, d]`.
 #[inline]
 fn adjacency_row<T: Acc>(a_row: &[i16], h: &[i16], d: usize, frac_bits: u32, out_row: &mut [i16]) {
+    // Cortex-M4/M7: the whole row in one assembly block where it applies.
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    if T::NARROW && cortex_m::adjacency_row4(a_row, h, d, frac_bits, out_row) {
+        return;
+    }
     let (blocks, tail) = out_row.as_chunks_mut::<CHANNEL_BLOCK>();
     for (b, out_block) in blocks.iter_mut().enumerate() {
         let c0 = b * CHANNEL_BLOCK;

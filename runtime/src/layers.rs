@@ -128,8 +128,6 @@ pub fn linear_range(
         blocked(l, x, rows, o0, end, relu, out, stride, scratch);
         return;
     }
-    let mut sums = [0i64; SUMS];
-    let mut sums32 = [0i32; SUMS];
     // i8 rows of at most one chunk: the sums are exact in i32.
     let narrow = l.bits == 8 && d_in <= I8_CHUNK;
     let mut o0_single = o0;
@@ -139,6 +137,12 @@ pub fn linear_range(
     if l.bits == 16 && PAIRED_ROWS {
         o0_single = paired16(l, x, rows, o0, end, relu, out, stride);
     }
+    if o0_single >= end {
+        return;
+    }
+    // Declared only now: zeroing them costs as much as a small layer.
+    let mut sums = [0i64; SUMS];
+    let mut sums32 = [0i32; SUMS];
     let Some(w) = scratch.get_mut(..d_in) else {
         return;
     };
@@ -195,23 +199,15 @@ fn paired(
     let Some(w2) = scratch.get_mut(..2 * d_in) else {
         return o0;
     };
-    let mut s0 = [0i32; SUMS];
-    let mut s1 = [0i32; SUMS];
+    let n = rows.min(x.len() / d_in.max(1));
     let mut o = o0;
     while o + 1 < end {
-        let (Some(r0), Some(r1)) = (
-            l.weight.get(o * d_in..(o + 1) * d_in),
-            l.weight.get((o + 1) * d_in..(o + 2) * d_in),
-        ) else {
-            return o;
-        };
         let (b0, b1) = (l.bias(o), l.bias(o + 1));
         let (q0, q1) = (l.requant(o), l.requant(o + 1));
         // The fused kernel (widening, dot products, requantization and
         // stores in one pass) where both requantizers have the fast form it
         // takes.
         if let (Some(f0), Some(f1)) = (fused(b0, q0), fused(b1, q1)) {
-            let n = rows.min(x.len() / d_in);
             if let Some(rows2) = l.weight.get(o * d_in..(o + 2) * d_in) {
                 if pair_requant_w8(rows2, d_in, x, n, [f0, f1], relu, out, o - o0, stride, w2) {
                     o += 2;
@@ -219,9 +215,17 @@ fn paired(
                 }
             }
         }
+        let (Some(r0), Some(r1)) = (
+            l.weight.get(o * d_in..(o + 1) * d_in),
+            l.weight.get((o + 1) * d_in..(o + 2) * d_in),
+        ) else {
+            return o;
+        };
         if !unpack_i8_rows2(r0, r1, w2) {
             return o;
         }
+        let mut s0 = [0i32; SUMS];
+        let mut s1 = [0i32; SUMS];
         let mut r = 0;
         for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
             let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);

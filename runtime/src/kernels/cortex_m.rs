@@ -26,6 +26,28 @@
 //!   reads), and does not depend on or leave any other state (the flags
 //!   it changes are not declared preserved).
 //!
+//! The fused blocks ([`pair3`], [`pair16`], [`adjacency_row4`]) need more
+//! registers than inline assembly may name: Rust reserves `r6` (base
+//! pointer) and `r7` (frame pointer in Thumb code) and rejects them as
+//! operands. These blocks therefore
+//!
+//! - take one operand, `r0`, a pointer to a `#[repr(C)]` arguments block on
+//!   the caller's stack (pointers derived from the checked slices, counts,
+//!   requantizer constants), and declare every other register they may
+//!   name (`r1`–`r5`, `r8`–`r12`, `lr`) clobbered;
+//! - `push {r0, r1, r6, r7}` before touching `r6`/`r7` and `pop` the same
+//!   four at the end, on every path (one exit, after the last use), so both
+//!   reserved registers hold their old values when the block ends; the 16
+//!   bytes keep `sp` 8-byte aligned, lie below the `sp` Rust gave the block
+//!   (no `nostack`: Rust allows the block to push), and are read only by
+//!   the block itself (`[sp]`: the arguments pointer, `[sp, #4]`: an end
+//!   pointer). An interrupt in between sees a valid `sp` and saves and
+//!   restores whatever `r6`/`r7` hold, like any other register;
+//! - read and write the arguments block (cursor fields are updated in
+//!   place) and write only the memory their safe wrapper checked (the
+//!   output slice, the widening scratch); they have no `readonly`, so Rust
+//!   assumes any reachable memory may change.
+//!
 //! # Exactness
 //!
 //! `SMLAD` adds two signed 16 × 16 products to a 32-bit accumulator modulo
@@ -1062,10 +1084,9 @@ unsafe fn pair3<const S: usize>(args: &mut PairArgs, relu: bool) {
 /// preconditions do not hold (`d` not 64, 128 or 256, fewer than three
 /// joints, `scratch`, `x` or `out[at]` not 4-byte aligned, `stride` odd);
 /// the caller then runs the portable code. The caller has checked the
-/// shapes (lengths, `hs`, `stride ≥ 2`) and the bias bound (`|b| +
-/// d · 2²² < 2³¹`, so `sum + b` cannot overflow and a plain `ADD` is the
-/// exact sum); they are checked again here, so this is safe and exact on
-/// its own.
+/// bias bound (`|b| + d · 2²² < 2³¹`, so `sum + b` cannot overflow and a
+/// plain `ADD` is the exact sum: what makes the result exact, not a
+/// memory-safety condition); the shapes are checked again here.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn pair_requant_w8(
     rows2: &[u8],
@@ -1082,11 +1103,7 @@ pub(super) fn pair_requant_w8(
     if !matches!(d, 64 | 128 | 256) || n < 3 || !stride.is_multiple_of(2) {
         return None;
     }
-    if !q[0].valid()
-        || !q[1].valid()
-        || !super::bias_fits(q[0].bias, d)
-        || !super::bias_fits(q[1].bias, d)
-    {
+    if !q[0].valid() || !q[1].valid() {
         return None;
     }
     let rows2 = rows2.get(..2 * d)?;
@@ -1151,6 +1168,8 @@ struct Pair16Args {
     q1: [u32; 4],
     /// 56: pairs of joints left (at least 1 on entry).
     count: u32,
+    /// 60: 1 if an odd last joint follows the pairs, else 0.
+    single: u32,
 }
 
 /// The body of [`pair16`] for one saturation instruction (see
@@ -1264,6 +1283,59 @@ macro_rules! pair16_asm {
             "subs r10, r10, #1",
             "str r10, [lr, #56]",
             "bne 3b",
+            // An odd last joint (lr = args, r6 at row 0, r7 at the joint).
+            "ldr r10, [lr, #60]",
+            "cmp r10, #0",
+            "beq 5f",
+            "ldrd r10, r11, [lr, #16]",
+            "mov r0, r10",
+            "asr r1, r10, #31",
+            "mov r4, r11",
+            "asr r5, r11, #31",
+            ".rept {pairs}",
+            "ldr r11, [r6, #{s}]",
+            "ldr r10, [r6], #4",
+            "ldr r12, [r7], #4",
+            "smlald r0, r1, r10, r12",
+            "smlald r4, r5, r11, r12",
+            ".endr",
+            ".rept {odd}",
+            "ldrh r11, [r6, #{s}]",
+            "ldrh r10, [r6], #2",
+            "ldrh r12, [r7], #2",
+            "smlalbb r0, r1, r10, r12",
+            "smlalbb r4, r5, r11, r12",
+            ".endr",
+            "ldr r12, [lr, #24]",
+            "umull r10, r11, r0, r12",
+            "smull r0, r1, r1, r12",
+            "adds r0, r0, r11",
+            "adc r1, r1, #0",
+            "ldr r12, [lr, #28]",
+            "adds r0, r0, r12",
+            "adc r1, r1, #0",
+            "ldrd r10, r11, [lr, #32]",
+            "lsr r0, r0, r10",
+            "lsl r1, r1, r11",
+            "orr r0, r0, r1",
+            concat!($sat, " r0, #", $bits, ", r0"),
+            "ldr r12, [lr, #40]",
+            "umull r10, r11, r4, r12",
+            "smull r4, r5, r5, r12",
+            "adds r4, r4, r11",
+            "adc r5, r5, #0",
+            "ldr r12, [lr, #44]",
+            "adds r4, r4, r12",
+            "adc r5, r5, #0",
+            "ldrd r10, r11, [lr, #48]",
+            "lsr r4, r4, r10",
+            "lsl r5, r5, r11",
+            "orr r4, r4, r5",
+            concat!($sat, " r4, #", $bits, ", r4"),
+            "pkhbt r0, r0, r4, lsl #16",
+            "ldr r10, [lr, #8]",
+            "str r0, [r10]",
+            "5:",
             "pop {{r0, r1, r6, r7}}",
             s = const 2 * $d,
             pairs = const $d / 2,
@@ -1290,9 +1362,9 @@ macro_rules! pair16_asm {
 /// # Safety
 ///
 /// `args` must describe valid memory as its field docs state: `w`
-/// readable for `4 · D` bytes, `x` readable for `2 · count` rows of `D`
-/// i16, `out` writable at `out + k · stride` bytes for 4 bytes for every
-/// `k < 2 · count`, 4-byte aligned with `stride` even, `count ≥ 1`, and no
+/// readable for `4 · D` bytes, `x` readable for `2 · count + single` rows
+/// of `D` i16, `out` writable at `out + k · stride` bytes for 4 bytes for
+/// every `k < 2 · count + single`, `single` 0 or 1, 4-byte aligned with `stride` even, `count ≥ 1`, and no
 /// other live reference to the memory written. (The requantizers must
 /// [fit](super::WideRequant::fits) for the result to be exact; that is
 /// not a memory-safety condition.)
@@ -1312,12 +1384,13 @@ unsafe fn pair16<const D: usize>(args: &mut Pair16Args, relu: bool) {
     }
 }
 
-/// [`super::pair_requant_w16`] on Cortex-M4/M7 for the whole pairs of
-/// joints: returns how many joints it did (`2 · ⌊n / 2⌋`), or `None`
+/// [`super::pair_requant_w16`] on Cortex-M4/M7, two joints per pass and
+/// an odd last one alone: returns how many joints it did (all `n`), or `None`
 /// (nothing written) unless `d` is 10 or 25 (the G-GRUs' `x_*` layers,
 /// `d_in = 10` and `d_c + 9`), `n ≥ 2`, `out[at]` is 4-byte aligned and
-/// `stride` even. The caller has checked the shapes and that both
-/// requantizers fit; they are checked again here.
+/// `stride` even. The caller has checked that both requantizers fit (what
+/// makes the result exact, not a memory-safety condition); the shapes are
+/// checked again here.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn pair_requant_w16(
     rows2: &[u8],
@@ -1331,9 +1404,6 @@ pub(super) fn pair_requant_w16(
     stride: usize,
 ) -> Option<usize> {
     if !matches!(d, 10 | 25) || n < 2 || !stride.is_multiple_of(2) {
-        return None;
-    }
-    if !q[0].fits(d) || !q[1].fits(d) {
         return None;
     }
     let rows2 = rows2.get(..4 * d)?;
@@ -1353,9 +1423,10 @@ pub(super) fn pair_requant_w16(
         q0: word(q[0]),
         q1: word(q[1]),
         count: pairs as u32,
+        single: (n % 2) as u32,
     };
-    // SAFETY: `rows2` holds the 4·d bytes of both rows, `x` n·d i16 of
-    // which the first 2·pairs rows are read, `out` spans the last joint's
+    // SAFETY: `rows2` holds the 4·d bytes of both rows, `x` n·d i16, all
+    // n = 2·pairs + single rows read, `out` spans the last joint's
     // pair (checked above), aligned with an even stride; `pairs ≥ 1`.
     // `out` is `&mut`, `rows2` and `x` shared borrows that are not written.
     unsafe {
@@ -1365,5 +1436,147 @@ pub(super) fn pair_requant_w16(
             pair16::<25>(&mut args, relu);
         }
     }
-    Some(2 * pairs)
+    Some(n)
+}
+
+/// The arguments block of [`adjacency_row4`]'s assembly (`#[repr(C)]`,
+/// byte offsets noted).
+#[repr(C)]
+struct AdjArgs {
+    /// 0: the row of `a` (`n` i16).
+    a: *const i16,
+    /// 4: one past its end.
+    a_end: *const i16,
+    /// 8: `h[0][c0]` of the next block of four channels (4-byte aligned).
+    h: *const i16,
+    /// 12: the output of the next block (4-byte aligned).
+    out: *mut i16,
+    /// 16: blocks left (at least 1 on entry).
+    blocks: u32,
+    /// 20: `frac_bits − 1` (`frac_bits` in `1 ..= 31`).
+    f1: u32,
+    /// 24: bytes from one row of `h` to the next (`2 · d`).
+    stride: u32,
+}
+
+/// One whole output row of the adjacency product in one assembly block:
+/// for every block of four channels the loop of [`adjacency_block4`] (per
+/// joint one `LDRSH` of `a`, one `LDRD` of the channels, four
+/// `SMLABB`/`SMLABT`), then each `i32` sum rounded half up and saturated
+/// (`t = SSAT17(s >> (f − 1))`, `SSAT16((t + 1) >> 1)`: `⌈t / 2⌉` is
+/// `⌊s / 2^f⌋ + bit f − 1 of s`, and clamping `t` to 17 bits first keeps
+/// every saturated result and the `+ 1` from overflowing) and the four
+/// outputs stored with one `STRD`. The same integers as the portable
+/// `i32` path of [`super::matmul_adjacency`] (rows with `Σ|a| < 2¹⁶`).
+/// Returns `false`, having written nothing, unless `a_row` is non-empty,
+/// `d` is a positive multiple of four, `h` holds `a_row.len()` rows of `d`,
+/// `out_row` `d` outputs, both 4-byte aligned, and `frac_bits` is in
+/// `1 ..= 31`.
+pub(super) fn adjacency_row4(
+    a_row: &[i16],
+    h: &[i16],
+    d: usize,
+    frac_bits: u32,
+    out_row: &mut [i16],
+) -> bool {
+    let n = a_row.len();
+    if n == 0 || d == 0 || !d.is_multiple_of(4) || !(1..=31).contains(&frac_bits) {
+        return false;
+    }
+    let (Some(h), Some(out)) = (h.get(..n * d), out_row.get_mut(..d)) else {
+        return false;
+    };
+    if !aligned(h.as_ptr()) || !aligned(out.as_ptr()) {
+        return false;
+    }
+    let mut args = AdjArgs {
+        a: a_row.as_ptr(),
+        a_end: a_row.as_ptr().wrapping_add(n),
+        h: h.as_ptr(),
+        out: out.as_mut_ptr(),
+        blocks: (d / 4) as u32,
+        f1: frac_bits - 1,
+        stride: (2 * d) as u32,
+    };
+    let p: *mut AdjArgs = &mut args;
+    // SAFETY: `a` reads the `n ≥ 1` i16 of `a_row` per block (ending at
+    // `a_end`); block `b` reads four i16 at `h + j · d + 4b` for `j < n`,
+    // inside the `n · d` of `h` (checked), 4-byte aligned (checked, `d`
+    // even) as LDRD needs; it writes the four i16 `4b .. 4b + 4` of `out`
+    // (`d` checked, aligned for STRD); `d / 4 ≥ 1` blocks. r6 and r7 are
+    // saved and restored as in `pair3` (16 bytes pushed, sp stays 8-byte
+    // aligned); every other register it changes is declared; memory is
+    // written only through `args` (`h`, `out`, `blocks`) and `out`.
+    unsafe {
+        asm!(
+            "push {{r0, r1, r6, r7}}",
+            "mov r6, r0",
+            "ldr r7, [r6, #20]",
+            "ldr r11, [r6, #24]",
+            "ldr r12, [r6, #4]",
+            "3:",
+            "ldr r5, [r6, #0]",
+            "ldr r10, [r6, #8]",
+            "movs r0, #0",
+            "movs r1, #0",
+            "movs r2, #0",
+            "movs r3, #0",
+            "2:",
+            "ldrsh r4, [r5], #2",
+            "ldrd r8, r9, [r10]",
+            "add r10, r10, r11",
+            "smlabb r0, r4, r8, r0",
+            "smlabt r1, r4, r8, r1",
+            "smlabb r2, r4, r9, r2",
+            "smlabt r3, r4, r9, r3",
+            "cmp r5, r12",
+            "bne 2b",
+            "asr r0, r0, r7",
+            "asr r1, r1, r7",
+            "asr r2, r2, r7",
+            "asr r3, r3, r7",
+            "ssat r0, #17, r0",
+            "ssat r1, #17, r1",
+            "ssat r2, #17, r2",
+            "ssat r3, #17, r3",
+            "add r0, r0, #1",
+            "add r1, r1, #1",
+            "add r2, r2, #1",
+            "add r3, r3, #1",
+            "asr r0, r0, #1",
+            "asr r1, r1, #1",
+            "asr r2, r2, #1",
+            "asr r3, r3, #1",
+            "ssat r0, #16, r0",
+            "ssat r1, #16, r1",
+            "ssat r2, #16, r2",
+            "ssat r3, #16, r3",
+            "pkhbt r0, r0, r1, lsl #16",
+            "pkhbt r2, r2, r3, lsl #16",
+            "ldr r8, [r6, #12]",
+            "strd r0, r2, [r8], #8",
+            "str r8, [r6, #12]",
+            "ldr r8, [r6, #8]",
+            "add r8, r8, #8",
+            "str r8, [r6, #8]",
+            "ldr r8, [r6, #16]",
+            "subs r8, r8, #1",
+            "str r8, [r6, #16]",
+            "bne 3b",
+            "pop {{r0, r1, r6, r7}}",
+            inout("r0") p => _,
+            out("r1") _,
+            out("r2") _,
+            out("r3") _,
+            out("r4") _,
+            out("r5") _,
+            out("r8") _,
+            out("r9") _,
+            out("r10") _,
+            out("r11") _,
+            out("r12") _,
+            out("lr") _,
+        );
+    }
+    true
 }
