@@ -191,11 +191,108 @@ pub const fn sigmoid_q11(x: i16) -> i16 {
     out as i16
 }
 
+/// Inputs of [`INTERP`]: every Q3.12 magnitude up to the saturation
+/// point `Y_SAT = 8 · 4096` (larger ones give the same value).
+#[cfg(any(
+    test,
+    all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )
+))]
+const INTERP_LEN: usize = Y_SAT as usize + 1;
+
+/// `interp_q25(TANH_TABLE, y)` for every `y ≤ Y_SAT`, evaluated at compile
+/// time from the same table and code: on Cortex-M4/M7 (128 KiB of flash)
+/// [`sigmoid_q11_lut`] and [`tanh_q11_lut`] read it instead of
+/// interpolating, the same integers with one load.
+#[cfg(any(
+    test,
+    all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )
+))]
+static INTERP: [i32; INTERP_LEN] = {
+    let mut t = [0i32; INTERP_LEN];
+    let mut y = 0;
+    while y < INTERP_LEN {
+        t[y] = interp_q25(&TANH_TABLE, y as u32);
+        y += 1;
+    }
+    t
+};
+
+/// [`INTERP`] at `y`, saturated at its last entry (what `interp_q25`
+/// returns from `Y_SAT` on).
+#[cfg(any(
+    test,
+    all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )
+))]
+#[inline]
+fn interp_lut(y: u32) -> i32 {
+    let i = (y as usize).min(INTERP_LEN - 1);
+    INTERP.get(i).copied().unwrap_or(0)
+}
+
+/// [`sigmoid_q11`] by one load of [`INTERP`] (Cortex-M4/M7): the same
+/// integer for every input (tested exhaustively).
+#[cfg(any(
+    test,
+    all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )
+))]
+#[inline]
+pub fn sigmoid_q11_lut(x: i16) -> i16 {
+    let v = interp_lut(x.unsigned_abs() as u32);
+    let twice = if x < 0 { (1 << 25) - v } else { (1 << 25) + v };
+    ((twice + (1 << 10)) >> 11).min(Q15_MAX as i32) as i16
+}
+
+/// [`tanh_q11`] by one load of [`INTERP`] (Cortex-M4/M7): the same
+/// integer for every input (tested exhaustively).
+#[cfg(any(
+    test,
+    all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )
+))]
+#[inline]
+pub fn tanh_q11_lut(x: i16) -> i16 {
+    let v = interp_lut(x.unsigned_abs() as u32 * 2);
+    let out = ((v + (1 << 9)) >> 10).min(Q15_MAX as i32);
+    if x < 0 {
+        -out as i16
+    } else {
+        out as i16
+    }
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
     use super::*;
     use std::println;
+
+    /// The table forms give the same integer for every input.
+    #[test]
+    fn lut_forms_match_exhaustively() {
+        for x in i16::MIN..=i16::MAX {
+            assert_eq!(sigmoid_q11_lut(x), sigmoid_q11(x), "sigmoid {x}");
+            assert_eq!(tanh_q11_lut(x), tanh_q11(x), "tanh {x}");
+        }
+    }
 
     /// Knot `i` in Q3.12 units.
     fn knot(i: usize) -> u32 {

@@ -47,8 +47,20 @@
 //! running sum. So RAM does not grow with `T`: in generation and
 //! retargeting B's frames go straight from G-GRU1 into the encoder.
 
+#[cfg(not(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+)))]
 use crate::activation::{sigmoid_q11, tanh_q11};
-use crate::fixed::{round_shift_i64, saturate_i16_i64};
+// Cortex-M4/M7: the same functions by table lookup (128 KiB of flash).
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+))]
+use crate::activation::{sigmoid_q11_lut as sigmoid_q11, tanh_q11_lut as tanh_q11};
+use crate::fixed::{saturate_i16, saturate_i16_i64};
 use crate::format::{
     read_i16, GGru, Linear, Sizes, Template, GATE_FRAC, H_FRAC, LINEAR_CHUNK, MAX_BLOCKS, REGIONS,
 };
@@ -330,23 +342,19 @@ impl Rollout<'_, '_> {
             for (a, &b) in t1.iter_mut().zip(t2.iter()).take(jn) {
                 *a = sigmoid_q11(a.saturating_add(b));
             }
-            // c = tanh(x_c(X) + r ⊙ h_c'(G)) → t2
+            // c = tanh(x_c(X) + r ⊙ h_c'(G)), and at once H' = u ⊙ H +
+            // (1 − u) ⊙ c, in place for these channels.
             lin(&g.h[2], r.g, t2, r.scratch);
             lin(&g.x[2], r.x, t3, r.scratch);
-            for ((c, &xc), &rr) in t2.iter_mut().zip(t3.iter()).zip(t0.iter()).take(jn) {
-                let rhc = round_shift_i64(i64::from(rr) * i64::from(*c), 15);
-                let pre = saturate_i16_i64(i64::from(xc) + rhc);
-                *c = tanh_q11(pre);
-            }
-            // H' = u ⊙ H + (1 − u) ⊙ c, in place for these channels.
-            for (jj, (u_row, c_row)) in t1.chunks_exact(n).zip(t2.chunks_exact(n)).enumerate() {
+            let gates = t0.chunks_exact(n).zip(t1.chunks_exact(n));
+            let pre = t2.chunks_exact(n).zip(t3.chunks_exact(n));
+            for (jj, ((r_row, u_row), (hc_row, xc_row))) in gates.zip(pre).enumerate() {
                 let Some(h_row) = r.h.get_mut(jj * d + o0..jj * d + o0 + n) else {
                     break;
                 };
-                for ((h, &u), &c) in h_row.iter_mut().zip(u_row).zip(c_row) {
-                    let u = i64::from(u);
-                    let v = 8 * u * i64::from(*h) + (32768 - u) * i64::from(c);
-                    *h = saturate_i16_i64(round_shift_i64(v, 18));
+                let ins = r_row.iter().zip(u_row).zip(hc_row.iter().zip(xc_row));
+                for (h, ((&rr, &u), (&hc, &xc))) in h_row.iter_mut().zip(ins) {
+                    *h = update(*h, u, candidate(rr, hc, xc));
                 }
             }
             o0 += n;
@@ -380,6 +388,29 @@ impl Rollout<'_, '_> {
             }
         }
     }
+}
+
+/// The candidate `c = tanh(x_c + r ⊙ h_c')`: `r ⊙ h_c' = round(r · h_c' /
+/// 2¹⁵)` (half up) and the saturating sum, in `i32` (`|r · h_c'| < 2³⁰`):
+/// the same integers as `round_shift_i64` and `saturate_i16_i64` on the
+/// `i64` values.
+#[inline]
+fn candidate(r: i16, hc: i16, xc: i16) -> i16 {
+    let rhc = (i32::from(r) * i32::from(hc) + (1 << 14)) >> 15;
+    tanh_q11(saturate_i16(i32::from(xc) + rhc))
+}
+
+/// `H' = round((8 · u · H + (2¹⁵ − u) · c) / 2¹⁸)` saturated, for `u` in
+/// `[0, 32767]` (a sigmoid), in `i32`: with `A = u · H` and `X = (2¹⁵ −
+/// u) · c + 2¹⁷` (each below `2³⁰` in magnitude), `⌊(8A + X) / 2¹⁸⌋ =
+/// ⌊(A + ⌊X / 8⌋) / 2¹⁵⌋` (floor division composes, `8A` is a multiple of
+/// 8), the same integer as the `i64` form.
+#[inline]
+fn update(h: i16, u: i16, c: i16) -> i16 {
+    let u = i32::from(u);
+    let a = u.wrapping_mul(i32::from(h));
+    let x = (32768 - u).wrapping_mul(i32::from(c)).wrapping_add(1 << 17);
+    saturate_i16(a.wrapping_add(x >> 3) >> 15)
 }
 
 /// Per-block counters of the streaming encoder.
@@ -1007,6 +1038,33 @@ mod tests {
     /// `round(5 / 8) = 1` LSB of Q3.12 on every coordinate of every frame.
     fn expected() -> Vec<i16> {
         (0..T * J * 3).map(|k| (k as i16) * 7 - 100 + 1).collect()
+    }
+
+    /// The `i32` forms of the candidate and the update against the `i64`
+    /// ones at the extremes and on random values.
+    #[test]
+    fn candidate_and_update_match_i64() {
+        use crate::fixed::round_shift_i64;
+        let mut rng = crate::test_rng::Rng(41);
+        let edge = [i16::MIN, -32767, -1, 0, 1, 16384, 32766, i16::MAX];
+        let mut vals = |k: usize| -> i16 {
+            if k < edge.len() {
+                edge[k]
+            } else {
+                rng.i16()
+            }
+        };
+        for k in 0..200_000 {
+            let (a, b, c) = (vals(k % 9), vals((k / 9) % 9), vals((k / 81) % 9));
+            let rr = a.max(0); // r and u are sigmoids: [0, 32767]
+            let rhc = round_shift_i64(i64::from(rr) * i64::from(b), 15);
+            let want = tanh_q11(saturate_i16_i64(i64::from(c) + rhc));
+            assert_eq!(candidate(rr, b, c), want, "candidate {rr} {b} {c}");
+            let u = i64::from(rr);
+            let v = 8 * u * i64::from(b) + (32768 - u) * i64::from(c);
+            let want = saturate_i16_i64(round_shift_i64(v, 18));
+            assert_eq!(update(b, rr, c), want, "update {b} {rr} {c}");
+        }
     }
 
     #[test]
