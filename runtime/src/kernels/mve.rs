@@ -300,12 +300,13 @@ const JOINTS_W16: usize = 3;
 /// `sums[r] = Σₖ w[k] · x[r][k]` for any `i16` weights, for `r <
 /// min(rows of x, sums.len())`, `x` `[rows, d]`, `d = w.len()`: the exact
 /// `i64` sums of [`super::dot_rows_w16`] (`VMLALDAVA`, eight 16 × 16
-/// products into a 64-bit accumulator modulo `2⁶⁴`), three joints per
-/// pass sharing each `VLDRH` of weights, returned as `i32` when every one
-/// of them fits.
+/// products into a 64-bit accumulator modulo `2⁶⁴`), returned as `i32`
+/// when every one of them fits: for `d ≤ 32` with the row held in
+/// registers ([`short_rows_w16_i32`]), otherwise three joints per pass
+/// sharing each `VLDRH` of weights.
 ///
-/// Returns `false` unless `d ≥ 1` and every sum fits `i32` (then `sums`
-/// may hold some of them, to be ignored: the caller takes the `i64` path).
+/// Returns `false` unless `d ≥ 1` and every sum fits `i32` (otherwise
+/// `sums` holds nothing useful: the caller takes the `i64` path).
 pub(super) fn dot_rows_w16_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     let d = w.len();
     if d == 0 {
