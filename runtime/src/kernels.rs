@@ -296,7 +296,8 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
 
 /// Whether the build has the Cortex-M55 MVE kernels: the dispatchers that
 /// only they implement ([`requantize_i32`], [`dot_rows_w16_i32`],
-/// [`sigmoid_add_q11`], [`tanh_gate_q11`]) return `false` everywhere else,
+/// [`sigmoid_add_q11`], [`tanh_gate_q11`], [`state_update_q15`]) return
+/// `false` everywhere else,
 /// and callers test this first so that other targets compile none of it.
 pub const MVE: bool = cfg!(all(
     target_arch = "arm",
@@ -523,6 +524,30 @@ pub fn tanh_gate_q11(c: &mut [i16], x: &[i16], r: &[i16]) -> bool {
     )))]
     {
         let _ = (c, x, r);
+        false
+    }
+}
+
+/// The G-GRU state update `h[i] = sat16(round((8 · u[i] · h[i] + (32768 −
+/// u[i]) · c[i]) / 2¹⁸))` (rounding half up) for `i < min(h.len(),
+/// u.len(), c.len())`, where the build has a vector form of it (MVE on
+/// Cortex-M55; everywhere else this returns `false` at once). `true` if it
+/// did it.
+#[inline]
+pub fn state_update_q15(h: &mut [i16], u: &[i16], c: &[i16]) -> bool {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    return mve::state_update_q15(h, u, c);
+    #[cfg(not(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    )))]
+    {
+        let _ = (h, u, c);
         false
     }
 }

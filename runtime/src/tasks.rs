@@ -52,7 +52,7 @@ use crate::fixed::{round_shift_i64, saturate_i16_i64};
 use crate::format::{
     read_i16, GGru, Linear, Sizes, Template, GATE_FRAC, H_FRAC, LINEAR_CHUNK, MAX_BLOCKS, REGIONS,
 };
-use crate::kernels::{matmul_adjacency, sigmoid_add_q11, tanh_gate_q11, MVE};
+use crate::kernels::{matmul_adjacency, sigmoid_add_q11, state_update_q15, tanh_gate_q11, MVE};
 use crate::layers::{accumulate, affine_relu, convert, decode_i16, finish, linear, linear_range};
 use crate::model::{Model, Workspace};
 use crate::sampler::LatentLayout;
@@ -343,6 +343,9 @@ impl Rollout<'_, '_> {
                 let Some(h_row) = r.h.get_mut(jj * d + o0..jj * d + o0 + n) else {
                     break;
                 };
+                if MVE && state_update_q15(h_row, u_row, c_row) {
+                    continue;
+                }
                 for ((h, &u), &c) in h_row.iter_mut().zip(u_row).zip(c_row) {
                     let u = i64::from(u);
                     let v = 8 * u * i64::from(*h) + (32768 - u) * i64::from(c);

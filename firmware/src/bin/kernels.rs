@@ -16,8 +16,8 @@ use interaug_firmware::board::{exit, write0};
 use interaug_runtime::activation::{sigmoid_q11, tanh_q11};
 use interaug_runtime::kernels::{
     decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32,
-    matmul_adjacency, pack_i8_row, requantize_i32, sigmoid_add_q11, tanh_gate_q11, unpack_i8_row,
-    unpack_i8_rows2, I8_CHUNK,
+    matmul_adjacency, pack_i8_row, requantize_i32, sigmoid_add_q11, state_update_q15,
+    tanh_gate_q11, unpack_i8_row, unpack_i8_rows2, I8_CHUNK,
 };
 use interaug_runtime::sampler::{mix, GAMMA};
 
@@ -30,6 +30,7 @@ const ADJACENCIES: usize = 600;
 const REQUANTS: usize = 3000;
 /// 768 exhaustive (256 inputs each, three kinds) and the rest random.
 const GATES: usize = 1800;
+const UPDATES: usize = 2000;
 const MAX_ROWS: usize = 30;
 
 static mut X: [i16; MAX_D * MAX_ROWS + 2] = [0; MAX_D * MAX_ROWS + 2];
@@ -384,6 +385,38 @@ fn main() -> ! {
     if cfg!(target_feature = "neon") && vector != GATES {
         fail(c"a gate kernel declined on MVE");
     }
-    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 600 adjacency, 3000 requantization and 1800 gate cases match the reference\n");
+    // The state update: u a gate (0 to 32767) or any i16, h and c any i16
+    // (and all-extreme rows), random lengths and offsets.
+    for case in 0..UPDATES {
+        let n = 1 + rng.below(64);
+        let off = rng.below(4);
+        for i in off..off + n {
+            (ga[i], gb[i], gr[i]) = match case % 4 {
+                0 => (i16::MIN, i16::MAX, i16::MIN),
+                1 => (rng.i16(), rng.i16(), rng.i16()),
+                _ => (rng.i16(), (rng.next() % 32768) as i16, rng.i16()),
+            };
+            if case % 4 == 0 && i % 2 == 1 {
+                (ga[i], gb[i], gr[i]) = (i16::MAX, 0, i16::MIN);
+            }
+        }
+        for i in 0..n {
+            let (h, u, c) = (
+                i64::from(ga[off + i]),
+                i64::from(gb[off + i]),
+                i64::from(gr[off + i]),
+            );
+            let v = 8 * u * h + (32768 - u) * c;
+            want[i] = ((v + (1 << 17)) >> 18).clamp(-32768, 32767) as i16;
+        }
+        let done = state_update_q15(&mut ga[off..off + n], &gb[off..off + n], &gr[off..off + n]);
+        if done && ga[off..off + n] != want[..n] {
+            fail(c"state_update_q15");
+        }
+        if cfg!(target_feature = "neon") && !done {
+            fail(c"state_update_q15 declined on MVE");
+        }
+    }
+    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 600 adjacency, 3000 requantization, 1800 gate and 2000 state-update cases match the reference\n");
     exit(0)
 }

@@ -1024,3 +1024,60 @@ pub(super) fn adjacency_block16_wide(
     }
     true
 }
+
+/// The G-GRU state update `h[i] = sat16(round((8 · u · h + (32768 − u) ·
+/// c) / 2¹⁸))` (rounding half up) for `i < min(h.len(), u.len(),
+/// c.len())`, four lanes per vector, in `i32` although the sum needs 34
+/// bits: with `q = 8h − c = 2⁹ · q_h + q_l` (`q_h = q >> 9`, `0 ≤ q_l <
+/// 2⁹`) the sum plus the rounding half is `2⁹ · u · q_h + A`, `A = u ·
+/// q_l + 2¹⁵ · c + 2¹⁷`, so the result is `(u · q_h + (A >> 9)) >> 9`
+/// (floor divisions compose), every term within `±2³¹` for any `i16`
+/// inputs. Returns `false`, having written nothing, if there is nothing
+/// to do.
+pub(super) fn state_update_q15(h: &mut [i16], u: &[i16], c: &[i16]) -> bool {
+    let n = h.len().min(u.len()).min(c.len());
+    if n == 0 {
+        return false;
+    }
+    // SAFETY: the loop runs ⌈n / 4⌉ ≥ 1 times, tail-predicated to `n`
+    // lanes: `r0` reads and then writes the `n` i16 of `h`, `r1`, `r2`
+    // read `n` i16 of `u`, `c` (lengths checked above).
+    unsafe {
+        asm!(
+            "dlstp.32 lr, {n}",
+            "2:",
+            "vldrh.s32 q0, [r0]",
+            "vldrh.s32 q1, [r1], #8",
+            "vldrh.s32 q2, [r2], #8",
+            "vshl.i32 q0, q0, #3",
+            "vsub.i32 q0, q0, q2",
+            "vshr.s32 q3, q0, #9",
+            "vshl.i32 q4, q3, #9",
+            "vsub.i32 q0, q0, q4",
+            "vmul.i32 q0, q0, q1",
+            "vshl.i32 q2, q2, #15",
+            "vadd.i32 q0, q0, q2",
+            "vadd.i32 q0, q0, {half}",
+            "vshr.s32 q0, q0, #9",
+            "vmul.i32 q3, q3, q1",
+            "vadd.i32 q0, q0, q3",
+            "vshr.s32 q0, q0, #9",
+            "vqmovnb.s32 q0, q0",
+            "vstrh.32 q0, [r0], #8",
+            "letp lr, 2b",
+            n = in(reg) n,
+            half = in(reg) 1i32 << 17,
+            inout("r0") h.as_mut_ptr() => _,
+            inout("r1") u.as_ptr() => _,
+            inout("r2") c.as_ptr() => _,
+            out("lr") _,
+            out("q0") _,
+            out("q1") _,
+            out("q2") _,
+            out("q3") _,
+            out("q4") _,
+            options(nostack),
+        );
+    }
+    true
+}
