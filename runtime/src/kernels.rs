@@ -304,7 +304,8 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
 
 /// Whether the build has the Cortex-M55 MVE kernels: the dispatchers that
 /// only they implement ([`requantize_i32`], [`dot_rows_w16_i32`],
-/// [`sigmoid_add_q11`], [`tanh_gate_q11`]) return `false` everywhere else,
+/// [`sigmoid_add_q11`], [`tanh_gate_q11`], [`state_update_q15`]) return
+/// `false` everywhere else,
 /// and callers test this first so that other targets compile none of it.
 pub const MVE: bool = cfg!(all(
     target_arch = "arm",
@@ -847,6 +848,30 @@ pub fn tanh_gate_q11(c: &mut [i16], x: &[i16], r: &[i16]) -> bool {
     }
 }
 
+/// The G-GRU state update `h[i] = sat16(round((8 · u[i] · h[i] + (32768 −
+/// u[i]) · c[i]) / 2¹⁸))` (rounding half up) for `i < min(h.len(),
+/// u.len(), c.len())`, where the build has a vector form of it (MVE on
+/// Cortex-M55; everywhere else this returns `false` at once). `true` if it
+/// did it.
+#[inline]
+pub fn state_update_q15(h: &mut [i16], u: &[i16], c: &[i16]) -> bool {
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    ))]
+    return mve::state_update_q15(h, u, c);
+    #[cfg(not(all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon"
+    )))]
+    {
+        let _ = (h, u, c);
+        false
+    }
+}
+
 /// One `i32` partial sum of [`dot_w8`] (at most [`I8_CHUNK`] products).
 ///
 /// Kept out of line: as the whole body of a function this reduction is
@@ -1081,6 +1106,9 @@ pub fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) {
 /// sat16(round((8 · u[i] · h[i] + (32768 − u[i]) · c[i]) / 2¹⁸))` (`u`
 /// Q0.15 in `[0, 32767]`, `h` Q3.12, `c` Q0.15) over the common prefix.
 pub fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) {
+    if MVE && state_update_q15(h, u, c) {
+        return;
+    }
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (h, u, c) = {
         let done = avx2::gru_update(h, u, c);
