@@ -463,23 +463,33 @@ pub const QUAD_ROWS: bool = cfg!(all(
 /// Four output rows of an `i8` layer at once, read packed (the blob
 /// layout, `d` bytes each) from `rows`: `sums[4 · r + i]` is the exact
 /// `i32` chunk sum (as [`dot_rows_w8_i32`]) of row `i` with row `r` of `x`
-/// (`[rows, d]`), for `r < m = min(x.len() / d, sums.len() / 4)`. `d` must
-/// be positive, at most [`I8_CHUNK`] and each row at least `d` bytes;
+/// (`[rows, d]`), for `r < m = min(x.len() / d, sums.len() / 4)`; `wide`
+/// is scratch for the four widened rows (`4 · d` words). `d` must be
+/// positive, at most [`I8_CHUNK`] and each row at least `d` bytes;
 /// otherwise nothing is written and the result is `false`.
-pub fn dot4_packed_rows_w8_i32(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &mut [i32]) -> bool {
-    if d == 0 || d > I8_CHUNK || rows.iter().any(|r| r.len() < d) {
+pub fn dot4_packed_rows_w8_i32(
+    rows: [&[u8]; QUAD],
+    x: &[i16],
+    d: usize,
+    sums: &mut [i32],
+    wide: &mut [i16],
+) -> bool {
+    if d == 0 || d > I8_CHUNK || rows.iter().any(|r| r.len() < d) || wide.len() < QUAD * d {
         return false;
     }
     let m = (x.len() / d).min(sums.len() / QUAD);
     let Some(x) = x.get(..m * d) else {
         return false;
     };
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    if avx2::dot4_packed_rows(rows, x, d, sums) {
+    #[cfg(all(
+        target_arch = "x86_64",
+        target_feature = "avx2",
+        not(target_feature = "avx512vnni")
+    ))]
+    if avx2::dot4_packed_rows(rows, x, d, sums, wide) {
         return true;
     }
-    let mut w = [0i16; I8_CHUNK];
-    let w = &mut w[..d];
+    let w = &mut wide[..d];
     for (i, row) in rows.iter().enumerate() {
         unpack_i8_row(&row[..d], w);
         for (r, xr) in x.chunks_exact(d).enumerate() {

@@ -273,6 +273,8 @@ fn quad(
 ) -> usize {
     let d_in = usize::from(l.inputs);
     let mut s = [[0i32; QUAD]; SUMS];
+    // The four widened rows (2 KB of stack; only AVX2 builds come here).
+    let mut wide = [0i16; QUAD * I8_CHUNK];
     let mut o = o0;
     while o + QUAD <= end {
         let mut group: [&[u8]; QUAD] = [&[]; QUAD];
@@ -299,7 +301,7 @@ fn quad(
             let (Some(xs), Some(t)) = (xs.get(..m * d_in), s.get_mut(..m)) else {
                 return o;
             };
-            if !dot4_packed_rows_w8_i32(group, xs, d_in, t.as_flattened_mut()) {
+            if !dot4_packed_rows_w8_i32(group, xs, d_in, t.as_flattened_mut(), &mut wide) {
                 return o;
             }
             // Joint by joint, the four outputs are adjacent in `out`; the

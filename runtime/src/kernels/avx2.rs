@@ -55,19 +55,36 @@ const PASS_ROWS: usize = 2;
 const QUAD_JOINTS: usize = 5;
 
 /// [`super::dot4_packed_rows_w8_i32`]: the four packed rows against every
-/// joint, [`PASS_ROWS`] rows × [`QUAD_JOINTS`] joints per pass: per 16
-/// inputs, two weight vectors widened in registers ([`widen16`]) and five
-/// activation loads for ten `VPMADDWD`s. No buffer: the rows are read
-/// from the blob as they are. Returns `false`, having written nothing,
+/// joint, [`PASS_ROWS`] rows × [`QUAD_JOINTS`] joints per pass: the four
+/// rows widened once into `wide` (`4 · d` words, [`widen_row`]), then per
+/// 16 inputs two weight and five activation loads for ten `VPMADDWD`s. Returns `false`, having written nothing,
 /// unless `d` is a positive multiple of 16, at most [`I8_CHUNK`], and
 /// each row holds `d` bytes.
-pub(super) fn dot4_packed_rows(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &mut [i32]) -> bool {
-    if d == 0 || !d.is_multiple_of(LANES16) || d > I8_CHUNK || rows.iter().any(|r| r.len() < d) {
+pub(super) fn dot4_packed_rows(
+    rows: [&[u8]; QUAD],
+    x: &[i16],
+    d: usize,
+    sums: &mut [i32],
+    wide: &mut [i16],
+) -> bool {
+    if d == 0
+        || !d.is_multiple_of(LANES16)
+        || d > I8_CHUNK
+        || rows.iter().any(|r| r.len() < d)
+        || wide.len() < QUAD * d
+    {
         return false;
     }
     let m = (x.len() / d).min(sums.len() / QUAD);
+    for (i, r) in rows.iter().enumerate() {
+        // SAFETY: the features are enabled for the whole build (module cfg).
+        unsafe { widen_row(&r[..d], &mut wide[i * d..(i + 1) * d]) };
+    }
     for p in 0..QUAD / PASS_ROWS {
-        let w = [&rows[PASS_ROWS * p][..d], &rows[PASS_ROWS * p + 1][..d]];
+        let w = [
+            &wide[PASS_ROWS * p * d..(PASS_ROWS * p + 1) * d],
+            &wide[(PASS_ROWS * p + 1) * d..(PASS_ROWS * p + 2) * d],
+        ];
         let mut r0 = 0;
         while r0 < m {
             let nj = (m - r0).min(QUAD_JOINTS);
@@ -98,6 +115,23 @@ pub(super) fn dot4_packed_rows(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &
     true
 }
 
+/// One packed row (a multiple of 16 bytes) widened into `out` in natural
+/// order ([`widen16`] per 16 weights).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn widen_row(packed: &[u8], out: &mut [i16]) {
+    let n = packed.len().min(out.len()) / LANES16 * LANES16;
+    let mut k = 0;
+    while k < n {
+        // SAFETY: `k + 16 ≤ n`: 16 bytes of `packed`, 16 words of `out`.
+        unsafe {
+            let v = widen16(packed.as_ptr().add(k));
+            _mm256_storeu_si256(out.as_mut_ptr().add(k).cast::<__m256i>(), v);
+        }
+        k += LANES16;
+    }
+}
+
 /// 16 packed weights at `p` widened into natural order: one `VPSHUFB`
 /// (the blob's group order `0, 2, 1, 3` is its own inverse) and one
 /// `VPMOVSXBW`.
@@ -113,12 +147,11 @@ unsafe fn widen16(p: *const u8) -> __m256i {
     _mm256_cvtepi8_epi16(_mm_shuffle_epi8(b, order))
 }
 
-/// One pass over `NJ ≤ 5` joints (`xs`: `NJ · d` words; `w`: two packed
-/// rows of `d` bytes, `d` a multiple of 16, widened in registers as the
-/// pass goes): `[joint][row]` sums.
+/// One pass over `NJ ≤ 5` joints (`xs`: `NJ · d` words; `w`: two widened
+/// rows of `d` words, `d` a multiple of 16): `[joint][row]` sums.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn pass<const NJ: usize>(w: [&[u8]; PASS_ROWS], xs: &[i16]) -> [[i32; PASS_ROWS]; QUAD_JOINTS] {
+fn pass<const NJ: usize>(w: [&[i16]; PASS_ROWS], xs: &[i16]) -> [[i32; PASS_ROWS]; QUAD_JOINTS] {
     let d = w[0].len();
     let mut out = [[0i32; PASS_ROWS]; QUAD_JOINTS];
     if NJ > QUAD_JOINTS
@@ -132,11 +165,11 @@ fn pass<const NJ: usize>(w: [&[u8]; PASS_ROWS], xs: &[i16]) -> [[i32; PASS_ROWS]
     let mut acc = [[_mm256_setzero_si256(); PASS_ROWS]; NJ];
     let mut k = 0;
     while k < d {
-        // SAFETY: `k + 16 ≤ d`: 16 bytes inside each row of `w` (`d`
-        // bytes) and, for `j < NJ`, 16 words inside `xs` (`NJ · d` words).
+        // SAFETY: `k + 16 ≤ d`: 16 words inside each row of `w` (`d`
+        // words) and, for `j < NJ`, inside `xs` (`NJ · d` words).
         unsafe {
-            let w0 = widen16(w[0].as_ptr().add(k));
-            let w1 = widen16(w[1].as_ptr().add(k));
+            let w0 = _mm256_loadu_si256(w[0].as_ptr().add(k).cast::<__m256i>());
+            let w1 = _mm256_loadu_si256(w[1].as_ptr().add(k).cast::<__m256i>());
             for (j, aj) in acc.iter_mut().enumerate() {
                 let xv = _mm256_loadu_si256(xp.add(j * d + k).cast::<__m256i>());
                 aj[0] = _mm256_add_epi32(aj[0], _mm256_madd_epi16(w0, xv));
