@@ -1,5 +1,6 @@
 //! Hand-written Cortex-M4/M7 kernels (`SMLAD`, `SMLALD`, `SXTB16`): with
-//! `kernels::x86`, the only code of the runtime that is `unsafe`.
+//! `kernels::mve`, `kernels::avx2` and `kernels::x86`, the only code of the
+//! runtime that is `unsafe`.
 //!
 //! Built only for 32-bit Arm with the DSP extension and without MVE
 //! (`thumbv7em`, and `thumbv8m.main` cores without Helium); everywhere else
