@@ -7,7 +7,7 @@
 //! |---|---|
 //! | `H` | Q3.12 ([`H_FRAC`]) |
 //! | gate pre-activations | Q4.11 ([`GATE_FRAC`]): `lin_x(X)` and `lin_h'(A·H)` each requantized to Q4.11, summed with saturation |
-//! | `r`, `u`, `c` | Q0.15 ([`sigmoid_q11`], [`tanh_q11`]) |
+//! | `r`, `u`, `c` | Q0.15 ([`sigmoid_q11`](crate::activation::sigmoid_q11), [`tanh_q11`](crate::activation::tanh_q11)) |
 //! | `r ⊙ hc` | `round(r · hc / 2¹⁵)`, Q4.11 |
 //! | `H'` | `round((8 · u · H + (2¹⁵ − u) · c) / 2¹⁸)`, Q3.12, `i64` intermediate |
 //! | `X`, `Δ`, head, `A·H`, encoder activations | the blob's calibrated power-of-two formats |
