@@ -481,11 +481,7 @@ pub fn dot4_packed_rows_w8_i32(
     let Some(x) = x.get(..m * d) else {
         return false;
     };
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx2",
-        not(target_feature = "avx512vnni")
-    ))]
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     if avx2::dot4_packed_rows(rows, x, d, sums, wide) {
         return true;
     }
@@ -1068,9 +1064,6 @@ pub fn gate_sigmoid(a: &mut [i16], b: &[i16]) {
     if MVE && sigmoid_add_q11(a, b) {
         return;
     }
-    if MVE && sigmoid_add_q11(a, b) {
-        return;
-    }
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (a, b) = {
         let done = avx2::gate_sigmoid(a, b);
@@ -1088,9 +1081,6 @@ pub fn gate_sigmoid(a: &mut [i16], b: &[i16]) {
 /// (`r` Q0.15 in `[0, 32767]`, the sum saturated to `i16`, Q4.11;
 /// [`tanh_q11`]) over the common prefix.
 pub fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) {
-    if MVE && tanh_gate_q11(c, x, r) {
-        return;
-    }
     if MVE && tanh_gate_q11(c, x, r) {
         return;
     }
@@ -1157,12 +1147,12 @@ pub const SPLIT_W16: bool = cfg!(all(target_arch = "x86_64", target_feature = "a
 /// An output block of `i16` weights ([`OUT_BLOCK`] outputs, at most
 /// [`SMALL_INPUTS`] inputs) split for exact pairwise 16-bit products:
 /// each weight `w = 256 · hi + lo` with `hi = w >> 8` (`-128 ..= 127`)
-/// and `lo = w & 255` (`0 ..= 255`), stored per pair of inputs `(2p, 2p
-/// + 1)` and output `o` as the words `2o, 2o + 1` of the `hi` and `lo`
-///   rows. A pair of either part times a pair of `i16` activations is below
-///   `2²⁴` in magnitude (`VPMADDWD` forms it exactly), so the two parts'
-///   sums over 16 pairs stay below `2²⁸` in `i32`, and `256 · Σhi + Σlo`
-///   is the exact `i64` sum.
+/// and `lo = w & 255` (`0 ..= 255`), stored per pair of inputs
+/// `(2p, 2p + 1)` and output `o` as the words `2o, 2o + 1` of the `hi` and
+/// `lo` rows. A pair of either part times a pair of `i16` activations is
+/// below `2²⁴` in magnitude (`VPMADDWD` forms it exactly), so the two
+/// parts' sums over 16 pairs stay below `2²⁸` in `i32`, and `256 · Σhi +
+/// Σlo` is the exact `i64` sum.
 pub struct SplitBlock {
     /// `[pair][hi, lo][2 · OUT_BLOCK]`.
     parts: [[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS],

@@ -310,17 +310,7 @@ fn quad(
             let done = vector.map_or(0, |q| requant_quads(t, &q, out, at0, stride));
             for (k, sums) in t.iter().enumerate().skip(done) {
                 let at = (r + k) * stride + (o - o0);
-                let fast = lanes.as_ref().and_then(|q| q.apply(sums, &bias));
-                match (fast, out.get_mut(at..at + QUAD)) {
-                    (Some(y), Some(dst)) => dst.copy_from_slice(&y),
-                    _ => {
-                        for (i, &v) in sums.iter().enumerate() {
-                            if let Some(dst) = out.get_mut(at + i) {
-                                *dst = requantize_one(v.wide(bias[i]), rq[i], relu);
-                            }
-                        }
-                    }
-                }
+                requant_group(sums, lanes.as_ref(), &bias, &rq, relu, QUAD, out, at);
             }
             r += m;
         }
@@ -654,23 +644,41 @@ fn block_rows(
     stride: usize,
 ) {
     for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
-        let sums = sums(xr);
         let at = r * stride + b.col;
-        let fast = b.lanes.as_ref().and_then(|q| q.apply(&sums, &b.bias));
-        match (fast, out.get_mut(at..at + b.n)) {
-            (Some(y), Some(dst)) => {
-                for (d, &v) in dst.iter_mut().zip(&y) {
-                    *d = v;
-                }
+        let lanes = b.lanes.as_ref();
+        requant_group(&sums(xr), lanes, &b.bias, &b.rq, b.relu, b.n, out, at);
+    }
+}
+
+/// The first `n` of a group of `N` sums (adjacent outputs), requantized
+/// into `out[at .. at + n]`: all at once in [`Lanes`] form where there is
+/// one and every biased sum fits `i32`, else output by output.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn requant_group<S: Sum, const N: usize>(
+    sums: &[S; N],
+    lanes: Option<&Lanes<N>>,
+    bias: &[i32; N],
+    rq: &[Requant; N],
+    relu: bool,
+    n: usize,
+    out: &mut [i16],
+    at: usize,
+) {
+    let fast = lanes.and_then(|q| q.apply(sums, bias));
+    match (fast, out.get_mut(at..at + n)) {
+        (Some(y), Some(dst)) => {
+            for (d, &v) in dst.iter_mut().zip(&y) {
+                *d = v;
             }
-            _ => {
-                // Zipped, not indexed: no bounds check (a panic path the
-                // no-panic link check finds) in any build.
-                let per = sums.iter().zip(b.bias.iter().zip(&b.rq));
-                for (i, (&s, (&bias, &rq))) in per.enumerate().take(b.n) {
-                    if let Some(dst) = out.get_mut(at + i) {
-                        *dst = requantize_one(s.wide(bias), rq, b.relu);
-                    }
+        }
+        _ => {
+            // Zipped, not indexed: no bounds check (a panic path the
+            // no-panic link check finds) in any build.
+            let per = sums.iter().zip(bias.iter().zip(rq));
+            for (i, (&s, (&b, &q))) in per.enumerate().take(n) {
+                if let Some(dst) = out.get_mut(at + i) {
+                    *dst = requantize_one(s.wide(b), q, relu);
                 }
             }
         }

@@ -506,8 +506,11 @@ fn requant_pairs(
         if a0 + QUAD > out.len() || a1 + QUAD > out.len() {
             return r;
         }
-        let pair = [sums[r], sums[r + 1]].concat_arrays();
-        let s = load(&pair);
+        let Some(pair) = sums.get(r..r + 2) else {
+            return r;
+        };
+        // SAFETY: two arrays of four `i32`, contiguous: 32 bytes.
+        let s = unsafe { _mm256_loadu_si256(pair.as_flattened().as_ptr().cast::<__m256i>()) };
         let v = _mm256_add_epi32(s, bias);
         // Wrapped: s and bias of one sign, v of the other.
         let wrapped = _mm256_andnot_si256(_mm256_xor_si256(s, bias), _mm256_xor_si256(s, v));
@@ -534,17 +537,4 @@ fn requant_pairs(
         r += 2;
     }
     r
-}
-
-/// Two arrays of four as one of eight.
-trait Concat {
-    fn concat_arrays(self) -> [i32; 8];
-}
-
-impl Concat for [[i32; QUAD]; 2] {
-    #[inline]
-    fn concat_arrays(self) -> [i32; 8] {
-        let [a, b] = self;
-        [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]]
-    }
 }
