@@ -517,6 +517,13 @@ pub struct FastRequant {
 }
 
 impl FastRequant {
+    /// A placeholder (zero multiplier; [`FastRequant::valid`]).
+    pub const ZERO: Self = Self {
+        bias: 0,
+        m: 0,
+        hs: 1,
+    };
+
     /// Whether `hs` is in the range the kernels take (`1 ..= 30`).
     #[inline]
     pub const fn valid(self) -> bool {
@@ -634,6 +641,73 @@ pub fn pair_requant_w8(
     true
 }
 
+/// Pairs of rows each handed to the Cortex-M4/M7 block of
+/// [`pairs_requant_w8`] at most (elsewhere the pairs run one at a time).
+pub const PAIRS_MAX: usize = 8;
+
+/// [`pair_requant_w8`] for `q.len()` consecutive pairs of rows: pair `p`
+/// is rows `o + 2p`, `o + 2p + 1` (`rows` from row `o`, `2 · d` bytes per
+/// pair) with requantizers `q[p]`, its outputs at `at + 2p` (`+ r ·
+/// stride` for joint `r`). Returns how many pairs, from the first, it did
+/// (at most [`PAIRS_MAX`]; fewer where a pair does not apply, see
+/// [`pair_requant_w8`]); the caller does the rest another way. On
+/// Cortex-M4/M7 up to [`PAIRS_MAX`] pairs run in one assembly block,
+/// without a call per pair.
+#[allow(clippy::too_many_arguments)]
+pub fn pairs_requant_w8(
+    rows: &[u8],
+    d: usize,
+    x: &[i16],
+    n: usize,
+    q: &[[FastRequant; 2]],
+    relu: bool,
+    out: &mut [i16],
+    at: usize,
+    stride: usize,
+    scratch: &mut [i16],
+) -> usize {
+    let q = q.get(..q.len().min(PAIRS_MAX)).unwrap_or(&[]);
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    {
+        // The whole batch in one block where every pair applies; the
+        // per-pair checks of `pair_requant_w8` first.
+        let ok = d > 0
+            && d.is_multiple_of(PACK_GROUP)
+            && d <= I8_CHUNK
+            && stride >= 2
+            && n > 0
+            && x.len() >= n * d
+            && rows.len() >= 2 * d * q.len()
+            && q.iter()
+                .all(|p| p.iter().all(|r| r.valid() && bias_fits(r.bias, d)));
+        let last = (n.max(1) - 1)
+            .checked_mul(stride)
+            .and_then(|v| v.checked_add(at + 2 * q.len()));
+        if ok && last.is_some_and(|l| l <= out.len()) {
+            if let Some(done) =
+                cortex_m::pairs_requant_w8(rows, d, x, n, q, relu, out, at, stride, scratch)
+            {
+                return done;
+            }
+        }
+    }
+    let mut done = 0;
+    for (p, &qp) in q.iter().enumerate() {
+        let Some(rows2) = rows.get(2 * d * p..2 * d * (p + 1)) else {
+            break;
+        };
+        if !pair_requant_w8(rows2, d, x, n, qp, relu, out, at + 2 * p, stride, scratch) {
+            break;
+        }
+        done += 1;
+    }
+    done
+}
+
 /// One output's requantizer in the form [`pair_requant_w16`] takes: a
 /// total right shift `s = 32 + hs` (`hs` in `1 ..= 31`) of an exact `i64`
 /// sum `v` (bias included), `⌊(v · m + 2^(s − 1)) / 2^s⌋`, computed as
@@ -653,6 +727,13 @@ pub struct WideRequant {
 }
 
 impl WideRequant {
+    /// A placeholder (zero multiplier).
+    pub const ZERO: Self = Self {
+        bias: 0,
+        m: 0,
+        hs: 1,
+    };
+
     /// Whether, for every `i16 × i16` sum of `d` inputs plus the bias
     /// (`|v| ≤ V = d · 2³⁰ + |bias|`), the shifted value stays inside `i32`
     /// (so the kernels' 32-bit result is exact before the `i16`
@@ -752,6 +833,63 @@ pub fn pair_requant_w16(
         }
     }
     true
+}
+
+/// [`pair_requant_w16`] for `q.len()` consecutive pairs of rows: pair `p`
+/// is rows `o + 2p`, `o + 2p + 1` (`rows` from row `o`, `4 · d` bytes per
+/// pair) with requantizers `q[p]`, its outputs at `at + 2p` (`+ r ·
+/// stride` for joint `r`). Returns how many pairs, from the first, it did
+/// (at most [`PAIRS_MAX`]; fewer where a pair does not apply, see
+/// [`pair_requant_w16`]). On Cortex-M4/M7 up to [`PAIRS_MAX`] pairs run
+/// in one assembly block, without a call per pair.
+#[allow(clippy::too_many_arguments)]
+pub fn pairs_requant_w16(
+    rows: &[u8],
+    d: usize,
+    x: &[i16],
+    n: usize,
+    q: &[[WideRequant; 2]],
+    relu: bool,
+    out: &mut [i16],
+    at: usize,
+    stride: usize,
+) -> usize {
+    let q = q.get(..q.len().min(PAIRS_MAX)).unwrap_or(&[]);
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    {
+        // The whole batch in one block where every pair applies; the
+        // per-pair checks of `pair_requant_w16` first.
+        let ok = d > 0
+            && n > 0
+            && stride >= 2
+            && x.len() >= n * d
+            && rows.len() >= 4 * d * q.len()
+            && q.iter().flatten().all(|r| r.fits(d));
+        let last = (n.max(1) - 1)
+            .checked_mul(stride)
+            .and_then(|v| v.checked_add(at + 2 * q.len()));
+        if ok && last.is_some_and(|l| l <= out.len()) {
+            if let Some(done) = cortex_m::pairs_requant_w16(rows, d, x, n, q, relu, out, at, stride)
+            {
+                return done;
+            }
+        }
+    }
+    let mut done = 0;
+    for (p, &qp) in q.iter().enumerate() {
+        let Some(rows2) = rows.get(4 * d * p..4 * d * (p + 1)) else {
+            break;
+        };
+        if !pair_requant_w16(rows2, d, x, n, qp, relu, out, at + 2 * p, stride) {
+            break;
+        }
+        done += 1;
+    }
+    done
 }
 
 /// Weight `k` of an `i16` little-endian row (0 past its end).

@@ -15,9 +15,9 @@ use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
     block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot4_packed_rows_w8_i32,
     dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, packed_index,
-    pair_requant_w16, pair_requant_w8, requant_quads, requantize_i32, unpack_i8_row,
+    pairs_requant_w16, pairs_requant_w8, requant_quads, requantize_i32, unpack_i8_row,
     unpack_i8_rows2, FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK, MVE, OUT_BLOCK,
-    PAIRED_ROWS, QUAD, QUAD_ROWS, ROWS_FOR_W16, SMALL_INPUTS, SPLIT_W16,
+    PAIRED_ROWS, PAIRS_MAX, QUAD, QUAD_ROWS, ROWS_FOR_W16, SMALL_INPUTS, SPLIT_W16,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -212,19 +212,34 @@ fn paired(
     let n = rows.min(x.len() / d_in.max(1));
     let mut o = o0;
     while o + 1 < end {
-        let (b0, b1) = (l.bias(o), l.bias(o + 1));
-        let (q0, q1) = (l.requant(o), l.requant(o + 1));
         // The fused kernel (widening, dot products, requantization and
-        // stores in one pass) where both requantizers have the fast form it
-        // takes.
-        if let (Some(f0), Some(f1)) = (fused(b0, q0), fused(b1, q1)) {
-            if let Some(rows2) = l.weight.get(o * d_in..(o + 2) * d_in) {
-                if pair_requant_w8(rows2, d_in, x, n, [f0, f1], relu, out, o - o0, stride, w2) {
-                    o += 2;
+        // stores in one pass) for the next pairs whose requantizers all
+        // have the fast form it takes, up to PAIRS_MAX at a time.
+        let mut qs = [[FastRequant::ZERO; 2]; PAIRS_MAX];
+        let mut p = 0;
+        while p < PAIRS_MAX && o + 2 * p + 1 < end {
+            let a = o + 2 * p;
+            match (
+                fused(l.bias(a), l.requant(a)),
+                fused(l.bias(a + 1), l.requant(a + 1)),
+            ) {
+                (Some(f0), Some(f1)) => qs[p] = [f0, f1],
+                _ => break,
+            }
+            p += 1;
+        }
+        if p > 0 {
+            if let Some(rows2) = l.weight.get(o * d_in..(o + 2 * p) * d_in) {
+                let qs = &qs[..p];
+                let done = pairs_requant_w8(rows2, d_in, x, n, qs, relu, out, o - o0, stride, w2);
+                o += 2 * done;
+                if done > 0 {
                     continue;
                 }
             }
         }
+        let (b0, b1) = (l.bias(o), l.bias(o + 1));
+        let (q0, q1) = (l.requant(o), l.requant(o + 1));
         let (Some(r0), Some(r1)) = (
             l.weight.get(o * d_in..(o + 1) * d_in),
             l.weight.get((o + 1) * d_in..(o + 2) * d_in),
@@ -347,19 +362,28 @@ fn paired16(
     let n = n.min(rows);
     let mut o = o0;
     while o + 1 < end {
-        let (Some(f0), Some(f1)) = (
-            wide(l.bias(o), l.requant(o)),
-            wide(l.bias(o + 1), l.requant(o + 1)),
-        ) else {
+        // Up to PAIRS_MAX pairs whose requantizers have the kernel's form.
+        let mut qs = [[WideRequant::ZERO; 2]; PAIRS_MAX];
+        let mut p = 0;
+        while p < PAIRS_MAX && o + 2 * p + 1 < end {
+            let a = o + 2 * p;
+            match (
+                wide(l.bias(a), l.requant(a)),
+                wide(l.bias(a + 1), l.requant(a + 1)),
+            ) {
+                (Some(f0), Some(f1)) => qs[p] = [f0, f1],
+                _ => break,
+            }
+            p += 1;
+        }
+        let Some(rows) = l.weight.get(2 * o * d_in..2 * (o + 2 * p) * d_in) else {
             return o;
         };
-        let Some(rows2) = l.weight.get(2 * o * d_in..2 * (o + 2) * d_in) else {
-            return o;
-        };
-        if !pair_requant_w16(rows2, d_in, x, n, [f0, f1], relu, out, o - o0, stride) {
+        let done = pairs_requant_w16(rows, d_in, x, n, &qs[..p], relu, out, o - o0, stride);
+        if done == 0 {
             return o;
         }
-        o += 2;
+        o += 2 * done;
     }
     o
 }

@@ -17,9 +17,9 @@ use interaug_runtime::activation::{sigmoid_q11, tanh_q11};
 use interaug_runtime::fixed::{saturate_i16, Requant};
 use interaug_runtime::kernels::{
     decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32,
-    matmul_adjacency, pack_i8_row, pair_requant_w16, pair_requant_w8, requantize_i32,
-    sigmoid_add_q11, state_update_q15, tanh_gate_q11, unpack_i8_row, unpack_i8_rows2, FastRequant,
-    WideRequant, I8_CHUNK,
+    matmul_adjacency, pack_i8_row, pair_requant_w16, pair_requant_w8, pairs_requant_w16,
+    pairs_requant_w8, requantize_i32, sigmoid_add_q11, state_update_q15, tanh_gate_q11,
+    unpack_i8_row, unpack_i8_rows2, FastRequant, WideRequant, I8_CHUNK, PAIRS_MAX,
 };
 use interaug_runtime::sampler::{mix, GAMMA};
 
@@ -33,6 +33,8 @@ const REQUANTS: usize = 3000;
 /// 768 exhaustive (256 inputs each, three kinds) and the rest random.
 const GATES: usize = 1800;
 const FUSED: usize = 3000;
+/// Cases of the batched fused kernels (1 to `PAIRS_MAX + 2` pairs each).
+const BATCHES: usize = 600;
 const UPDATES: usize = 2000;
 const MAX_ROWS: usize = 30;
 
@@ -351,8 +353,15 @@ fn main() -> ! {
             }
         }
         let x = &mut xbuf[xo..xo + n * d];
+        // Scaled down at times, so that some or all sums fit i32 (the
+        // assembly's SMMLA form) and others do not.
+        let small = rng.below(16) as u32;
         for v in x.iter_mut() {
-            *v = if extreme { i16::MIN } else { rng.i16() };
+            *v = if extreme {
+                i16::MIN
+            } else {
+                rng.i16() >> small
+            };
         }
         let q: [WideRequant; 2] = core::array::from_fn(|_| WideRequant {
             bias: (rng.next() as i32) >> rng.below(32),
@@ -587,6 +596,191 @@ fn main() -> ! {
             fail(c"state_update_q15 declined on MVE");
         }
     }
-    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 3000 fused two-row i8, 3000 fused two-row i16, 600 adjacency, 3000 requantization, 1800 gate and 2000 state-update cases match the reference\n");
+    batches(&mut rng, xbuf);
+    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 3000 fused two-row i8, 3000 fused two-row i16, 600 + 600 batched fused, 600 adjacency, 3000 requantization, 1800 gate and 2000 state-update cases match the reference\n");
     exit(0)
+}
+
+/// The expected output `i` of a batched fused kernel (`0x5A5A` where it
+/// writes nothing): pair `p = c / 2` of the `done` pairs, row `c % 2`.
+#[allow(clippy::too_many_arguments)]
+fn batch_want(
+    i: usize,
+    oo: usize,
+    stride: usize,
+    n: usize,
+    done: usize,
+    relu: bool,
+    value: impl Fn(usize, usize, usize) -> i64,
+    shift: impl Fn(usize, usize) -> (i64, u32),
+) -> i16 {
+    let (r, c) = ((i.wrapping_sub(oo)) / stride, (i.wrapping_sub(oo)) % stride);
+    if i < oo || r >= n || c >= 2 * done {
+        return 0x5A5A;
+    }
+    let (p, k) = (c / 2, c % 2);
+    let v = value(p, k, r);
+    let (m, s) = shift(p, k);
+    let t = (i128::from(v) * i128::from(m) + (1i128 << (s - 1))) >> s;
+    t.clamp(if relu { 0 } else { -32768 }, 32767) as i16
+}
+
+/// The batched fused kernels (`pairs_requant_w8`, `pairs_requant_w16`: on
+/// the M4/M7 up to `PAIRS_MAX` pairs in one assembly block): 1 to
+/// `PAIRS_MAX + 2` pairs, their rows adjacent at any offset, strides at
+/// least twice the pairs (every output column its own), x at any offset,
+/// at times one pair with a shift the kernels refuse (then exactly the
+/// pairs before it are done), against the `i64`/`i128` reference.
+fn batches(rng: &mut Rng, xbuf: &mut [i16]) {
+    const P: usize = PAIRS_MAX + 2;
+    let mut rows8 = [0u8; 2 * P * 256 + 3];
+    let mut nat8 = [[0i8; 256]; 2 * P];
+    let mut rows16 = [0u8; 4 * P * 25 + 2];
+    let mut nat16 = [[0i16; 25]; 2 * P];
+    let mut y = [0i16; 26 * (2 * P + 3) + 4];
+    let mut w2 = [0i16; 2 * 256 + 2];
+    // Pairs done by batches of more than one pair, per kind (the test
+    // must exercise the batching, not only refusals).
+    let mut multi = [0usize; 2];
+    for case in 0..2 * BATCHES {
+        let wide = case % 2 == 1;
+        let d = if wide {
+            [10, 25, 7][rng.below(3)]
+        } else {
+            [64, 256, 128, 100][rng.below(4)]
+        };
+        let pairs = 1 + rng.below(P as u64);
+        let n = rng.below(27);
+        let (po, xo, oo) = (rng.below(4), rng.below(2), rng.below(2));
+        let stride = 2 * pairs + rng.below(4);
+        let relu = rng.below(2) == 0;
+        let small = rng.below(16) as u32;
+        let x = &mut xbuf[xo..xo + n * d];
+        for v in x.iter_mut() {
+            *v = rng.i16() >> small;
+        }
+        // A pair the kernels must refuse, at times.
+        let bad = if rng.below(4) == 0 {
+            rng.below(pairs as u64)
+        } else {
+            P
+        };
+        y.iter_mut().for_each(|v| *v = 0x5A5A);
+        let len = if n == 0 {
+            0
+        } else {
+            oo + (n - 1) * stride + 2 * pairs
+        };
+        let (done, expect) = if wide {
+            let po = 2 * (po / 2);
+            for (k, row) in nat16.iter_mut().enumerate().take(2 * pairs) {
+                for (i, v) in row[..d].iter_mut().enumerate() {
+                    *v = rng.i16();
+                    let b = v.to_le_bytes();
+                    rows16[po + 2 * (k * d + i)] = b[0];
+                    rows16[po + 2 * (k * d + i) + 1] = b[1];
+                }
+            }
+            let mut q = [[WideRequant {
+                bias: 0,
+                m: 0,
+                hs: 1,
+            }; 2]; P];
+            for (p, qp) in q.iter_mut().enumerate().take(pairs) {
+                *qp = core::array::from_fn(|_| WideRequant {
+                    bias: (rng.next() as i32) >> rng.below(32),
+                    m: (1 << 30) + (rng.next() >> 34) as i32,
+                    hs: if p == bad {
+                        0
+                    } else {
+                        1 + rng.below(31) as u32
+                    },
+                });
+            }
+            let q = &q[..pairs];
+            let rows = &rows16[po..po + 4 * d * pairs];
+            let done = pairs_requant_w16(rows, d, x, n, q, relu, &mut y[..len], oo, stride);
+            let fit = q.iter().take_while(|p| p.iter().all(|r| r.fits(d))).count();
+            let expect = if n == 0 { 0 } else { fit.min(PAIRS_MAX) };
+            for (i, &v) in y[..len].iter().enumerate() {
+                let want = batch_want(
+                    i,
+                    oo,
+                    stride,
+                    n,
+                    done,
+                    relu,
+                    |p, k, r| {
+                        exact(&nat16[2 * p + k][..d], &x[r * d..(r + 1) * d])
+                            + i64::from(q[p][k].bias)
+                    },
+                    |p, k| (i64::from(q[p][k].m), 32 + q[p][k].hs),
+                );
+                if v != want {
+                    fail(c"pairs_requant_w16");
+                }
+            }
+            (done, expect)
+        } else {
+            for (k, row) in nat8.iter_mut().enumerate().take(2 * pairs) {
+                for v in row[..d].iter_mut() {
+                    *v = rng.i8();
+                }
+                pack_i8_row(&row[..d], &mut rows8[po + k * d..po + (k + 1) * d]);
+            }
+            let mut q = [[FastRequant::ZERO; 2]; P];
+            for (p, qp) in q.iter_mut().enumerate().take(pairs) {
+                *qp = core::array::from_fn(|_| FastRequant {
+                    bias: (rng.next() as i32) >> (1 + rng.below(31)),
+                    m: (1 << 30) + (rng.next() >> 34) as i32,
+                    hs: if p == bad {
+                        31
+                    } else {
+                        1 + rng.below(30) as u32
+                    },
+                });
+            }
+            let q = &q[..pairs];
+            let rows = &rows8[po..po + 2 * d * pairs];
+            let w2 = &mut w2[xo..xo + 2 * d];
+            let done = pairs_requant_w8(rows, d, x, n, q, relu, &mut y[..len], oo, stride, w2);
+            let fit = q
+                .iter()
+                .take_while(|p| {
+                    p.iter().all(|f| {
+                        f.valid() && i64::from(f.bias).abs() + ((d as i64) << 22) < 1 << 31
+                    })
+                })
+                .count();
+            let expect = if n == 0 { 0 } else { fit.min(PAIRS_MAX) };
+            for (i, &v) in y[..len].iter().enumerate() {
+                let want = batch_want(
+                    i,
+                    oo,
+                    stride,
+                    n,
+                    done,
+                    relu,
+                    |p, k, r| {
+                        exact(&nat8[2 * p + k][..d], &x[r * d..(r + 1) * d])
+                            + i64::from(q[p][k].bias)
+                    },
+                    |p, k| (i64::from(q[p][k].m), 32 + q[p][k].hs),
+                );
+                if v != want {
+                    fail(c"pairs_requant_w8");
+                }
+            }
+            (done, expect)
+        };
+        if done != expect {
+            fail(c"a batched fused kernel did the wrong number of pairs");
+        }
+        if done > 1 {
+            multi[usize::from(wide)] += done;
+        }
+    }
+    if multi.iter().any(|&m| m < BATCHES / 2) {
+        fail(c"too few batched pairs done: the batch test is not exercising the kernels");
+    }
 }

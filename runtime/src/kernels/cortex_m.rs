@@ -874,7 +874,51 @@ struct PairArgs {
     count: u32,
     /// 60: single joints left after the triples (0, 1 or 2).
     singles: u32,
+    /// 64: pairs of rows left after the current one.
+    more: u32,
+    /// 68: the next pair's requantizers (`more` of them, read in order).
+    next: *const PairQ,
+    /// 72: the output of row 0 of the current pair's first joint.
+    out_pair: *mut i16,
+    /// 76: joint 1 of `x`, where each pair starts (`xp`'s first value).
+    x1: *const i16,
+    /// 80: `count` and `singles` at the start of each pair.
+    per_pair: [u32; 2],
 }
+
+/// The requantizers of one pair of rows as [`pair3`] reads them (copied
+/// with one `LDM`/`STM` to [`PairArgs`]' offset 24): biases, multipliers,
+/// `2^(hs − 1)`, `hs` (`#[repr(C)]`, 32 bytes).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct PairQ {
+    bias: [i32; 2],
+    m: [i32; 2],
+    k: [i32; 2],
+    hs: [u32; 2],
+}
+
+impl PairQ {
+    const ZERO: Self = Self {
+        bias: [0; 2],
+        m: [0; 2],
+        k: [0; 2],
+        hs: [0; 2],
+    };
+
+    fn new(q: [super::FastRequant; 2]) -> Self {
+        Self {
+            bias: [q[0].bias, q[1].bias],
+            m: [q[0].m, q[1].m],
+            k: [1 << (q[0].hs - 1), 1 << (q[1].hs - 1)],
+            hs: [q[0].hs, q[1].hs],
+        }
+    }
+}
+
+/// Pairs of rows one [`pair3`] block runs at most (the G-GRU step's
+/// chunks of [`crate::format::LINEAR_CHUNK`] outputs are eight pairs).
+pub(super) const PAIRS_MAX: usize = 8;
 
 /// The body of [`pair3`] for one saturation instruction (`ssat …, #16` or,
 /// with relu, `usat …, #15`, which is `max(0, ·)` and the clamp at 32767
@@ -886,6 +930,7 @@ macro_rules! pair3_asm {
             // groups of four (row 0's two words, then row 1's): LDR
             // (possibly unaligned), SXTB16 pairs, one STM; two groups per
             // iteration (d is a multiple of 64).
+            "0:",
             "ldr r1, [r0, #0]",
             "ldr r2, [r0, #4]",
             "ldr r3, [r0, #8]",
@@ -915,12 +960,15 @@ macro_rules! pair3_asm {
             "ldr r12, [sp]",
             "ldr r6, [r12, #8]",
             "ldr r7, [r12, #12]",
-            "movs r0, #0",
-            "movs r1, #0",
-            "movs r2, #0",
-            "movs r3, #0",
-            "movs r4, #0",
-            "movs r5, #0",
+            // The sums start at the biases (no partial sum can overflow:
+            // every one is bounded like the whole, see `pair_requant_w8`).
+            "ldrd r8, r9, [r12, #24]",
+            "mov r0, r8",
+            "mov r1, r8",
+            "mov r2, r8",
+            "mov r3, r9",
+            "mov r4, r9",
+            "mov r5, r9",
             "2:",
             groups4_2x3!(),
             groups4_2x3!(),
@@ -933,15 +981,8 @@ macro_rules! pair3_asm {
             "add r7, r7, #{s2}",
             "ldr r12, [sp]",
             "str r7, [r12, #12]",
-            // Requantize: the bias (no overflow, see `pair_requant_w8`),
-            // SMMLA (high word of v · m, plus 2^(hs − 1)), ASR hs, saturation.
-            "ldrd r8, r9, [r12, #24]",
-            "add r0, r0, r8",
-            "add r1, r1, r8",
-            "add r2, r2, r8",
-            "add r3, r3, r9",
-            "add r4, r4, r9",
-            "add r5, r5, r9",
+            // Requantize the biased sums: SMMLA (high word of v · m, plus
+            // 2^(hs − 1)), ASR hs, saturation.
             "ldrd r8, r9, [r12, #32]",
             "ldrd r10, r11, [r12, #40]",
             "smmla r0, r0, r8, r10",
@@ -986,8 +1027,8 @@ macro_rules! pair3_asm {
             "sub r7, r7, #{s}",
             "4:",
             "ldr r6, [r12, #8]",
-            "movs r0, #0",
-            "movs r3, #0",
+            "ldr r0, [r12, #24]",
+            "ldr r3, [r12, #28]",
             "6:",
             groups4_2x1!(),
             groups4_2x1!(),
@@ -998,9 +1039,6 @@ macro_rules! pair3_asm {
             "bne 6b",
             // r7 is now the next joint's start.
             "ldr r12, [sp]",
-            "ldrd r8, r9, [r12, #24]",
-            "add r0, r0, r8",
-            "add r3, r3, r9",
             "ldrd r8, r9, [r12, #32]",
             "ldrd r10, r11, [r12, #40]",
             "smmla r0, r0, r8, r10",
@@ -1019,7 +1057,36 @@ macro_rules! pair3_asm {
             "subs r10, r10, #1",
             "str r10, [r12, #60]",
             "bne 4b",
+            // The next pair of rows, if any: its requantizers (one LDM, one
+            // STM), its packed rows 2·d bytes on, its outputs two columns
+            // on, the joint cursors and counts reset; then back to the
+            // widening with r6, r7 restored and r0 = args.
             "5:",
+            "ldr r12, [sp]",
+            "ldr r10, [r12, #64]",
+            "cmp r10, #0",
+            "beq 7f",
+            "sub r10, r10, #1",
+            "str r10, [r12, #64]",
+            "ldr r11, [r12, #68]",
+            "ldm r11!, {{r0, r1, r2, r3, r4, r5, r8, r9}}",
+            "str r11, [r12, #68]",
+            "add r10, r12, #24",
+            "stm r10, {{r0, r1, r2, r3, r4, r5, r8, r9}}",
+            "ldrd r0, r1, [r12, #0]",
+            "add r0, r0, r1, lsl #1",
+            "str r0, [r12, #0]",
+            "ldr r0, [r12, #72]",
+            "add r0, r0, #4",
+            "str r0, [r12, #72]",
+            "str r0, [r12, #16]",
+            "ldr r0, [r12, #76]",
+            "str r0, [r12, #12]",
+            "ldrd r0, r1, [r12, #80]",
+            "strd r0, r1, [r12, #56]",
+            "pop {{r0, r1, r6, r7}}",
+            "b 0b",
+            "7:",
             "pop {{r0, r1, r6, r7}}",
             s = const $s,
             s2 = const 2 * $s,
@@ -1039,22 +1106,30 @@ macro_rules! pair3_asm {
     };
 }
 
-/// The joints of [`pair_requant_w8`]: widens the two rows into `args.sc`,
-/// then for each of the `args.count` triples forms the six sums (two rows
-/// × three joints, [`group_2x3`]), requantizes and stores them, then the
-/// same for the `args.singles` joints left one at a time ([`group_2x1`]),
-/// all in one assembly block. `S = 2 · d` bytes (one row of `x`).
+/// The pairs of rows of [`pairs_requant_w8`], in one assembly block: for
+/// each pair, widens the two rows into `args.sc`, then for each of the
+/// `args.count` triples forms the six sums (two rows × three joints,
+/// [`group_2x3`], starting at the biases), requantizes and stores them,
+/// then the same for the `args.singles` joints left one at a time
+/// ([`group_2x1`]); then, while `args.more > 0`, copies the next
+/// [`PairQ`] to offset 24, advances `w` by `2 · d` bytes and the outputs
+/// by two columns (`out_pair + 4` bytes), resets `xp`, `count` and
+/// `singles` from `x1` and `per_pair`, and starts over. `S = 2 · d` bytes
+/// (one row of `x`).
 ///
 /// # Safety
 ///
 /// `args` must describe valid memory as its field docs state: `w` readable
-/// for `2 · d` bytes, `sc` writable for `2 · d` i16 and 4-byte aligned,
-/// `x` (from `xp − S`) readable for `3 · count + singles` rows of `d` i16
-/// and 4-byte aligned, `out` writable at `out + k · stride` bytes for 4
-/// bytes for every `k < 3 · count + singles` and 4-byte aligned with
-/// `stride` even, `count ≥ 1`, `d = S / 2` a multiple of 64, and no other live reference to the
-/// memory written. (The sums plus biases must fit `i32` for the result to
-/// be the fused kernel's; that is not a memory-safety condition.)
+/// for `2 · d · (1 + more)` bytes, `sc` writable for `2 · d` i16 and
+/// 4-byte aligned, `x` (from `x1 − S`, equal to `xp − S` on entry)
+/// readable for `3 · count + singles` rows of `d` i16 and 4-byte aligned,
+/// `out` (equal to `out_pair` on entry) writable at `out + 4p + k ·
+/// stride` bytes for 4 bytes for every pair `p ≤ more` and `k < 3 ·
+/// count + singles` and 4-byte aligned with `stride` even, `next`
+/// readable for `more` [`PairQ`]s, `count ≥ 1` (also in `per_pair`), `d
+/// = S / 2` a multiple of 64, and no other live reference to the memory
+/// written. (The sums plus biases must fit `i32` for the result to be the
+/// fused kernel's; that is not a memory-safety condition.)
 #[inline]
 unsafe fn pair3<const S: usize>(args: &mut PairArgs, relu: bool) {
     let p: *mut PairArgs = args;
@@ -1067,8 +1142,8 @@ unsafe fn pair3<const S: usize>(args: &mut PairArgs, relu: bool) {
     // throughout (the pushes are below it). Everything else the block
     // changes is declared (all other allocatable registers, the flags,
     // including the sticky Q flag that a saturating SSAT/USAT sets), and it
-    // writes memory only through `args` (`xp`, `out`, `count`), `sc` and
-    // `out` as stated.
+    // writes memory only through `args` (its cursor and count fields and
+    // the requantizers at 24..56), `sc` and `out` as stated.
     unsafe {
         if relu {
             pair3_asm!(p, S, "usat", "15");
@@ -1078,16 +1153,8 @@ unsafe fn pair3<const S: usize>(args: &mut PairArgs, relu: bool) {
     }
 }
 
-/// [`super::pair_requant_w8`] on Cortex-M4/M7: the triples of joints in
-/// [`pair3`] (widening, 0.67 instructions per MAC in the loop,
-/// requantization and stores in the same block), the one or two joints
-/// left in the same block one at a time (0.75 per MAC). `None` if the assembly's
-/// preconditions do not hold (`d` not 64, 128 or 256, fewer than three
-/// joints, `scratch`, `x` or `out[at]` not 4-byte aligned, `stride` odd);
-/// the caller then runs the portable code. The caller has checked the
-/// bias bound (`|b| + d · 2²² < 2³¹`, so `sum + b` cannot overflow and a
-/// plain `ADD` is the exact sum: what makes the result exact, not a
-/// memory-safety condition); the shapes are checked again here.
+/// [`super::pair_requant_w8`] on Cortex-M4/M7: [`pairs_requant_w8`] of
+/// one pair.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn pair_requant_w8(
     rows2: &[u8],
@@ -1101,41 +1168,91 @@ pub(super) fn pair_requant_w8(
     stride: usize,
     scratch: &mut [i16],
 ) -> Option<bool> {
+    pairs_requant_w8(rows2, d, x, n, &[q], relu, out, at, stride, scratch).map(|p| p == 1)
+}
+
+/// [`super::pairs_requant_w8`] on Cortex-M4/M7, all pairs (at most
+/// [`PAIRS_MAX`]) in one [`pair3`] block: per pair the widening, the
+/// triples of joints (0.67 instructions per MAC in the loop), the one or
+/// two joints left one at a time (0.75 per MAC), requantization and
+/// stores. Returns the pairs done (all of `q`, or the first
+/// [`PAIRS_MAX`]), or `None` if the assembly's preconditions do not hold
+/// (`d` not 64, 128 or 256, fewer than three joints, `scratch`, `x` or
+/// `out[at]` not 4-byte aligned, `stride` odd, a requantizer's `hs`
+/// outside `1 ..= 30`, `q` empty, a slice too short); the caller
+/// then runs the portable code. The caller has checked the bias bound
+/// (`|b| + d · 2²² < 2³¹`, so no partial sum starting at the bias can
+/// overflow and `SMLAD`'s wrapping sum is the exact one: what makes the
+/// result exact, not a memory-safety condition); the shapes are checked
+/// again here.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn pairs_requant_w8(
+    rows: &[u8],
+    d: usize,
+    x: &[i16],
+    n: usize,
+    q: &[[super::FastRequant; 2]],
+    relu: bool,
+    out: &mut [i16],
+    at: usize,
+    stride: usize,
+    scratch: &mut [i16],
+) -> Option<usize> {
     if !matches!(d, 64 | 128 | 256) || n < 3 || !stride.is_multiple_of(2) {
         return None;
     }
-    if !q[0].valid() || !q[1].valid() {
+    let q = q.get(..q.len().min(PAIRS_MAX))?;
+    let pairs = q.len();
+    if pairs == 0 || q.iter().any(|p| !p[0].valid() || !p[1].valid()) {
         return None;
     }
-    let rows2 = rows2.get(..2 * d)?;
+    let mut qs = [PairQ::ZERO; PAIRS_MAX];
+    for (dst, &p) in qs.iter_mut().zip(q) {
+        *dst = PairQ::new(p);
+    }
+    let rows = rows.get(..2 * pairs * d)?;
     let x = x.get(..n * d)?;
     let w2 = scratch.get_mut(..2 * d)?;
-    let out = out.get_mut(at..at + (n - 1) * stride + 2)?;
+    // The last pair's last joint: outputs at + 2·(pairs − 1) + (n − 1)·stride
+    // and the one after it.
+    let out = out.get_mut(at..at + 2 * (pairs - 1) + (n - 1) * stride + 2)?;
     if !aligned(w2.as_ptr()) || !aligned(x.as_ptr()) || !aligned(out.as_ptr()) {
         return None;
     }
     let triples = n / 3;
+    let singles = (n - 3 * triples) as u32;
+    let first = qs[0];
     let mut args = PairArgs {
-        w: rows2.as_ptr(),
+        w: rows.as_ptr(),
         d: d as u32,
         sc: w2.as_mut_ptr(),
         // Joint 1 (d i16 in): in bounds, n ≥ 3.
         xp: x.as_ptr().wrapping_add(d),
         out: out.as_mut_ptr(),
         stride: (2 * stride) as u32,
-        bias: [q[0].bias, q[1].bias],
-        m: [q[0].m, q[1].m],
-        k: [1 << (q[0].hs - 1), 1 << (q[1].hs - 1)],
-        hs: [q[0].hs, q[1].hs],
+        bias: first.bias,
+        m: first.m,
+        k: first.k,
+        hs: first.hs,
         count: triples as u32,
-        singles: (n - 3 * triples) as u32,
+        singles,
+        more: (pairs - 1) as u32,
+        next: qs.as_ptr().wrapping_add(1),
+        out_pair: out.as_mut_ptr(),
+        x1: x.as_ptr().wrapping_add(d),
+        per_pair: [triples as u32, singles],
     };
-    // SAFETY: `rows2` holds 2·d bytes, `w2` 2·d aligned i16, `x` n·d
-    // aligned i16 (rows of even d stay aligned), all n = 3·triples +
-    // singles rows read, `out` spans the last joint's pair (at + (n−1)·stride
-    // + 2, checked above), aligned with an even stride; d is 64, 128 or
-    // 256; `triples ≥ 1`. `w2` and `out` are `&mut`, `rows2`, `x` shared
-    // borrows that are not written.
+    // SAFETY: `rows` holds the 2·d bytes of each of the `pairs` pairs
+    // (pair p at 2·d·p, `w` advanced by 2·d per pair), `w2` 2·d aligned
+    // i16, `x` n·d aligned i16 (rows of even d stay aligned), all n =
+    // 3·triples + singles rows read for every pair, `out` spans the last
+    // pair's last joint (at + 2·(pairs − 1) + (n−1)·stride + 2, checked
+    // above) and each pair's outputs start 2 i16 after the previous one's,
+    // so every pair's words stay aligned (out checked aligned, stride
+    // even); the block reads `more = pairs − 1` entries of `qs` after the
+    // first (`qs` holds PAIRS_MAX ≥ pairs); d is 64, 128 or 256;
+    // `triples ≥ 1`. `w2` and `out` are `&mut`, `rows`, `x` and `qs` are
+    // not written.
     unsafe {
         match d {
             64 => pair3::<128>(&mut args, relu),
@@ -1143,51 +1260,222 @@ pub(super) fn pair_requant_w8(
             _ => pair3::<512>(&mut args, relu),
         }
     }
-    Some(true)
+    Some(pairs)
 }
 
 /// The arguments block of [`pair16`], read and updated by the assembly at
 /// the byte offsets noted (`#[repr(C)]`, all fields 4 bytes).
 #[repr(C)]
 struct Pair16Args {
-    /// 0: row 0 of the weights (`d` little-endian i16, any 2-byte
-    /// alignment); row 1 follows at `+2d` bytes.
+    /// 0: row 0 of the current pair's weights (`d` little-endian i16, any
+    /// 2-byte alignment); row 1 follows at `+2d` bytes, the next pair's
+    /// rows at `+4d`.
     w: *const u8,
-    /// 4: joint 0 of the next pair of `x` (any 2-byte alignment); joint 1
-    /// follows at `+2d` bytes.
+    /// 4: joint 0 of `x` (any 2-byte alignment); joint `r` at `+2dr` bytes.
     x: *const i16,
-    /// 8: the output of row 0 of the next pair's first joint (4-byte
-    /// aligned; row 1 is the next `i16`).
+    /// 8: the output of row 0 of the next pair of joints (4-byte aligned;
+    /// row 1 is the next `i16`).
     out: *mut i16,
     /// 12: bytes from one joint's outputs to the next's (even).
     stride: u32,
-    /// 16: biases of rows 0, 1.
-    bias: [i32; 2],
-    /// 24: row 0's multiplier, `2^(hs − 1)`, `hs`, `32 − hs`.
-    q0: [u32; 4],
-    /// 40: row 1's.
-    q1: [u32; 4],
+    /// 16..56: the current pair's requantizers ([`Pair16Q`]).
+    q: Pair16Q,
     /// 56: pairs of joints left (at least 1 on entry).
     count: u32,
     /// 60: 1 if an odd last joint follows the pairs, else 0.
     single: u32,
+    /// 64: pairs of rows left after the current one.
+    more: u32,
+    /// 68: the next pair's requantizers (`more` of them, read in order).
+    next: *const Pair16Q,
+    /// 72: the output of row 0, joint 0, of the current pair of rows.
+    out_pair: *mut i16,
+    /// 76: unused (keeps `per_pair` 8-byte aligned for `LDRD`).
+    pad: u32,
+    /// 80: `count` and `single` at the start of each pair of rows.
+    per_pair: [u32; 2],
+}
+
+/// The requantizers of one pair of `i16` rows as [`pair16`] reads them
+/// (copied with one `LDM`/`STM` to [`Pair16Args`]' offset 16): the biases,
+/// then per row the multiplier, `2^(hs − 1)`, `hs`, `32 − hs`
+/// (`#[repr(C)]`, 40 bytes).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct Pair16Q {
+    bias: [i32; 2],
+    q0: [u32; 4],
+    q1: [u32; 4],
+}
+
+impl Pair16Q {
+    const ZERO: Self = Self {
+        bias: [0; 2],
+        q0: [0; 4],
+        q1: [0; 4],
+    };
+
+    fn new(q: [super::WideRequant; 2]) -> Self {
+        let word = |r: super::WideRequant| [r.m as u32, 1 << (r.hs - 1), r.hs, 32 - r.hs];
+        Self {
+            bias: [q[0].bias, q[1].bias],
+            q0: word(q[0]),
+            q1: word(q[1]),
+        }
+    }
+}
+
+/// The 64-bit requantization of one row's two sums (`$a:$b`, `$c:$d`) of
+/// [`pair16_asm`], `$q` the row's offset in the arguments block (`lr`):
+/// `UMULL` of the low word, `SMULL` of the high word (`⌊v · m / 2³²⌋` in
+/// 64 bits), the rounding constant, the 64-bit right shift by `hs` (its
+/// low word, exact by [`super::WideRequant::fits`]) and the saturation.
+macro_rules! requant16_wide2 {
+    ($a:literal, $b:literal, $c:literal, $d:literal, $q:literal, $sat:literal, $bits:literal) => {
+        concat!(
+            "ldr r12, [lr, #",
+            $q,
+            "]\n",
+            "umull r10, r11, ",
+            $a,
+            ", r12\n",
+            "smull ",
+            $a,
+            ", ",
+            $b,
+            ", ",
+            $b,
+            ", r12\n",
+            "adds ",
+            $a,
+            ", ",
+            $a,
+            ", r11\n",
+            "adc ",
+            $b,
+            ", ",
+            $b,
+            ", #0\n",
+            "umull r10, r11, ",
+            $c,
+            ", r12\n",
+            "smull ",
+            $c,
+            ", ",
+            $d,
+            ", ",
+            $d,
+            ", r12\n",
+            "adds ",
+            $c,
+            ", ",
+            $c,
+            ", r11\n",
+            "adc ",
+            $d,
+            ", ",
+            $d,
+            ", #0\n",
+            "ldr r12, [lr, #",
+            $q,
+            " + 4]\n",
+            "adds ",
+            $a,
+            ", ",
+            $a,
+            ", r12\n",
+            "adc ",
+            $b,
+            ", ",
+            $b,
+            ", #0\n",
+            "adds ",
+            $c,
+            ", ",
+            $c,
+            ", r12\n",
+            "adc ",
+            $d,
+            ", ",
+            $d,
+            ", #0\n",
+            "ldrd r10, r11, [lr, #",
+            $q,
+            " + 8]\n",
+            "lsr ",
+            $a,
+            ", ",
+            $a,
+            ", r10\n",
+            "lsl ",
+            $b,
+            ", ",
+            $b,
+            ", r11\n",
+            "orr ",
+            $a,
+            ", ",
+            $a,
+            ", ",
+            $b,
+            "\n",
+            "lsr ",
+            $c,
+            ", ",
+            $c,
+            ", r10\n",
+            "lsl ",
+            $d,
+            ", ",
+            $d,
+            ", r11\n",
+            "orr ",
+            $c,
+            ", ",
+            $c,
+            ", ",
+            $d,
+            "\n",
+            $sat,
+            " ",
+            $a,
+            ", #",
+            $bits,
+            ", ",
+            $a,
+            "\n",
+            $sat,
+            " ",
+            $c,
+            ", #",
+            $bits,
+            ", ",
+            $c,
+            "\n",
+        )
+    };
 }
 
 /// The body of [`pair16`] for one saturation instruction (see
-/// [`pair3_asm`]). Per pair of joints: the four `i64` sums start at the
-/// sign-extended biases; per two inputs two `LDR`s of weights (row 1 at
-/// `+S`), two of activations (joint 1 at `+S`, both possibly unaligned,
-/// which Armv7-M performs) and four `SMLALD`s, all `D / 2` pairs unrolled
-/// (`.rept`), an odd last input with `LDRH` and `SMLALBB`; then per output
-/// `UMULL` of the low word, `SMULL` of the high word (`⌊v · m / 2³²⌋` in
-/// 64 bits), the rounding constant, the 64-bit right shift by `hs` (its low
-/// word, exact by [`super::WideRequant::fits`]) and the saturation.
+/// [`pair3_asm`]). Per pair of rows, per pair of joints: the four `i64`
+/// sums start at the sign-extended biases; per two inputs two `LDR`s of
+/// weights (row 1 at `+S`), two of activations (joint 1 at `+S`, both
+/// possibly unaligned, which Armv7-M performs) and four `SMLALD`s, all
+/// `D / 2` pairs unrolled (`.rept`), an odd last input with `LDRH` and
+/// `SMLALBB`. Then, if all four sums fit `i32` (the high word is the low
+/// word's sign: one `EOR` with the shifted low word per sum, `ORR`ed
+/// together), each is requantized by `SMMLA` (`⌊v · m / 2³²⌋ + 2^(hs −
+/// 1)`, exact for an `i32` `v` and `0 ≤ m < 2³¹`), `ASR hs` and the
+/// saturation: the integer of the 64-bit form, which the others take
+/// ([`requant16_wide2`]). Then the next pair of rows, as in [`pair3_asm`].
 macro_rules! pair16_asm {
     ($args:expr, $d:expr, $sat:literal, $bits:literal) => {
         asm!(
             "push {{r0, r1, r6, r7}}",
-            "ldr r6, [r0, #0]",
-            "ldr r7, [r0, #4]",
+            "0:",
+            "ldr r12, [sp]",
+            "ldr r6, [r12, #0]",
+            "ldr r7, [r12, #4]",
             "3:",
             "ldr r12, [sp]",
             "ldrd r10, r11, [r12, #16]",
@@ -1223,55 +1511,38 @@ macro_rules! pair16_asm {
             // pair is one row on.
             "sub r6, r6, #{s}",
             "add r7, r7, #{s}",
-            // Row 0 (r0:r1 joint 0, r2:r3 joint 1).
             "ldr lr, [sp]",
-            "ldr r12, [lr, #24]",
-            "umull r10, r11, r0, r12",
-            "smull r0, r1, r1, r12",
-            "adds r0, r0, r11",
-            "adc r1, r1, #0",
-            "umull r10, r11, r2, r12",
-            "smull r2, r3, r3, r12",
-            "adds r2, r2, r11",
-            "adc r3, r3, #0",
-            "ldr r12, [lr, #28]",
-            "adds r0, r0, r12",
-            "adc r1, r1, #0",
-            "adds r2, r2, r12",
-            "adc r3, r3, #0",
-            "ldrd r10, r11, [lr, #32]",
-            "lsr r0, r0, r10",
-            "lsl r1, r1, r11",
-            "orr r0, r0, r1",
-            "lsr r2, r2, r10",
-            "lsl r3, r3, r11",
-            "orr r2, r2, r3",
+            // Do all four sums fit i32?
+            "eor r10, r1, r0, asr #31",
+            "eor r11, r3, r2, asr #31",
+            "orr r10, r10, r11",
+            "eor r11, r5, r4, asr #31",
+            "orr r10, r10, r11",
+            "eor r11, r9, r8, asr #31",
+            "orrs r10, r10, r11",
+            "bne 8f",
+            "ldrd r10, r11, [lr, #24]",
+            "smmla r0, r0, r10, r11",
+            "smmla r2, r2, r10, r11",
+            "ldrd r10, r11, [lr, #40]",
+            "smmla r4, r4, r10, r11",
+            "smmla r8, r8, r10, r11",
+            "ldr r10, [lr, #32]",
+            "ldr r11, [lr, #48]",
+            "asr r0, r0, r10",
+            "asr r2, r2, r10",
+            "asr r4, r4, r11",
+            "asr r8, r8, r11",
             concat!($sat, " r0, #", $bits, ", r0"),
             concat!($sat, " r2, #", $bits, ", r2"),
-            // Row 1 (r4:r5 joint 0, r8:r9 joint 1).
-            "ldr r12, [lr, #40]",
-            "umull r10, r11, r4, r12",
-            "smull r4, r5, r5, r12",
-            "adds r4, r4, r11",
-            "adc r5, r5, #0",
-            "umull r10, r11, r8, r12",
-            "smull r8, r9, r9, r12",
-            "adds r8, r8, r11",
-            "adc r9, r9, #0",
-            "ldr r12, [lr, #44]",
-            "adds r4, r4, r12",
-            "adc r5, r5, #0",
-            "adds r8, r8, r12",
-            "adc r9, r9, #0",
-            "ldrd r10, r11, [lr, #48]",
-            "lsr r4, r4, r10",
-            "lsl r5, r5, r11",
-            "orr r4, r4, r5",
-            "lsr r8, r8, r10",
-            "lsl r9, r9, r11",
-            "orr r8, r8, r9",
             concat!($sat, " r4, #", $bits, ", r4"),
             concat!($sat, " r8, #", $bits, ", r8"),
+            "b 9f",
+            "8:",
+            // Row 0 (r0:r1 joint 0, r2:r3 joint 1), row 1 (r4:r5, r8:r9).
+            requant16_wide2!("r0", "r1", "r2", "r3", "24", $sat, $bits),
+            requant16_wide2!("r4", "r5", "r8", "r9", "40", $sat, $bits),
+            "9:",
             // Row 0 in the low half, row 1 in the high half.
             "pkhbt r0, r0, r4, lsl #16",
             "pkhbt r2, r2, r8, lsl #16",
@@ -1307,38 +1578,64 @@ macro_rules! pair16_asm {
             "smlalbb r0, r1, r10, r12",
             "smlalbb r4, r5, r11, r12",
             ".endr",
-            "ldr r12, [lr, #24]",
-            "umull r10, r11, r0, r12",
-            "smull r0, r1, r1, r12",
-            "adds r0, r0, r11",
-            "adc r1, r1, #0",
-            "ldr r12, [lr, #28]",
-            "adds r0, r0, r12",
-            "adc r1, r1, #0",
-            "ldrd r10, r11, [lr, #32]",
-            "lsr r0, r0, r10",
-            "lsl r1, r1, r11",
-            "orr r0, r0, r1",
+            "eor r10, r1, r0, asr #31",
+            "eor r11, r5, r4, asr #31",
+            "orrs r10, r10, r11",
+            "bne 6f",
+            "ldrd r10, r11, [lr, #24]",
+            "smmla r0, r0, r10, r11",
+            "ldrd r10, r11, [lr, #40]",
+            "smmla r4, r4, r10, r11",
+            "ldr r10, [lr, #32]",
+            "ldr r11, [lr, #48]",
+            "asr r0, r0, r10",
+            "asr r4, r4, r11",
             concat!($sat, " r0, #", $bits, ", r0"),
-            "ldr r12, [lr, #40]",
-            "umull r10, r11, r4, r12",
-            "smull r4, r5, r5, r12",
-            "adds r4, r4, r11",
-            "adc r5, r5, #0",
-            "ldr r12, [lr, #44]",
-            "adds r4, r4, r12",
-            "adc r5, r5, #0",
-            "ldrd r10, r11, [lr, #48]",
-            "lsr r4, r4, r10",
-            "lsl r5, r5, r11",
-            "orr r4, r4, r5",
             concat!($sat, " r4, #", $bits, ", r4"),
+            "b 4f",
+            "6:",
+            // The 64-bit form for one sum per row: r2:r3 and r8:r9 are
+            // free, the second half of each requant16_wide2 is discarded.
+            "mov r2, r0",
+            "mov r3, r1",
+            "mov r8, r4",
+            "mov r9, r5",
+            requant16_wide2!("r0", "r1", "r2", "r3", "24", $sat, $bits),
+            requant16_wide2!("r4", "r5", "r8", "r9", "40", $sat, $bits),
+            "4:",
             "pkhbt r0, r0, r4, lsl #16",
             "ldr r10, [lr, #8]",
             "str r0, [r10]",
+            // The next pair of rows, if any: its requantizers (one LDM, one
+            // STM), its rows 4·d bytes on, its outputs two columns on, the
+            // joint counts reset; then back to the start (x is re-read
+            // from the arguments, which the block never changes there).
             "5:",
+            "ldr lr, [sp]",
+            "ldr r10, [lr, #64]",
+            "cmp r10, #0",
+            "beq 7f",
+            "sub r10, r10, #1",
+            "str r10, [lr, #64]",
+            "ldr r11, [lr, #68]",
+            "ldm r11!, {{r0, r1, r2, r3, r4, r5, r8, r9, r10, r12}}",
+            "str r11, [lr, #68]",
+            "add r11, lr, #16",
+            "stm r11, {{r0, r1, r2, r3, r4, r5, r8, r9, r10, r12}}",
+            "ldr r0, [lr, #0]",
+            "add r0, r0, #{s2}",
+            "str r0, [lr, #0]",
+            "ldr r0, [lr, #72]",
+            "add r0, r0, #4",
+            "str r0, [lr, #72]",
+            "str r0, [lr, #8]",
+            "ldrd r0, r1, [lr, #80]",
+            "strd r0, r1, [lr, #56]",
+            "b 0b",
+            "7:",
             "pop {{r0, r1, r6, r7}}",
             s = const 2 * $d,
+            s2 = const 4 * $d,
             pairs = const $d / 2,
             odd = const $d % 2,
             inout("r0") $args => _,
@@ -1357,25 +1654,28 @@ macro_rules! pair16_asm {
     };
 }
 
-/// The pairs of joints of [`pair_requant_w16`] for `D` inputs, in one
+/// The pairs of rows of [`pairs_requant_w16`] for `D` inputs, in one
 /// assembly block (see [`pair16_asm`]).
 ///
 /// # Safety
 ///
 /// `args` must describe valid memory as its field docs state: `w`
-/// readable for `4 · D` bytes, `x` readable for `2 · count + single` rows
-/// of `D` i16, `out` writable at `out + k · stride` bytes for 4 bytes for
-/// every `k < 2 · count + single`, `single` 0 or 1, 4-byte aligned with `stride` even, `count ≥ 1`, and no
-/// other live reference to the memory written. (The requantizers must
-/// [fit](super::WideRequant::fits) for the result to be exact; that is
-/// not a memory-safety condition.)
+/// readable for `4 · D · (1 + more)` bytes, `x` readable for `2 · count +
+/// single` rows of `D` i16, `out` (equal to `out_pair` on entry) writable
+/// at `out + 4p + k · stride` bytes for 4 bytes for every pair `p ≤ more`
+/// and `k < 2 · count + single`, `single` 0 or 1, 4-byte aligned with
+/// `stride` even, `count ≥ 1` (the same in `per_pair`), `next` readable
+/// for `more` [`Pair16Q`]s, and no other live reference to the memory
+/// written. (The requantizers must [fit](super::WideRequant::fits) for
+/// the result to be exact; that is not a memory-safety condition.)
 #[inline]
 unsafe fn pair16<const D: usize>(args: &mut Pair16Args, relu: bool) {
     let p: *mut Pair16Args = args;
     // SAFETY: the caller's contract; r6 and r7 are saved and restored as
     // in `pair3` (16 bytes pushed, sp stays 8-byte aligned), every other
     // register the block changes is declared, and it writes memory only
-    // through `args` (`out`, `count`) and `out` as stated.
+    // through `args` (its cursor and count fields and the requantizers at
+    // 16..56) and `out` as stated.
     unsafe {
         if relu {
             pair16_asm!(p, D, "usat", "15");
@@ -1385,13 +1685,8 @@ unsafe fn pair16<const D: usize>(args: &mut Pair16Args, relu: bool) {
     }
 }
 
-/// [`super::pair_requant_w16`] on Cortex-M4/M7, two joints per pass and
-/// an odd last one alone: returns how many joints it did (all `n`), or `None`
-/// (nothing written) unless `d` is 10 or 25 (the G-GRUs' `x_*` layers,
-/// `d_in = 10` and `d_c + 9`), `n ≥ 2`, `out[at]` is 4-byte aligned and
-/// `stride` even. The caller has checked that both requantizers fit (what
-/// makes the result exact, not a memory-safety condition); the shapes are
-/// checked again here.
+/// [`super::pair_requant_w16`] on Cortex-M4/M7: [`pairs_requant_w16`] of
+/// one pair.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn pair_requant_w16(
     rows2: &[u8],
@@ -1404,32 +1699,72 @@ pub(super) fn pair_requant_w16(
     at: usize,
     stride: usize,
 ) -> Option<usize> {
+    pairs_requant_w16(rows2, d, x, n, &[q], relu, out, at, stride).map(|_| n)
+}
+
+/// [`super::pairs_requant_w16`] on Cortex-M4/M7, up to [`PAIRS_MAX`]
+/// pairs of rows in one [`pair16`] block, two joints per pass and an odd
+/// last one alone: returns how many pairs it did (all of `q`, or the
+/// first [`PAIRS_MAX`]), or `None` (nothing written) unless `d` is 10 or
+/// 25 (the G-GRUs' `x_*` layers, `d_in = 10` and `d_c + 9`), `n ≥ 2`,
+/// `out[at]` is 4-byte aligned, `stride` even, `q` not empty and every
+/// `hs` in `1 ..= 31`. The caller has checked that every requantizer fits
+/// (what makes the result exact, not a memory-safety condition); the
+/// shapes are checked again here.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn pairs_requant_w16(
+    rows: &[u8],
+    d: usize,
+    x: &[i16],
+    n: usize,
+    q: &[[super::WideRequant; 2]],
+    relu: bool,
+    out: &mut [i16],
+    at: usize,
+    stride: usize,
+) -> Option<usize> {
     if !matches!(d, 10 | 25) || n < 2 || !stride.is_multiple_of(2) {
         return None;
     }
-    let rows2 = rows2.get(..4 * d)?;
+    let q = q.get(..q.len().min(PAIRS_MAX))?;
+    let pairs = q.len();
+    if pairs == 0 || q.iter().flatten().any(|r| !(1..=31).contains(&r.hs)) {
+        return None;
+    }
+    let mut qs = [Pair16Q::ZERO; PAIRS_MAX];
+    for (dst, &p) in qs.iter_mut().zip(q) {
+        *dst = Pair16Q::new(p);
+    }
+    let rows = rows.get(..4 * d * pairs)?;
     let x = x.get(..n * d)?;
-    let out = out.get_mut(at..at + (n - 1) * stride + 2)?;
+    let out = out.get_mut(at..at + 2 * (pairs - 1) + (n - 1) * stride + 2)?;
     if !aligned(out.as_ptr()) {
         return None;
     }
-    let pairs = n / 2;
-    let word = |r: super::WideRequant| [r.m as u32, 1 << (r.hs - 1), r.hs, 32 - r.hs];
+    let count = (n / 2) as u32;
+    let single = (n % 2) as u32;
     let mut args = Pair16Args {
-        w: rows2.as_ptr(),
+        w: rows.as_ptr(),
         x: x.as_ptr(),
         out: out.as_mut_ptr(),
         stride: (2 * stride) as u32,
-        bias: [q[0].bias, q[1].bias],
-        q0: word(q[0]),
-        q1: word(q[1]),
-        count: pairs as u32,
-        single: (n % 2) as u32,
+        q: qs[0],
+        count,
+        single,
+        more: (pairs - 1) as u32,
+        next: qs.as_ptr().wrapping_add(1),
+        out_pair: out.as_mut_ptr(),
+        pad: 0,
+        per_pair: [count, single],
     };
-    // SAFETY: `rows2` holds the 4·d bytes of both rows, `x` n·d i16, all
-    // n = 2·pairs + single rows read, `out` spans the last joint's
-    // pair (checked above), aligned with an even stride; `pairs ≥ 1`.
-    // `out` is `&mut`, `rows2` and `x` shared borrows that are not written.
+    // SAFETY: `rows` holds the 4·d bytes of each of the `pairs` pairs
+    // (pair p at 4·d·p), `x` n·d i16, all n = 2·count + single rows read
+    // for every pair, `out` spans the last pair's last joint (at +
+    // 2·(pairs − 1) + (n−1)·stride + 2, checked above), each pair's
+    // outputs 2 i16 after the previous one's, aligned (checked) with an
+    // even stride; the block reads `more = pairs − 1` entries of `qs`
+    // after the first (`qs` holds PAIRS_MAX ≥ pairs); `count ≥ 1`. `out`
+    // is `&mut`, `rows`, `x` and `qs` are not written.
     unsafe {
         if d == 10 {
             pair16::<10>(&mut args, relu);
@@ -1437,7 +1772,7 @@ pub(super) fn pair_requant_w16(
             pair16::<25>(&mut args, relu);
         }
     }
-    Some(n)
+    Some(pairs)
 }
 
 /// The arguments block of [`adjacency_row4`]'s assembly (`#[repr(C)]`,
