@@ -2,7 +2,9 @@
  * counter per code address (the first 2 MiB from $PCPROF_BASE, default 0;
  * 0x10000000 for the MPS3 AN547's Cortex-M55 code memory), written at exit
  * to $PCPROF_OUT (default pcs.txt) as "hexaddr count" lines;
- * bench/pcprof/report.py reads them. Everything else (total, windows, symbols) is the shared tool's. */
+ * bench/pcprof/report.py reads them. With $PCPROF_WINDOW=k only the instructions
+ * of window k (0-based, see below) are written. Everything else (total, windows,
+ * symbols) is the shared tool's. */
 /* Exact executed-instruction counter for Debian qemu-system-arm 7.2 (plugin API v1).
  *  - total instructions executed
  *  - flat per-ELF-symbol profile (qemu_plugin_insn_symbol uses the -kernel ELF symtab)
@@ -39,13 +41,24 @@ static uint64_t *slot_for(const char *name)
     return &syms[nsyms++].count;
 }
 
-/* exec callbacks run before this insn's inline adds (registered first) */
-static void on_start(unsigned int vcpu, void *u) { t_start = total; }
-static void on_stop(unsigned int vcpu, void *u) { if (nwin < MAXWIN) windows[nwin++] = total - t_start; }
-
-/* per-address counts of the first 2 MiB of code from base (Thumb: 2-byte steps) */
-static uint64_t pcs[1u << 20];
+/* per-address counts of the first 2 MiB of code from base (Thumb: 2-byte steps);
+ * snap: the counts at the start of window `only`, then that window's own counts */
+static uint64_t pcs[1u << 20], snap[1u << 20];
 static uint64_t base;
+static int only = -1;
+
+/* exec callbacks run before this insn's inline adds (registered first) */
+static void on_start(unsigned int vcpu, void *u)
+{
+    t_start = total;
+    if (nwin == only) memcpy(snap, pcs, sizeof pcs);
+}
+static void on_stop(unsigned int vcpu, void *u)
+{
+    if (nwin == only)
+        for (unsigned i = 0; i < (1u << 20); i++) snap[i] = pcs[i] - snap[i];
+    if (nwin < MAXWIN) windows[nwin++] = total - t_start;
+}
 static void tb_trans(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
 {
     size_t n = qemu_plugin_tb_n_insns(tb);
@@ -78,7 +91,7 @@ static void at_exit(qemu_plugin_id_t id, void *p)
         snprintf(buf, sizeof buf, "insn_count: window[%d] %llu\n", i, (unsigned long long)windows[i]);
         qemu_plugin_outs(buf);
     }
-    { FILE *f = fopen(getenv("PCPROF_OUT") ? getenv("PCPROF_OUT") : "pcs.txt", "w"); for (unsigned i = 0; i < (1u<<20); i++) if (pcs[i]) fprintf(f, "%llx %llu\n", (unsigned long long)(base + (i << 1)), (unsigned long long)pcs[i]); fclose(f); }
+    { const uint64_t *c = only >= 0 ? snap : pcs; FILE *f = fopen(getenv("PCPROF_OUT") ? getenv("PCPROF_OUT") : "pcs.txt", "w"); for (unsigned i = 0; i < (1u<<20); i++) if (c[i]) fprintf(f, "%llx %llu\n", (unsigned long long)(base + (i << 1)), (unsigned long long)c[i]); fclose(f); }
     qsort(syms, nsyms, sizeof syms[0], by_count);
     for (int i = 0; i < nsyms && i < 12; i++) {
         snprintf(buf, sizeof buf, "insn_count: sym %12llu  %s\n", (unsigned long long)syms[i].count, syms[i].name);
@@ -90,6 +103,7 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_
                                            int argc, char **argv)
 {
     if (getenv("PCPROF_BASE")) base = strtoull(getenv("PCPROF_BASE"), NULL, 0);
+    if (getenv("PCPROF_WINDOW")) only = atoi(getenv("PCPROF_WINDOW"));
     for (int i = 0; i < argc; i++) {
         if (!strncmp(argv[i], "start=", 6)) start_addr = strtoull(argv[i] + 6, NULL, 0) & ~1ull;
         else if (!strncmp(argv[i], "stop=", 5)) stop_addr = strtoull(argv[i] + 5, NULL, 0) & ~1ull;

@@ -5,6 +5,7 @@
 # to the hottest straight runs of instructions. Counts are instructions, not cycles.
 #
 # usage: bench/pcprof/profile.sh <elf> [machine] [cpu]      (from the repository root)
+# PCPROF_WINDOW=k: count only the instructions of window k (cm_start/cm_stop, 0-based)
 # e.g.   bench/pcprof/profile.sh firmware/target/thumbv7em-none-eabihf/release/bench
 #        bench/pcprof/profile.sh firmware/target/thumbv8m.main-none-eabihf/release/bench mps3-an547 cortex-m55
 # (code memory at 0x10000000 on mps2-an505 / mps3-an547: PCPROF_BASE is set from the machine)

@@ -219,6 +219,16 @@ pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
     if mve::decode_i16_row(bytes, out) {
         return;
     }
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    {
+        cortex_m::decode_i16_row(bytes, out);
+        return;
+    }
+    #[allow(unreachable_code)]
     let (pairs, _) = bytes.as_chunks::<2>();
     for (o, p) in out.iter_mut().zip(pairs) {
         *o = i16::from_le_bytes(*p);
@@ -504,8 +514,11 @@ pub fn dot4_packed_rows_w8_i32(
 /// `((v · m) >> 32) + 2^(hs − 1)` then `>> hs` (the high word of the
 /// product floors, and `2^(31 + hs)` is a whole multiple of `2³²`). The
 /// same integer as `crate::layers`' fast requantization of the same shift
-/// (and so as [`crate::fixed::Requant::apply`]).
+/// (and so as [`crate::fixed::Requant::apply`]). `#[repr(C)]` (three
+/// words in this order): the Cortex-M4/M7 block of [`pairs_requant_w8`]
+/// reads the pairs after the first straight from the caller's slice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C)]
 pub struct FastRequant {
     /// Added to the dot product in `i32`; the fused kernels take only
     /// biases with which no sum can overflow ([`bias_fits`]).
@@ -715,8 +728,11 @@ pub fn pairs_requant_w8(
 /// 2³²⌋`, with `m ≥ 0`), then `(T + 2^(hs − 1)) >> hs`. Only for
 /// requantizers where that value cannot leave `i32` for any sum of the
 /// layer ([`WideRequant::fits`]): then it is the same integer as
-/// [`crate::fixed::Requant::apply`].
+/// [`crate::fixed::Requant::apply`]. `#[repr(C)]` (three words in this
+/// order): the Cortex-M4/M7 block of [`pairs_requant_w16`] reads the
+/// pairs after the first straight from the caller's slice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C)]
 pub struct WideRequant {
     /// Added to the `i64` sum.
     pub bias: i32,

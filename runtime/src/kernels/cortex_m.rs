@@ -787,6 +787,47 @@ pub(super) fn unpack_i8_groups(packed: &[u8], out: &mut [i16]) -> usize {
     4 * groups
 }
 
+/// [`super::decode_i16_row`] on Cortex-M4/M7: two weights per `LDR` /
+/// `STR` word (either possibly unaligned, which Armv7-M performs for
+/// normal memory, see [`unpack_i8_groups`]), an odd last one by
+/// `LDRH`/`STRH`. Returns the weights written, `min(bytes.len() / 2,
+/// out.len())`. (The portable loop is a byte copy, which LLVM turns into
+/// a call of `memcpy`: about 900 instructions for the 32 bytes of one
+/// chunk of the G-GRU head's last layer.)
+pub(super) fn decode_i16_row(bytes: &[u8], out: &mut [i16]) -> usize {
+    let n = (bytes.len() / 2).min(out.len());
+    let words = n / 2;
+    let src = bytes.as_ptr();
+    let dst = out.as_mut_ptr();
+    if words > 0 {
+        // SAFETY: reads `4 · words ≤ 2n` bytes of `bytes` and writes
+        // `2 · words ≤ n` i16 of `out` (word accesses, possibly
+        // unaligned), within the checked lengths; `words ≥ 1`, so the loop
+        // runs `words` times and stops at `end`.
+        unsafe {
+            let end = src.add(4 * words);
+            asm!(
+                "2:",
+                "ldr {t}, [{s}], #4",
+                "str {t}, [{d}], #4",
+                "cmp {s}, {end}",
+                "bne 2b",
+                s = inout(reg) src => _,
+                d = inout(reg) dst => _,
+                end = in(reg) end,
+                t = out(reg) _,
+                options(nostack),
+            );
+        }
+    }
+    if n % 2 == 1 {
+        if let (Some(&[a, b]), Some(o)) = (bytes.get(2 * n - 2..2 * n), out.get_mut(n - 1)) {
+            *o = i16::from_le_bytes([a, b]);
+        }
+    }
+    n
+}
+
 /// One group of four inputs of [`pair3`]: one `LDM` of the two widened
 /// rows' four words (`r8`, `r9`: row 0; `r10`, `r11`: row 1), one `LDRD`
 /// per joint (joint 0 at `−S`, joint 2 at `+S` bytes from joint 1, which
@@ -876,44 +917,16 @@ struct PairArgs {
     singles: u32,
     /// 64: pairs of rows left after the current one.
     more: u32,
-    /// 68: the next pair's requantizers (`more` of them, read in order).
-    next: *const PairQ,
+    /// 68: the next pair's requantizers (`more` of them, read in order:
+    /// six words each, `bias`, `m`, `hs` of rows 0 and 1, the
+    /// `#[repr(C)]` layout of `[FastRequant; 2]`).
+    next: *const [super::FastRequant; 2],
     /// 72: the output of row 0 of the current pair's first joint.
     out_pair: *mut i16,
     /// 76: joint 1 of `x`, where each pair starts (`xp`'s first value).
     x1: *const i16,
     /// 80: `count` and `singles` at the start of each pair.
     per_pair: [u32; 2],
-}
-
-/// The requantizers of one pair of rows as [`pair3`] reads them (copied
-/// with one `LDM`/`STM` to [`PairArgs`]' offset 24): biases, multipliers,
-/// `2^(hs − 1)`, `hs` (`#[repr(C)]`, 32 bytes).
-#[repr(C)]
-#[derive(Clone, Copy)]
-struct PairQ {
-    bias: [i32; 2],
-    m: [i32; 2],
-    k: [i32; 2],
-    hs: [u32; 2],
-}
-
-impl PairQ {
-    const ZERO: Self = Self {
-        bias: [0; 2],
-        m: [0; 2],
-        k: [0; 2],
-        hs: [0; 2],
-    };
-
-    fn new(q: [super::FastRequant; 2]) -> Self {
-        Self {
-            bias: [q[0].bias, q[1].bias],
-            m: [q[0].m, q[1].m],
-            k: [1 << (q[0].hs - 1), 1 << (q[1].hs - 1)],
-            hs: [q[0].hs, q[1].hs],
-        }
-    }
 }
 
 /// Pairs of rows one [`pair3`] block runs at most (the G-GRU step's
@@ -1057,10 +1070,11 @@ macro_rules! pair3_asm {
             "subs r10, r10, #1",
             "str r10, [r12, #60]",
             "bne 4b",
-            // The next pair of rows, if any: its requantizers (one LDM, one
-            // STM), its packed rows 2·d bytes on, its outputs two columns
-            // on, the joint cursors and counts reset; then back to the
-            // widening with r6, r7 restored and r0 = args.
+            // The next pair of rows, if any: its requantizers (one LDM of
+            // bias, m, hs of both rows; 2^(hs − 1) computed), its packed
+            // rows 2·d bytes on, its outputs two columns on, the joint
+            // cursors and counts reset; then back to the widening with r6,
+            // r7 restored and r0 = args.
             "5:",
             "ldr r12, [sp]",
             "ldr r10, [r12, #64]",
@@ -1069,10 +1083,17 @@ macro_rules! pair3_asm {
             "sub r10, r10, #1",
             "str r10, [r12, #64]",
             "ldr r11, [r12, #68]",
-            "ldm r11!, {{r0, r1, r2, r3, r4, r5, r8, r9}}",
+            "ldm r11!, {{r0, r1, r2, r3, r4, r5}}",
             "str r11, [r12, #68]",
-            "add r10, r12, #24",
-            "stm r10, {{r0, r1, r2, r3, r4, r5, r8, r9}}",
+            "strd r0, r3, [r12, #24]",
+            "strd r1, r4, [r12, #32]",
+            "strd r2, r5, [r12, #48]",
+            "mov r8, #1",
+            "sub r0, r2, #1",
+            "lsl r0, r8, r0",
+            "sub r1, r5, #1",
+            "lsl r1, r8, r1",
+            "strd r0, r1, [r12, #40]",
             "ldrd r0, r1, [r12, #0]",
             "add r0, r0, r1, lsl #1",
             "str r0, [r12, #0]",
@@ -1111,8 +1132,8 @@ macro_rules! pair3_asm {
 /// `args.count` triples forms the six sums (two rows × three joints,
 /// [`group_2x3`], starting at the biases), requantizes and stores them,
 /// then the same for the `args.singles` joints left one at a time
-/// ([`group_2x1`]); then, while `args.more > 0`, copies the next
-/// [`PairQ`] to offset 24, advances `w` by `2 · d` bytes and the outputs
+/// ([`group_2x1`]); then, while `args.more > 0`, reads the next pair's
+/// requantizers into offsets 24..56, advances `w` by `2 · d` bytes and the outputs
 /// by two columns (`out_pair + 4` bytes), resets `xp`, `count` and
 /// `singles` from `x1` and `per_pair`, and starts over. `S = 2 · d` bytes
 /// (one row of `x`).
@@ -1126,7 +1147,8 @@ macro_rules! pair3_asm {
 /// `out` (equal to `out_pair` on entry) writable at `out + 4p + k ·
 /// stride` bytes for 4 bytes for every pair `p ≤ more` and `k < 3 ·
 /// count + singles` and 4-byte aligned with `stride` even, `next`
-/// readable for `more` [`PairQ`]s, `count ≥ 1` (also in `per_pair`), `d
+/// readable for `more` pairs of requantizers (valid: `hs` in `1 ..= 30`),
+/// `count ≥ 1` (also in `per_pair`), `d
 /// = S / 2` a multiple of 64, and no other live reference to the memory
 /// written. (The sums plus biases must fit `i32` for the result to be the
 /// fused kernel's; that is not a memory-safety condition.)
@@ -1206,10 +1228,7 @@ pub(super) fn pairs_requant_w8(
     if pairs == 0 || q.iter().any(|p| !p[0].valid() || !p[1].valid()) {
         return None;
     }
-    let mut qs = [PairQ::ZERO; PAIRS_MAX];
-    for (dst, &p) in qs.iter_mut().zip(q) {
-        *dst = PairQ::new(p);
-    }
+    let first = q[0];
     let rows = rows.get(..2 * pairs * d)?;
     let x = x.get(..n * d)?;
     let w2 = scratch.get_mut(..2 * d)?;
@@ -1221,7 +1240,6 @@ pub(super) fn pairs_requant_w8(
     }
     let triples = n / 3;
     let singles = (n - 3 * triples) as u32;
-    let first = qs[0];
     let mut args = PairArgs {
         w: rows.as_ptr(),
         d: d as u32,
@@ -1230,14 +1248,14 @@ pub(super) fn pairs_requant_w8(
         xp: x.as_ptr().wrapping_add(d),
         out: out.as_mut_ptr(),
         stride: (2 * stride) as u32,
-        bias: first.bias,
-        m: first.m,
-        k: first.k,
-        hs: first.hs,
+        bias: [first[0].bias, first[1].bias],
+        m: [first[0].m, first[1].m],
+        k: [1 << (first[0].hs - 1), 1 << (first[1].hs - 1)],
+        hs: [first[0].hs, first[1].hs],
         count: triples as u32,
         singles,
         more: (pairs - 1) as u32,
-        next: qs.as_ptr().wrapping_add(1),
+        next: q.as_ptr().wrapping_add(1),
         out_pair: out.as_mut_ptr(),
         x1: x.as_ptr().wrapping_add(d),
         per_pair: [triples as u32, singles],
@@ -1249,10 +1267,10 @@ pub(super) fn pairs_requant_w8(
     // pair's last joint (at + 2·(pairs − 1) + (n−1)·stride + 2, checked
     // above) and each pair's outputs start 2 i16 after the previous one's,
     // so every pair's words stay aligned (out checked aligned, stride
-    // even); the block reads `more = pairs − 1` entries of `qs` after the
-    // first (`qs` holds PAIRS_MAX ≥ pairs); d is 64, 128 or 256;
-    // `triples ≥ 1`. `w2` and `out` are `&mut`, `rows`, `x` and `qs` are
-    // not written.
+    // even); the block reads the `more = pairs − 1` entries of `q` after
+    // the first (`[FastRequant; 2]` is six words, `#[repr(C)]`), all with
+    // `hs` in 1 ..= 30 (checked); d is 64, 128 or 256; `triples ≥ 1`.
+    // `w2` and `out` are `&mut`, `rows`, `x` and `q` are not written.
     unsafe {
         match d {
             64 => pair3::<128>(&mut args, relu),
@@ -1286,8 +1304,10 @@ struct Pair16Args {
     single: u32,
     /// 64: pairs of rows left after the current one.
     more: u32,
-    /// 68: the next pair's requantizers (`more` of them, read in order).
-    next: *const Pair16Q,
+    /// 68: the next pair's requantizers (`more` of them, read in order:
+    /// six words each, `bias`, `m`, `hs` of rows 0 and 1, the
+    /// `#[repr(C)]` layout of `[WideRequant; 2]`).
+    next: *const [super::WideRequant; 2],
     /// 72: the output of row 0, joint 0, of the current pair of rows.
     out_pair: *mut i16,
     /// 76: unused (keeps `per_pair` 8-byte aligned for `LDRD`).
@@ -1297,9 +1317,8 @@ struct Pair16Args {
 }
 
 /// The requantizers of one pair of `i16` rows as [`pair16`] reads them
-/// (copied with one `LDM`/`STM` to [`Pair16Args`]' offset 16): the biases,
-/// then per row the multiplier, `2^(hs − 1)`, `hs`, `32 − hs`
-/// (`#[repr(C)]`, 40 bytes).
+/// ([`Pair16Args`]' offset 16): the biases, then per row the multiplier,
+/// `2^(hs − 1)`, `hs`, `32 − hs` (`#[repr(C)]`, 40 bytes).
 #[repr(C)]
 #[derive(Clone, Copy)]
 struct Pair16Q {
@@ -1309,12 +1328,6 @@ struct Pair16Q {
 }
 
 impl Pair16Q {
-    const ZERO: Self = Self {
-        bias: [0; 2],
-        q0: [0; 4],
-        q1: [0; 4],
-    };
-
     fn new(q: [super::WideRequant; 2]) -> Self {
         let word = |r: super::WideRequant| [r.m as u32, 1 << (r.hs - 1), r.hs, 32 - r.hs];
         Self {
@@ -1606,10 +1619,11 @@ macro_rules! pair16_asm {
             "pkhbt r0, r0, r4, lsl #16",
             "ldr r10, [lr, #8]",
             "str r0, [r10]",
-            // The next pair of rows, if any: its requantizers (one LDM, one
-            // STM), its rows 4·d bytes on, its outputs two columns on, the
-            // joint counts reset; then back to the start (x is re-read
-            // from the arguments, which the block never changes there).
+            // The next pair of rows, if any: its requantizers (one LDM of
+            // bias, m, hs of both rows; 2^(hs − 1) and 32 − hs computed),
+            // its rows 4·d bytes on, its outputs two columns on, the joint
+            // counts reset; then back to the start (x is re-read from the
+            // arguments, which the block never changes there).
             "5:",
             "ldr lr, [sp]",
             "ldr r10, [lr, #64]",
@@ -1618,10 +1632,20 @@ macro_rules! pair16_asm {
             "sub r10, r10, #1",
             "str r10, [lr, #64]",
             "ldr r11, [lr, #68]",
-            "ldm r11!, {{r0, r1, r2, r3, r4, r5, r8, r9, r10, r12}}",
+            "ldm r11!, {{r0, r1, r2, r3, r4, r5}}",
             "str r11, [lr, #68]",
-            "add r11, lr, #16",
-            "stm r11, {{r0, r1, r2, r3, r4, r5, r8, r9, r10, r12}}",
+            "strd r0, r3, [lr, #16]",
+            "mov r8, #1",
+            "sub r9, r2, #1",
+            "lsl r9, r8, r9",
+            "rsb r10, r2, #32",
+            "strd r1, r9, [lr, #24]",
+            "strd r2, r10, [lr, #32]",
+            "sub r9, r5, #1",
+            "lsl r9, r8, r9",
+            "rsb r10, r5, #32",
+            "strd r4, r9, [lr, #40]",
+            "strd r5, r10, [lr, #48]",
             "ldr r0, [lr, #0]",
             "add r0, r0, #{s2}",
             "str r0, [lr, #0]",
@@ -1665,7 +1689,8 @@ macro_rules! pair16_asm {
 /// at `out + 4p + k · stride` bytes for 4 bytes for every pair `p ≤ more`
 /// and `k < 2 · count + single`, `single` 0 or 1, 4-byte aligned with
 /// `stride` even, `count ≥ 1` (the same in `per_pair`), `next` readable
-/// for `more` [`Pair16Q`]s, and no other live reference to the memory
+/// for `more` pairs of requantizers (`hs` in `1 ..= 31`), and no other
+/// live reference to the memory
 /// written. (The requantizers must [fit](super::WideRequant::fits) for
 /// the result to be exact; that is not a memory-safety condition.)
 #[inline]
@@ -1731,10 +1756,6 @@ pub(super) fn pairs_requant_w16(
     if pairs == 0 || q.iter().flatten().any(|r| !(1..=31).contains(&r.hs)) {
         return None;
     }
-    let mut qs = [Pair16Q::ZERO; PAIRS_MAX];
-    for (dst, &p) in qs.iter_mut().zip(q) {
-        *dst = Pair16Q::new(p);
-    }
     let rows = rows.get(..4 * d * pairs)?;
     let x = x.get(..n * d)?;
     let out = out.get_mut(at..at + 2 * (pairs - 1) + (n - 1) * stride + 2)?;
@@ -1748,11 +1769,11 @@ pub(super) fn pairs_requant_w16(
         x: x.as_ptr(),
         out: out.as_mut_ptr(),
         stride: (2 * stride) as u32,
-        q: qs[0],
+        q: Pair16Q::new(q[0]),
         count,
         single,
         more: (pairs - 1) as u32,
-        next: qs.as_ptr().wrapping_add(1),
+        next: q.as_ptr().wrapping_add(1),
         out_pair: out.as_mut_ptr(),
         pad: 0,
         per_pair: [count, single],
@@ -1762,9 +1783,10 @@ pub(super) fn pairs_requant_w16(
     // for every pair, `out` spans the last pair's last joint (at +
     // 2·(pairs − 1) + (n−1)·stride + 2, checked above), each pair's
     // outputs 2 i16 after the previous one's, aligned (checked) with an
-    // even stride; the block reads `more = pairs − 1` entries of `qs`
-    // after the first (`qs` holds PAIRS_MAX ≥ pairs); `count ≥ 1`. `out`
-    // is `&mut`, `rows`, `x` and `qs` are not written.
+    // even stride; the block reads the `more = pairs − 1` entries of `q`
+    // after the first (`[WideRequant; 2]` is six words, `#[repr(C)]`),
+    // all with `hs` in 1 ..= 31 (checked); `count ≥ 1`. `out` is `&mut`,
+    // `rows`, `x` and `q` are not written.
     unsafe {
         if d == 10 {
             pair16::<10>(&mut args, relu);
