@@ -1274,9 +1274,9 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
     {
         let l1: u32 = a_row.iter().map(|&v| u32::from(v.unsigned_abs())).sum();
         if l1 < 1 << 16 {
-            adjacency_row::<i32>(a_row, h, d, frac_bits, out_row);
+            adjacency_row::<i32>(a_row, l1, h, d, frac_bits, out_row);
         } else {
-            adjacency_row::<i64>(a_row, h, d, frac_bits, out_row);
+            adjacency_row::<i64>(a_row, l1, h, d, frac_bits, out_row);
         }
     }
 }
@@ -1333,16 +1333,39 @@ impl Acc for i64 {
     }
 }
 
-/// One output row of [`matmul_adjacency`]; `h` is `[joints, d]`.
+/// One output row of [`matmul_adjacency`]; `h` is `[joints, d]`, `l1` is
+/// `Σⱼ |a_row[j]|`.
 #[inline]
-fn adjacency_row<T: Acc>(a_row: &[i16], h: &[i16], d: usize, frac_bits: u32, out_row: &mut [i16]) {
-    // Cortex-M4/M7: the whole row in one assembly block where it applies.
+#[cfg_attr(
+    not(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )),
+    allow(unused_variables)
+)]
+fn adjacency_row<T: Acc>(
+    a_row: &[i16],
+    l1: u32,
+    h: &[i16],
+    d: usize,
+    frac_bits: u32,
+    out_row: &mut [i16],
+) {
+    // Cortex-M4/M7: the whole row in one assembly block where it applies
+    // (eight channels per pass for d = 64, 128, 256; else four).
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon")
     ))]
-    if T::NARROW && cortex_m::adjacency_row4(a_row, h, d, frac_bits, out_row) {
+    if T::NARROW {
+        if cortex_m::adjacency_row8(a_row, l1, h, d, frac_bits, out_row)
+            || cortex_m::adjacency_row4(a_row, h, d, frac_bits, out_row)
+        {
+            return;
+        }
+    } else if cortex_m::adjacency_row8_wide(a_row, h, d, frac_bits, out_row) {
         return;
     }
     let (blocks, tail) = out_row.as_chunks_mut::<CHANNEL_BLOCK>();

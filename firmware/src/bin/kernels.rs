@@ -76,6 +76,172 @@ fn exact<W: Copy + Into<i64>>(w: &[W], x: &[i16]) -> i64 {
         .fold(0, |a, (&p, &q)| a + p.into() * i64::from(q))
 }
 
+/// Writes `n` in decimal.
+fn write_count(mut n: usize) {
+    let mut buf = [0u8; 21];
+    let mut i = 19;
+    loop {
+        buf[i] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+        i -= 1;
+    }
+    match core::ffi::CStr::from_bytes_until_nul(&buf[i..]) {
+        Ok(s) => write0(s),
+        Err(_) => write0(c"?"),
+    }
+}
+
+/// The adjacency product at its kernels' edges (Cortex-M4/M7: eight
+/// channels per pass for d = 64, 128, 256 with the accumulators started at
+/// the rounding constant where `Σ|a| · 2¹⁵ + 2^(f − 1) < 2³¹`, the
+/// five-instruction rounding otherwise, the split wide rows for `Σ|a| ≥
+/// 2¹⁶`; four channels for other multiples of 4; portable code else):
+/// every frac 0 to 40, J = 2, 3, 24, 25, d = 64, 256, 128, 72, 66, rows of
+/// `a` with `Σ|a|` just below `2¹⁶` (both sides of the rounding-init bound)
+/// or wide, all-maximum values of both signs (the sums at their bounds,
+/// saturating both ways), random ones, aligned and unaligned `h`/`out`.
+/// Returns the number of cases.
+fn adjacency_edges(xbuf: &mut [i16], rng: &mut Rng) -> usize {
+    let mut a = [0i16; 25 * 25];
+    let mut out = [0i16; 25 * 256 + 2];
+    let mut cases = 0;
+    for (jd, &(j, d)) in [
+        (25, 256),
+        (25, 64),
+        (24, 64),
+        (3, 256),
+        (2, 64),
+        (25, 128),
+        (3, 72),
+        (2, 66),
+    ]
+    .iter()
+    .enumerate()
+    {
+        for pattern in 0..8 {
+            for frac in 0..=40u32 {
+                // The big shapes take every other frac for the random patterns.
+                if j * d > 4096 && pattern >= 6 && frac % 2 == 1 {
+                    continue;
+                }
+                // Row i of a: pattern-dependent magnitude, signs per row.
+                for i in 0..j {
+                    let row = &mut a[i * j..(i + 1) * j];
+                    let neg = (i + pattern) % 2 == 1;
+                    match pattern {
+                        // Σ|a| = 65535 (the largest narrow row), one sign.
+                        0 | 1 => {
+                            let each = (65535 / j) as i16;
+                            for v in row.iter_mut() {
+                                *v = each;
+                            }
+                            row[0] += (65535 % j) as i16;
+                        }
+                        // Σ|a| = 65536 (the smallest wide row, for j ≥ 2).
+                        2 => {
+                            let each = (65536 / j) as i16;
+                            for v in row.iter_mut() {
+                                *v = each;
+                            }
+                            row[0] += (65536 % j) as i16;
+                        }
+                        // All i16::MIN or i16::MAX (wide).
+                        3 => {
+                            for v in row.iter_mut() {
+                                *v = if neg { i16::MIN } else { i16::MAX };
+                            }
+                        }
+                        // Σ|a| near 2¹⁶ − 2¹⁵ ± a little: the bound for frac = 16.
+                        4 => {
+                            for v in row.iter_mut() {
+                                *v = (32768 / j) as i16 + (rng.below(3) as i16 - 1);
+                            }
+                        }
+                        // Mixed signs at full size (wide) or small (narrow, init).
+                        5 => {
+                            for v in row.iter_mut() {
+                                *v = if rng.below(2) == 0 {
+                                    i16::MIN
+                                } else {
+                                    i16::MAX
+                                };
+                            }
+                        }
+                        6 => {
+                            for v in row.iter_mut() {
+                                *v = rng.i16() >> 7;
+                            }
+                        }
+                        _ => {
+                            for v in row.iter_mut() {
+                                *v = rng.i16();
+                            }
+                        }
+                    }
+                    if neg && pattern != 3 {
+                        for v in row.iter_mut() {
+                            *v = v.wrapping_neg();
+                        }
+                    }
+                }
+                let ho = usize::from(frac % 7 == 3);
+                let oo = usize::from(frac % 5 == 4);
+                let h = &mut xbuf[ho..ho + j * d];
+                for (k, v) in h.iter_mut().enumerate() {
+                    let row_neg = (k / d) % 2 == 1;
+                    *v = match pattern {
+                        0 | 2 | 3 => i16::MIN,
+                        1 => {
+                            if row_neg {
+                                i16::MIN
+                            } else {
+                                i16::MAX
+                            }
+                        }
+                        4 | 5 => {
+                            if rng.below(2) == 0 {
+                                i16::MIN
+                            } else {
+                                i16::MAX
+                            }
+                        }
+                        _ => rng.i16(),
+                    };
+                }
+                let out = &mut out[oo..oo + j * d];
+                matmul_adjacency(&a[..j * j], j, h, frac, out);
+                for i in 0..j {
+                    for c in 0..d {
+                        let sum: i64 = (0..j)
+                            .map(|k| i64::from(a[i * j + k]) * i64::from(h[k * d + c]))
+                            .sum();
+                        let r = if frac == 0 {
+                            sum
+                        } else {
+                            (sum + (1 << (frac - 1))) >> frac
+                        };
+                        if i64::from(out[i * d + c]) != r.clamp(-32768, 32767) {
+                            write0(c"kernels: shape ");
+                            write_count(jd);
+                            write0(c" pattern ");
+                            write_count(pattern);
+                            write0(c" frac ");
+                            write_count(frac as usize);
+                            write0(c"\n");
+                            fail(c"matmul_adjacency (edges)");
+                        }
+                    }
+                }
+                cases += 1;
+            }
+        }
+    }
+    cases
+}
+
 fn fail(what: &core::ffi::CStr) -> ! {
     write0(c"kernels: MISMATCH in ");
     write0(what);
@@ -441,6 +607,7 @@ fn main() -> ! {
             }
         }
     }
+    let edges = adjacency_edges(xbuf, &mut rng);
     // The vector requantization of i32 sums (MVE on the M55; elsewhere it
     // declines): sums of any size (some overflow with the bias, which must
     // make it decline), 1 to 40 outputs at strides 1 to 20, s = 32 to 62.
@@ -587,6 +754,8 @@ fn main() -> ! {
             fail(c"state_update_q15 declined on MVE");
         }
     }
-    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 3000 fused two-row i8, 3000 fused two-row i16, 600 adjacency, 3000 requantization, 1800 gate and 2000 state-update cases match the reference\n");
+    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 3000 fused two-row i8, 3000 fused two-row i16, 600 adjacency, ");
+    write_count(edges);
+    write0(c" adjacency-edge, 3000 requantization, 1800 gate and 2000 state-update cases match the reference\n");
     exit(0)
 }

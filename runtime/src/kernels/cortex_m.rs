@@ -1581,3 +1581,440 @@ pub(super) fn adjacency_row4(
     }
     true
 }
+
+/// The arguments block of [`adj8`]'s assembly (`#[repr(C)]`, byte offsets
+/// noted).
+#[repr(C)]
+struct Adj8Args {
+    /// 0: the coefficients (`n ≥ 2` i16; read as pairs with `LDR`, which
+    /// Armv7-M performs unaligned, so any 2-byte alignment).
+    a: *const i16,
+    /// 4: one past their end.
+    a_end: *const i16,
+    /// 8: `h[0][c0]` of the next block of eight channels (4-byte aligned).
+    h: *const i16,
+    /// 12: the output of the next block (4-byte aligned; eight i16 or, in
+    /// the raw form, eight i32 per block).
+    out: *mut u8,
+    /// 16: one past the last block's output.
+    out_end: *mut u8,
+    /// 20: the accumulators' start value (`2^(f − 1)` in the rounding-init
+    /// form, otherwise 0).
+    init: i32,
+    /// 24: 1 if `n` is odd (joint 0 is then taken alone first), else 0.
+    odd: u32,
+    /// 28: the output shift (`f` in the rounding-init form, `f − 1` in the
+    /// five-instruction form, unused in the raw form).
+    shift: u32,
+}
+
+/// The output stage of [`adj8`] where the accumulators started at
+/// `2^(f − 1)` (`r10 = f`): `SSAT16(s >> f)`, two instructions per output.
+macro_rules! adj8_round_init {
+    () => {
+        concat!(
+            "asr r0, r0, r10\n",
+            "asr r1, r1, r10\n",
+            "asr r2, r2, r10\n",
+            "asr r3, r3, r10\n",
+            "asr r4, r4, r10\n",
+            "asr r5, r5, r10\n",
+            "asr r8, r8, r10\n",
+            "asr r9, r9, r10\n",
+            "ssat r0, #16, r0\n",
+            "ssat r1, #16, r1\n",
+            "ssat r2, #16, r2\n",
+            "ssat r3, #16, r3\n",
+            "ssat r4, #16, r4\n",
+            "ssat r5, #16, r5\n",
+            "ssat r8, #16, r8\n",
+            "ssat r9, #16, r9\n",
+        )
+    };
+}
+
+/// The output stage of [`adj8`] from zero-started sums (`r10 = f − 1`):
+/// [`adjacency_row4`]'s `t = SSAT17(s >> (f − 1))`, `SSAT16((t + 1) >> 1)`.
+macro_rules! adj8_round5 {
+    () => {
+        concat!(
+            "asr r0, r0, r10\n",
+            "asr r1, r1, r10\n",
+            "asr r2, r2, r10\n",
+            "asr r3, r3, r10\n",
+            "asr r4, r4, r10\n",
+            "asr r5, r5, r10\n",
+            "asr r8, r8, r10\n",
+            "asr r9, r9, r10\n",
+            "ssat r0, #17, r0\n",
+            "ssat r1, #17, r1\n",
+            "ssat r2, #17, r2\n",
+            "ssat r3, #17, r3\n",
+            "ssat r4, #17, r4\n",
+            "ssat r5, #17, r5\n",
+            "ssat r8, #17, r8\n",
+            "ssat r9, #17, r9\n",
+            "add r0, r0, #1\n",
+            "add r1, r1, #1\n",
+            "add r2, r2, #1\n",
+            "add r3, r3, #1\n",
+            "add r4, r4, #1\n",
+            "add r5, r5, #1\n",
+            "add r8, r8, #1\n",
+            "add r9, r9, #1\n",
+            "asr r0, r0, #1\n",
+            "asr r1, r1, #1\n",
+            "asr r2, r2, #1\n",
+            "asr r3, r3, #1\n",
+            "asr r4, r4, #1\n",
+            "asr r5, r5, #1\n",
+            "asr r8, r8, #1\n",
+            "asr r9, r9, #1\n",
+            "ssat r0, #16, r0\n",
+            "ssat r1, #16, r1\n",
+            "ssat r2, #16, r2\n",
+            "ssat r3, #16, r3\n",
+            "ssat r4, #16, r4\n",
+            "ssat r5, #16, r5\n",
+            "ssat r8, #16, r8\n",
+            "ssat r9, #16, r9\n",
+        )
+    };
+}
+
+/// The eight i16 outputs of a rounded [`adj8`] block: packed in pairs
+/// (`PKHBT`) and stored with one `STM` (`r10` = `args.out`, post-incremented).
+macro_rules! adj8_store16 {
+    () => {
+        concat!(
+            "pkhbt r0, r0, r1, lsl #16\n",
+            "pkhbt r2, r2, r3, lsl #16\n",
+            "pkhbt r4, r4, r5, lsl #16\n",
+            "pkhbt r8, r8, r9, lsl #16\n",
+            "ldr r10, [r12, #12]\n",
+            "stm r10!, {{r0, r2, r4, r8}}\n",
+        )
+    };
+}
+
+/// The eight raw i32 sums of an [`adj8`] block, stored with one `STM`.
+macro_rules! adj8_store32 {
+    () => {
+        concat!(
+            "ldr r10, [r12, #12]\n",
+            "stm r10!, {{r0, r1, r2, r3, r4, r5, r8, r9}}\n",
+        )
+    };
+}
+
+/// The assembly of [`adj8`]: `$out` is the output stage (rounding and
+/// store, `r12` = the arguments, `r10`/`r11` free), `S` the row stride in
+/// bytes (`LDRD` post-index immediate, a multiple of 4 up to 1020).
+///
+/// Registers: accumulators of channels 0..7 in `r0`–`r5`, `r8`, `r9`
+/// (ascending, so one `STM` stores them in channel order); `r10`, `r11`
+/// the four channels of one `LDRD`; `r12` the coefficient pair (`LDR`:
+/// `a[j]` bottom, `a[j + 1]` top, read by `SMLABx` / `SMLATx`); `lr` the
+/// coefficient pointer, `r6` the `h` pointer, `r7` the coefficients' end.
+/// Per two joints: one `LDR`, four `LDRD` (channels 4..7 at `[r6, #8]`,
+/// then 0..3 post-incremented by `S`), sixteen multiply-accumulates,
+/// `CMP`, `BNE`: 23 instructions per 16 MACs.
+macro_rules! adj8_asm {
+    ($args:expr, $s:expr, $out:expr) => {
+        asm!(
+            "push {{r0, r1, r6, r7}}",
+            "3:",
+            "ldr r0, [sp]",
+            "ldr lr, [r0, #0]",
+            "ldr r6, [r0, #8]",
+            "ldr r7, [r0, #4]",
+            "ldr r12, [r0, #20]",
+            "ldr r10, [r0, #24]",
+            "cmp r10, #0",
+            "beq 5f",
+            // n odd: joint 0 alone, the accumulators start at init + a0·h.
+            "ldrsh r0, [lr], #2",
+            "ldrd r10, r11, [r6, #8]",
+            "smlabb r4, r0, r10, r12",
+            "smlabt r5, r0, r10, r12",
+            "smlabb r8, r0, r11, r12",
+            "smlabt r9, r0, r11, r12",
+            "ldrd r10, r11, [r6], #{s}",
+            "smlabt r1, r0, r10, r12",
+            "smlabb r2, r0, r11, r12",
+            "smlabt r3, r0, r11, r12",
+            "smlabb r0, r0, r10, r12",
+            "b 2f",
+            "5:",
+            "mov r0, r12",
+            "mov r1, r12",
+            "mov r2, r12",
+            "mov r3, r12",
+            "mov r4, r12",
+            "mov r5, r12",
+            "mov r8, r12",
+            "mov r9, r12",
+            "2:",
+            "ldr r12, [lr], #4",
+            "ldrd r10, r11, [r6, #8]",
+            "smlabb r4, r12, r10, r4",
+            "smlabt r5, r12, r10, r5",
+            "smlabb r8, r12, r11, r8",
+            "smlabt r9, r12, r11, r9",
+            "ldrd r10, r11, [r6], #{s}",
+            "smlabb r0, r12, r10, r0",
+            "smlabt r1, r12, r10, r1",
+            "smlabb r2, r12, r11, r2",
+            "smlabt r3, r12, r11, r3",
+            "ldrd r10, r11, [r6, #8]",
+            "smlatb r4, r12, r10, r4",
+            "smlatt r5, r12, r10, r5",
+            "smlatb r8, r12, r11, r8",
+            "smlatt r9, r12, r11, r9",
+            "ldrd r10, r11, [r6], #{s}",
+            "smlatb r0, r12, r10, r0",
+            "smlatt r1, r12, r10, r1",
+            "smlatb r2, r12, r11, r2",
+            "smlatt r3, r12, r11, r3",
+            "cmp lr, r7",
+            "bne 2b",
+            "ldr r12, [sp]",
+            "ldr r10, [r12, #28]",
+            $out,
+            "str r10, [r12, #12]",
+            "ldr r11, [r12, #8]",
+            "add r11, r11, #16",
+            "str r11, [r12, #8]",
+            "ldr r11, [r12, #16]",
+            "cmp r10, r11",
+            "bne 3b",
+            "pop {{r0, r1, r6, r7}}",
+            s = const $s,
+            inout("r0") $args => _,
+            out("r1") _,
+            out("r2") _,
+            out("r3") _,
+            out("r4") _,
+            out("r5") _,
+            out("r8") _,
+            out("r9") _,
+            out("r10") _,
+            out("r11") _,
+            out("r12") _,
+            out("lr") _,
+        )
+    };
+}
+
+/// The output forms of [`adj8`].
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Adj8Out {
+    /// Accumulators start at `2^(f − 1)`; `SSAT16(s >> f)`.
+    RoundInit,
+    /// Accumulators start at 0; [`adjacency_row4`]'s five-instruction rounding.
+    Round5,
+    /// Accumulators start at 0; the raw i32 sums stored.
+    Raw,
+}
+
+/// Eight channels per pass of the adjacency product over all `args.h`
+/// blocks: `out = Σⱼ a[j] · h[j][c]` per channel in 32-bit sums modulo
+/// `2³²` (started at `args.init`), then `form`'s output stage. `S = 2 · d`.
+///
+/// # Safety
+///
+/// `args` must describe valid memory: `a .. a_end` readable, `n =
+/// a_end − a ≥ 2` i16 with `odd = n mod 2`; every block `b` (from `h`,
+/// advancing 16 bytes, until `out` reaches `out_end`, at least one block)
+/// reads eight i16 at `h + b · 8 + j · d` for `j < n`, all readable, `h`
+/// 4-byte aligned and `S` a multiple of 4 up to 1020; `out` 4-byte aligned
+/// and writable for the 16 (32 in the raw form) bytes of each block,
+/// `out_end − out` a positive multiple of that; no other live reference to
+/// the memory written.
+#[inline]
+unsafe fn adj8<const S: usize>(args: &mut Adj8Args, form: Adj8Out) {
+    let p: *mut Adj8Args = args;
+    // SAFETY: the caller's contract; r6 and r7 are pushed with r0 (the
+    // arguments pointer, read back at [sp]) and r1 before their first use
+    // and popped after their last, as in `pair3` (16 bytes, sp stays
+    // 8-byte aligned, interrupts see a valid sp); every other register the
+    // block changes is declared, the flags (and the sticky Q flag an
+    // overflowing SMLAxy or SSAT sets) are not preserved; memory is written
+    // only through `args` (`h`, `out`) and the output as stated.
+    unsafe {
+        match form {
+            Adj8Out::RoundInit => {
+                adj8_asm!(p, S, concat!(adj8_round_init!(), adj8_store16!()));
+            }
+            Adj8Out::Round5 => adj8_asm!(p, S, concat!(adj8_round5!(), adj8_store16!())),
+            Adj8Out::Raw => adj8_asm!(p, S, adj8_store32!()),
+        }
+    }
+}
+
+/// [`adj8`] for `d` = 64, 128 or 256 (`S = 2 · d`); `false` otherwise.
+///
+/// # Safety
+///
+/// As [`adj8`], with `S = 2 · d`.
+#[inline]
+unsafe fn adj8_d(args: &mut Adj8Args, d: usize, form: Adj8Out) -> bool {
+    // SAFETY: the caller's contract with `S = 2 · d`.
+    unsafe {
+        match d {
+            64 => adj8::<128>(args, form),
+            128 => adj8::<256>(args, form),
+            256 => adj8::<512>(args, form),
+            _ => return false,
+        }
+    }
+    true
+}
+
+/// One whole output row of the adjacency product, eight channels per pass
+/// ([`adj8`]): the same integers as the portable `i32` path of
+/// [`super::matmul_adjacency`] (rows with `l1 = Σ|a| < 2¹⁶`, so every sum
+/// is exact in `i32`). Where also `l1 · 2¹⁵ + 2^(f − 1) < 2³¹` (then
+/// `s + 2^(f − 1)` is exact in `i32` for every sum `s`), the accumulators
+/// start at `2^(f − 1)` and each output is `SSAT16(s' >> f)`: `⌊(s +
+/// 2^(f − 1)) / 2^f⌋`, the crate's round half up, saturated; otherwise the
+/// five-instruction form of [`adjacency_row4`]. Returns `false`, having
+/// written nothing, unless `a_row` has at least two entries, `d` is 64,
+/// 128 or 256, `h` holds `a_row.len()` rows of `d`, `out_row` `d`
+/// outputs, both 4-byte aligned, and `frac_bits` is in `1 ..= 31`; the
+/// caller then tries [`adjacency_row4`].
+pub(super) fn adjacency_row8(
+    a_row: &[i16],
+    l1: u32,
+    h: &[i16],
+    d: usize,
+    frac_bits: u32,
+    out_row: &mut [i16],
+) -> bool {
+    let n = a_row.len();
+    if n < 2 || !matches!(d, 64 | 128 | 256) || !(1..=31).contains(&frac_bits) {
+        return false;
+    }
+    let (Some(h), Some(out)) = (h.get(..n * d), out_row.get_mut(..d)) else {
+        return false;
+    };
+    if !aligned(h.as_ptr()) || !aligned(out.as_ptr()) {
+        return false;
+    }
+    let half = 1u64 << (frac_bits - 1);
+    let init = u64::from(l1) * (1 << 15) + half < 1 << 31;
+    let out_range = out.as_mut_ptr_range();
+    let mut args = Adj8Args {
+        a: a_row.as_ptr(),
+        a_end: a_row.as_ptr().wrapping_add(n),
+        h: h.as_ptr(),
+        out: out_range.start.cast(),
+        out_end: out_range.end.cast(),
+        init: if init { half as i32 } else { 0 },
+        odd: (n % 2) as u32,
+        shift: if init { frac_bits } else { frac_bits - 1 },
+    };
+    let form = if init {
+        Adj8Out::RoundInit
+    } else {
+        Adj8Out::Round5
+    };
+    // SAFETY: `a .. a_end` is `a_row` (n ≥ 2, `odd` its parity); block `b <
+    // d / 8` reads `h[j · d + 8b .. + 8]` for `j < n`, inside the `n · d` of
+    // `h` (checked), 4-byte aligned (checked, `d` even); it writes
+    // `out[8b .. 8b + 8]` (16 bytes, `d` checked, aligned), `d / 8 ≥ 8`
+    // blocks ending at `out_end`; `S = 2 · d` is 128, 256 or 512.
+    unsafe { adj8_d(&mut args, d, form) }
+}
+
+/// Channels per raw pass of [`adjacency_row8_wide`] (two `[i32; 64]` on
+/// the stack).
+const WIDE_CHUNK: usize = 64;
+
+/// Joints [`adjacency_row8_wide`] takes (its split rows are on the stack).
+const WIDE_MAX_J: usize = 64;
+
+/// One whole output row of the adjacency product for any `a` (the
+/// portable `i64` path's rows, `Σ|a| ≥ 2¹⁶`), exact: each `a = 256 · a_h +
+/// a_l` with `a_l = a mod 256 ∈ [0, 255]` and `a_h = ⌊a / 256⌋ ∈ [−128,
+/// 127]`, so `Σⱼ a · h = 256 · Σ a_h · h + Σ a_l · h`, and both sums are
+/// exact in `i32` (`|Σ a_l · h| ≤ n · 255 · 2¹⁵ < 2³¹` and `|Σ a_h · h| ≤ n ·
+/// 2²²` for `n ≤ 64`). [`adj8`] computes them (raw form, 64 channels at a
+/// time), and they are recombined in `i64`, rounded and saturated exactly
+/// as the portable `i64` path does. Returns `false`, having written
+/// nothing, unless `2 ≤ a_row.len() ≤ 64`, `d` is 64, 128 or 256, `h` holds
+/// `a_row.len()` rows of `d`, `out_row` `d` outputs and `h` is 4-byte
+/// aligned.
+pub(super) fn adjacency_row8_wide(
+    a_row: &[i16],
+    h: &[i16],
+    d: usize,
+    frac_bits: u32,
+    out_row: &mut [i16],
+) -> bool {
+    let n = a_row.len();
+    if !(2..=WIDE_MAX_J).contains(&n) || !matches!(d, 64 | 128 | 256) {
+        return false;
+    }
+    let (Some(h), Some(out)) = (h.get(..n * d), out_row.get_mut(..d)) else {
+        return false;
+    };
+    if !aligned(h.as_ptr()) {
+        return false;
+    }
+    let mut lo = [0i16; WIDE_MAX_J];
+    let mut hi = [0i16; WIDE_MAX_J];
+    for ((l, u), &a) in lo.iter_mut().zip(hi.iter_mut()).zip(a_row) {
+        *l = i16::from(a as u8);
+        *u = a >> 8;
+    }
+    let mut sl = [0i32; WIDE_CHUNK];
+    let mut sh = [0i32; WIDE_CHUNK];
+    for (c0, out) in (0..d)
+        .step_by(WIDE_CHUNK)
+        .zip(out.chunks_exact_mut(WIDE_CHUNK))
+    {
+        for (coef, sums) in [(&lo, &mut sl), (&hi, &mut sh)] {
+            let range = sums.as_mut_ptr_range();
+            let mut args = Adj8Args {
+                a: coef.as_ptr(),
+                a_end: coef.as_ptr().wrapping_add(n),
+                h: h.as_ptr().wrapping_add(c0),
+                out: range.start.cast(),
+                out_end: range.end.cast(),
+                init: 0,
+                odd: (n % 2) as u32,
+                shift: 0,
+            };
+            // SAFETY: `a .. a_end` is the first `n ≥ 2` of `coef` (`odd`
+            // its parity); block `b < 8` reads `h[j · d + c0 + 8b .. + 8]`
+            // for `j < n`, inside the `n · d` of `h` (checked, `c0 + 64 ≤
+            // d`), 4-byte aligned (checked, `d` and `c0` even); it writes
+            // the 8 i32 `8b .. 8b + 8` of `sums` (4-byte aligned, 64 i32,
+            // eight blocks ending at `out_end`); `S = 2 · d` is 128, 256
+            // or 512.
+            unsafe { adj8_d(&mut args, d, Adj8Out::Raw) };
+        }
+        if (9..=39).contains(&frac_bits) {
+            // With `t = S_h + ⌊S_l / 256⌋` and `r = S_l mod 256`, the sum is
+            // `v = 256 · t + r`, and for `f ≥ 9` (`g = f − 8 ≥ 1`)
+            // `⌊(v + 2^(f − 1)) / 2^f⌋ = ⌊(t + 2^(g − 1) + r / 256) / 2^g⌋
+            // = ⌊(t + 2^(g − 1)) / 2^g⌋` (`0 ≤ r / 256 < 1` is added to an
+            // integer before the division by an integer): `t` rounded half
+            // up by `g ≤ 31` bits, in `i32` (`|t| ≤ n · 2²² + n · 2¹⁵ < 2³¹`)
+            // as `⌊t / 2^g⌋ + bit g − 1 of t`, without the overflowing add.
+            let g = frac_bits - 8;
+            for ((y, &l), &u) in out.iter_mut().zip(&sl).zip(&sh) {
+                let t = u + (l >> 8);
+                let r = (t >> g) + ((t >> (g - 1)) & 1);
+                *y = r.clamp(i32::from(i16::MIN), i32::from(i16::MAX)) as i16;
+            }
+        } else {
+            for ((y, &l), &u) in out.iter_mut().zip(&sl).zip(&sh) {
+                let v = (i64::from(u) << 8) + i64::from(l);
+                *y = super::saturate_i16_i64(super::round_shift_i64(v, frac_bits));
+            }
+        }
+    }
+    true
+}
