@@ -1251,12 +1251,13 @@ pub fn dot_w16(w: &[i16], x: &[i16]) -> i64 {
 /// only whole rows present in `a`, `h` and `out` are used; `joints = 0` or
 /// `d = 0` does nothing.
 ///
-/// Each output row accumulates a block of channels (16, or 4 on
-/// Cortex-M4/M7) at a time over all entries of its row of `a` (the G-GRUs'
+/// Each output row accumulates a block of channels (16, or 8 on
+/// Cortex-M4/M7 for d = 64, 128, 256 and 4 for other multiples of 4) at a time over all entries of its row of `a` (the G-GRUs'
 /// learned `A` is dense, so testing for zeros would cost more than it
 /// saves); a row whose `Σⱼ |a[i][j]|` is
 /// below `2¹⁶` (then `|Σⱼ a · h| < 2³¹`) is summed in `i32`, any other in
-/// `i64`: the same exact integer either way.
+/// `i64` (on Cortex-M4/M7 as two exact `i32` sums of the coefficients'
+/// high and low bytes): the same exact integer either way.
 pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out: &mut [i16]) {
     let Some(d) = h.len().checked_div(joints) else {
         return;

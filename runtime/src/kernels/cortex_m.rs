@@ -27,7 +27,7 @@
 //!   reads), and does not depend on or leave any other state (the flags
 //!   it changes are not declared preserved).
 //!
-//! The fused blocks ([`pair3`], [`pair16`], [`adjacency_row4`]) need more
+//! The fused blocks ([`pair3`], [`pair16`], [`adjacency_row4`], [`adj8`]) need more
 //! registers than inline assembly may name: Rust reserves `r6` (base
 //! pointer) and `r7` (frame pointer in Thumb code) and rejects them as
 //! operands. These blocks therefore
