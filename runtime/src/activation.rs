@@ -118,7 +118,7 @@ const fn entry(table: &[u16; TANH_TABLE_LEN], i: usize) -> i32 {
 /// `tanh(y / 4096) · 2²⁵` (approximately) for `y ≥ 0` in Q3.12 units, by
 /// linear interpolation in `table`. At most `65535 · 512 < 2²⁵`.
 #[inline]
-const fn interp_q25(table: &[u16; TANH_TABLE_LEN], y: u32) -> i32 {
+pub(crate) const fn interp_q25(table: &[u16; TANH_TABLE_LEN], y: u32) -> i32 {
     if y >= Y_SAT {
         return entry(table, TANH_TABLE_LEN - 1) << 9;
     }
@@ -136,6 +136,44 @@ const fn interp_q25(table: &[u16; TANH_TABLE_LEN], y: u32) -> i32 {
     let hi = entry(table, i + 1);
     // |hi - lo| < 2^16, frac < 2^9: the product fits easily.
     (lo << 9) + (hi - lo) * frac as i32
+}
+
+/// Steps of the uniform table [`uniform_q25`]: `y = 64 · k` for `k ≤ 512`.
+pub(crate) const UNIFORM_STEPS: usize = (Y_SAT as usize >> 6) + 1;
+
+/// [`interp_q25`] on a uniform grid of 64 Q3.12 units, derived from
+/// [`TANH_TABLE`] at compile time: `(base, slope)` with `base[k] =
+/// interp_q25(64 · k)` and `slope[k] = interp_q25(64 · k + 1) − base[k]`
+/// (`0` for `k = 512`, `y = Y_SAT`). Every segment boundary of the table is
+/// a multiple of 64 and the interpolation is linear inside a segment, so
+/// `interp_q25(y) = base[y >> 6] + slope[y >> 6] · (y & 63)` for every
+/// `y ≤ Y_SAT` (the test `uniform_table_matches` checks all of them). The
+/// Cortex-M4/M7 gate kernels read it (3078 bytes); other builds use it only
+/// in tests.
+#[cfg_attr(
+    not(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )),
+    allow(dead_code)
+)]
+pub(crate) const fn uniform_q25() -> ([u32; UNIFORM_STEPS], [u16; UNIFORM_STEPS]) {
+    let mut base = [0u32; UNIFORM_STEPS];
+    let mut slope = [0u16; UNIFORM_STEPS];
+    let mut k = 0;
+    while k < UNIFORM_STEPS {
+        let y = (k as u32) << 6;
+        let v = interp_q25(&TANH_TABLE, y);
+        base[k] = v as u32;
+        if y < Y_SAT {
+            let s = interp_q25(&TANH_TABLE, y + 1) - v;
+            assert!(s >= 0 && s <= u16::MAX as i32);
+            slope[k] = s as u16;
+        }
+        k += 1;
+    }
+    (base, slope)
 }
 
 /// `round(tanh(y / 4096) · 32768)` clamped to 32767, `y ≥ 0`, then signed.
@@ -287,6 +325,26 @@ mod tests {
             }
         }
         table
+    }
+
+    #[test]
+    fn uniform_table_matches() {
+        let (base, slope) = uniform_q25();
+        for y in 0..=Y_SAT {
+            let k = (y >> 6) as usize;
+            let v = base[k] as i32 + i32::from(slope[k]) * (y & 63) as i32;
+            assert_eq!(v, interp_q25(&TANH_TABLE, y), "{y}");
+        }
+        // The kernels clamp y to Y_SAT - 1 where it may be larger: the
+        // table is flat there.
+        for y in Y_SAT - 1..=2 * Y_SAT {
+            assert_eq!(
+                interp_q25(&TANH_TABLE, y),
+                interp_q25(&TANH_TABLE, Y_SAT - 1),
+                "{y}"
+            );
+        }
+        assert_eq!(slope[UNIFORM_STEPS - 1], 0);
     }
 
     #[test]

@@ -4,9 +4,9 @@
 //! # Common contract
 //!
 //! - Integer only, no allocation, no float; no `unsafe` except the
-//!   Cortex-M4/M7 assembly of `cortex_m`, the Cortex-M55 MVE assembly of
-//!   `mve` and the AVX-512 VNNI loads of `x86` (private modules, same
-//!   integers).
+//!   Cortex-M4/M7 assembly of `cortex_m` and `cortex_m_gates`, the
+//!   Cortex-M55 MVE assembly of `mve`, the AVX2 intrinsics of `avx2` and
+//!   the AVX-512 VNNI loads of `x86` (private modules, same integers).
 //! - **Lengths are validated once by the caller** (the model loader). The
 //!   kernels derive their dimensions from the slices as documented on each
 //!   function and stay safe if the lengths disagree anyway: they then process
@@ -56,6 +56,16 @@ use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64};
     not(target_feature = "neon")
 ))]
 mod cortex_m;
+
+/// The Cortex-M4/M7 G-GRU gate kernels (`QADD16`, `SMLABB`, a uniform
+/// interpolation table): the same integers as the portable gate loops
+/// below, which finish what they leave (an odd last element).
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+))]
+mod cortex_m_gates;
 
 /// The MVE (Helium) kernels of Cortex-M55 (Armv8.1-M with MVE, which Rust
 /// reports as `target_feature = "neon"` on an M-profile target): the same
@@ -1064,6 +1074,18 @@ pub fn gate_sigmoid(a: &mut [i16], b: &[i16]) {
     if MVE && sigmoid_add_q11(a, b) {
         return;
     }
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    let (a, b) = {
+        let done = cortex_m_gates::gate_sigmoid(a, b);
+        (
+            a.get_mut(done..).unwrap_or(&mut []),
+            b.get(done..).unwrap_or(&[]),
+        )
+    };
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (a, b) = {
         let done = avx2::gate_sigmoid(a, b);
@@ -1084,6 +1106,19 @@ pub fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) {
     if MVE && tanh_gate_q11(c, x, r) {
         return;
     }
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    let (c, x, r) = {
+        let done = cortex_m_gates::gate_tanh(c, x, r);
+        (
+            c.get_mut(done..).unwrap_or(&mut []),
+            x.get(done..).unwrap_or(&[]),
+            r.get(done..).unwrap_or(&[]),
+        )
+    };
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (c, x, r) = {
         let done = avx2::gate_tanh(c, x, r);
@@ -1109,6 +1144,19 @@ pub fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) {
     if MVE && state_update_q15(h, u, c) {
         return;
     }
+    #[cfg(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ))]
+    let (h, u, c) = {
+        let done = cortex_m_gates::gru_update(h, u, c);
+        (
+            h.get_mut(done..).unwrap_or(&mut []),
+            u.get(done..).unwrap_or(&[]),
+            c.get(done..).unwrap_or(&[]),
+        )
+    };
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
     let (h, u, c) = {
         let done = avx2::gru_update(h, u, c);

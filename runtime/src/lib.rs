@@ -27,10 +27,11 @@
 //! - `defmt`: derives `defmt::Format` for [`Error`] and its parts. No
 //!   feature changes numerics. Default: none.
 //!
-//! The crate uses no `alloc`. Its only `unsafe` code is in four kernel
+//! The crate uses no `alloc`. Its only `unsafe` code is in five kernel
 //! modules, each audited in its documentation: the inline assembly of the
-//! Cortex-M4/M7 kernels (`kernels/cortex_m.rs`, built only for Arm with the
-//! DSP extension and without MVE), the inline MVE assembly of the
+//! Cortex-M4/M7 kernels (`kernels/cortex_m.rs` and the G-GRU gates'
+//! `kernels/cortex_m_gates.rs`, built only for Arm with the DSP extension
+//! and without MVE), the inline MVE assembly of the
 //! Cortex-M55 kernels (`kernels/mve.rs`, built only for M-profile Arm with
 //! MVE), the AVX2 intrinsics of the x86-64 kernels (`kernels/avx2.rs`,
 //! built only when the build enables AVX2) and the AVX-512 VNNI loads of

@@ -17,9 +17,9 @@ use interaug_runtime::activation::{sigmoid_q11, tanh_q11};
 use interaug_runtime::fixed::{saturate_i16, Requant};
 use interaug_runtime::kernels::{
     decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32,
-    matmul_adjacency, pack_i8_row, pair_requant_w16, pair_requant_w8, requantize_i32,
-    sigmoid_add_q11, state_update_q15, tanh_gate_q11, unpack_i8_row, unpack_i8_rows2, FastRequant,
-    WideRequant, I8_CHUNK,
+    gate_sigmoid, gate_tanh, gru_update, matmul_adjacency, pack_i8_row, pair_requant_w16,
+    pair_requant_w8, requantize_i32, sigmoid_add_q11, state_update_q15, tanh_gate_q11,
+    unpack_i8_row, unpack_i8_rows2, FastRequant, WideRequant, I8_CHUNK,
 };
 use interaug_runtime::sampler::{mix, GAMMA};
 
@@ -81,6 +81,177 @@ fn fail(what: &core::ffi::CStr) -> ! {
     write0(what);
     write0(c"\n");
     exit(1)
+}
+
+/// Edge values of the gate tests.
+const EDGES16: [i16; 10] = [
+    i16::MIN,
+    -32767,
+    -16384,
+    -2049,
+    -1,
+    0,
+    1,
+    2048,
+    16383,
+    i16::MAX,
+];
+
+/// The portable candidate gate of one element.
+fn tanh_ref(c: i16, x: i16, r: i16) -> i16 {
+    let rhc = (i32::from(r) * i32::from(c) + (1 << 14)) >> 15;
+    tanh_q11((i32::from(x) + rhc).clamp(-32768, 32767) as i16)
+}
+
+/// The state update of one element in `i64`.
+fn update_ref(h: i16, u: i16, c: i16) -> i16 {
+    let (h, u, c) = (i64::from(h), i64::from(u), i64::from(c));
+    let v = 8 * u * h + (32768 - u) * c;
+    ((v + (1 << 17)) >> 18).clamp(-32768, 32767) as i16
+}
+
+/// The dispatching G-GRU gates (`gate_sigmoid`, `gate_tanh`, `gru_update`:
+/// the assembly of `kernels::cortex_m_gates` on M4/M7, MVE on the M55)
+/// against the portable activations, element by element: every
+/// saturated sum of the sigmoid (with `b = 0`, and as a random split, in
+/// runs of 251 at offsets 0 to 3), every tanh pre-activation (`r = 0`,
+/// random `c`), all triples of edge values for the tanh gate and the
+/// update, then random slices (lengths 0 to 64, odd ones included,
+/// offsets 0 to 3: misaligned words) of random and extreme values, `u`
+/// a gate (0 to 32767) or any `i16`.
+fn gates(rng: &mut Rng) -> usize {
+    const RUN: usize = 251;
+    let mut a = [0i16; RUN + 4];
+    let mut b = [0i16; RUN + 4];
+    let mut r = [0i16; RUN + 4];
+    let mut want = [0i16; RUN + 4];
+    let mut cases = 0usize;
+    // Exhaustive: x0 walks all 65536 sums (twice for the sigmoid).
+    for pass in 0..3 {
+        let mut x0 = i32::from(i16::MIN);
+        while x0 <= i32::from(i16::MAX) {
+            let off = rng.below(4);
+            let n = RUN.min((i32::from(i16::MAX) - x0 + 1) as usize);
+            for i in 0..n {
+                let x = (x0 + i as i32) as i16;
+                let (p, q) = if pass == 0 {
+                    (x, 0)
+                } else {
+                    let q = rng.i16();
+                    match x.checked_sub(q) {
+                        Some(p) => (p, q),
+                        None => (x, 0),
+                    }
+                };
+                if pass < 2 {
+                    (a[off + i], b[off + i]) = (p, q);
+                    want[i] = sigmoid_q11(x);
+                } else {
+                    // The tanh gate: c random, x_c = x, r = 0.
+                    (b[off + i], a[off + i], r[off + i]) = (rng.i16(), x, 0);
+                    want[i] = tanh_q11(x);
+                }
+            }
+            if pass < 2 {
+                gate_sigmoid(&mut a[off..off + n], &b[off..off + n]);
+                if a[off..off + n] != want[..n] {
+                    fail(c"gate_sigmoid (exhaustive)");
+                }
+            } else {
+                gate_tanh(&mut b[off..off + n], &a[off..off + n], &r[off..off + n]);
+                if b[off..off + n] != want[..n] {
+                    fail(c"gate_tanh (exhaustive)");
+                }
+            }
+            cases += n;
+            x0 += n as i32;
+        }
+    }
+    // All edge triples (1000 each), as one slice per first value.
+    for (i0, &e0) in EDGES16.iter().enumerate() {
+        let off = i0 % 4;
+        let mut n = 0;
+        for &e1 in &EDGES16 {
+            for &e2 in &EDGES16 {
+                (b[off + n], a[off + n], r[off + n]) = (e0, e1, e2);
+                want[n] = tanh_ref(e0, e1, e2);
+                n += 1;
+            }
+        }
+        gate_tanh(&mut b[off..off + n], &a[off..off + n], &r[off..off + n]);
+        if b[off..off + n] != want[..n] {
+            fail(c"gate_tanh (edges)");
+        }
+        for (i, (h, (u, c))) in a
+            .iter_mut()
+            .zip(b.iter_mut().zip(&mut r))
+            .skip(off)
+            .take(n)
+            .enumerate()
+        {
+            (*h, *u, *c) = (EDGES16[i / 10], e0, EDGES16[i % 10]);
+            want[i] = update_ref(*h, *u, *c);
+        }
+        gru_update(&mut a[off..off + n], &b[off..off + n], &r[off..off + n]);
+        if a[off..off + n] != want[..n] {
+            fail(c"gru_update (edges)");
+        }
+        cases += 2 * n;
+    }
+    // Random slices.
+    let pick = |rng: &mut Rng| -> i16 {
+        if rng.below(8) == 0 {
+            EDGES16[rng.below(EDGES16.len() as u64)]
+        } else {
+            rng.i16()
+        }
+    };
+    for case in 0..12_000 {
+        let n = rng.below(65);
+        let off = rng.below(4);
+        let gate = case % 2 == 0;
+        for i in off..off + n {
+            a[i] = pick(rng);
+            b[i] = pick(rng);
+            r[i] = if gate {
+                (rng.next() % 32768) as i16
+            } else {
+                pick(rng)
+            };
+        }
+        match case % 3 {
+            0 => {
+                for i in 0..n {
+                    want[i] = sigmoid_q11(a[off + i].saturating_add(b[off + i]));
+                }
+                gate_sigmoid(&mut a[off..off + n], &b[off..off + n]);
+                if a[off..off + n] != want[..n] {
+                    fail(c"gate_sigmoid (random)");
+                }
+            }
+            1 => {
+                for i in 0..n {
+                    want[i] = tanh_ref(b[off + i], a[off + i], r[off + i]);
+                }
+                gate_tanh(&mut b[off..off + n], &a[off..off + n], &r[off..off + n]);
+                if b[off..off + n] != want[..n] {
+                    fail(c"gate_tanh (random)");
+                }
+            }
+            _ => {
+                // u = r (a gate on even cases), h = a, c = b.
+                for i in 0..n {
+                    want[i] = update_ref(a[off + i], r[off + i], b[off + i]);
+                }
+                gru_update(&mut a[off..off + n], &r[off..off + n], &b[off..off + n]);
+                if a[off..off + n] != want[..n] {
+                    fail(c"gru_update (random)");
+                }
+            }
+        }
+        cases += n;
+    }
+    cases
 }
 
 #[entry]
@@ -587,6 +758,10 @@ fn main() -> ! {
             fail(c"state_update_q15 declined on MVE");
         }
     }
-    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 3000 fused two-row i8, 3000 fused two-row i16, 600 adjacency, 3000 requantization, 1800 gate and 2000 state-update cases match the reference\n");
+    let gate_elements = gates(&mut rng);
+    if gate_elements < 200_000 {
+        fail(c"gates: too few elements");
+    }
+    write0(c"kernels: 6000 dot-product, 3000 unpacking, 3000 two-row, 3000 fused two-row i8, 3000 fused two-row i16, 600 adjacency, 3000 requantization, 1800 gate and 2000 state-update cases match the reference; the dispatching G-GRU gates match the portable activations on every sigmoid and tanh input, all edge triples and 12000 random slices\n");
     exit(0)
 }
