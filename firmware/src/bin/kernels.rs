@@ -7,6 +7,9 @@
 //! reference on seeded random shapes: lengths around the unrolling
 //! boundaries and above the 256-term chunk, 0 to 30 rows, and slices
 //! starting at odd `i16` / byte offsets (the unaligned fall-backs).
+//! The G-GRU gates (`gate_sigmoid`, `gate_tanh`, `gru_update`: on M4/M7
+//! the assembly of `kernels::cortex_m_gates`) are held to the portable
+//! activations on every input of each activation (`gates`).
 //! Exit 0 if every case matches, 1 at the first mismatch (printed).
 #![no_std]
 #![no_main]
