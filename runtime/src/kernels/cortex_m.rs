@@ -1298,9 +1298,9 @@ struct Pair16Args {
     stride: u32,
     /// 16..56: the current pair's requantizers ([`Pair16Q`]).
     q: Pair16Q,
-    /// 56: pairs of joints left (at least 1 on entry).
+    /// 56: four-joint passes left (`n / 4`, may be 0).
     count: u32,
-    /// 60: 1 if an odd last joint follows the pairs, else 0.
+    /// 60: 1 if an odd last joint follows, else 0.
     single: u32,
     /// 64: pairs of rows left after the current one.
     more: u32,
@@ -1310,10 +1310,15 @@ struct Pair16Args {
     next: *const [super::WideRequant; 2],
     /// 72: the output of row 0, joint 0, of the current pair of rows.
     out_pair: *mut i16,
-    /// 76: unused (keeps `per_pair` 8-byte aligned for `LDRD`).
-    pad: u32,
+    /// 76: two-joint passes left in the current run of them.
+    passes2: u32,
     /// 80: `count` and `single` at the start of each pair of rows.
     per_pair: [u32; 2],
+    /// 88: two-joint passes after the four-joint ones (`(n mod 4) / 2`).
+    pairs2: u32,
+    /// 92: 1 while redoing a four-joint pass in two-joint passes (then
+    /// back to the four-joint loop), else 0.
+    redo: u32,
 }
 
 /// The requantizers of one pair of `i16` rows as [`pair16`] reads them
@@ -1470,25 +1475,154 @@ macro_rules! requant16_wide2 {
 }
 
 /// The body of [`pair16`] for one saturation instruction (see
-/// [`pair3_asm`]). Per pair of rows, per pair of joints: the four `i64`
-/// sums start at the sign-extended biases; per two inputs two `LDR`s of
-/// weights (row 1 at `+S`), two of activations (joint 1 at `+S`, both
-/// possibly unaligned, which Armv7-M performs) and four `SMLALD`s, all
-/// `D / 2` pairs unrolled (`.rept`), an odd last input with `LDRH` and
-/// `SMLALBB`. Then, if all four sums fit `i32` (the high word is the low
-/// word's sign: one `EOR` with the shifted low word per sum, `ORR`ed
-/// together), each is requantized by `SMMLA` (`⌊v · m / 2³²⌋ + 2^(hs −
-/// 1)`, exact for an `i32` `v` and `0 ≤ m < 2³¹`), `ASR hs` and the
-/// saturation: the integer of the 64-bit form, which the others take
-/// ([`requant16_wide2`]). Then the next pair of rows, as in [`pair3_asm`].
+/// [`pair3_asm`]). Per pair of rows:
+///
+/// - **four joints per pass in `i32`** (`count` passes): the eight sums
+///   start at the biases; per two inputs two `LDR`s of weights (row 1 at
+///   `+S`), four of activations (joints 1 to 3 at `+S`, `+2S`, `+3S`,
+///   possibly unaligned, which Armv7-M performs) and eight `SMLAD`s (an odd
+///   last input: `LDRH`, `SMLABB`), all unrolled (`.rept`). `SMLAD` and
+///   `SMLABB` set the sticky Q flag when a result leaves `i32` (the exact
+///   sum of the accumulator and the products is compared with its low 32
+///   bits); Q is cleared before the pass (`MSR APSR_nzcvq`) and read after
+///   it (`MRS`). With Q clear every partial sum was exact, so the sums are
+///   the exact ones and each is requantized by `SMMLA` (`⌊v · m / 2³²⌋ +
+///   2^(hs − 1)`, exact for an `i32` `v` and `0 ≤ m < 2³¹`), `ASR hs` and
+///   the saturation: the integer of the 64-bit form. With Q set the pass
+///   is redone by two passes of the 64-bit form below.
+/// - **two joints per pass in `i64`** (the `pairs2` joints pairs left
+///   after the four-joint passes, and the redone ones): the four sums start
+///   at the sign-extended biases, two weight and two activation `LDR`s and
+///   four `SMLALD`s per two inputs; then, if all four sums fit `i32`, the
+///   `SMMLA` form, else [`requant16_wide2`].
+/// - an odd last joint alone in `i64`, then the next pair of rows, as in
+///   [`pair3_asm`].
 macro_rules! pair16_asm {
     ($args:expr, $d:expr, $sat:literal, $bits:literal) => {
         asm!(
             "push {{r0, r1, r6, r7}}",
-            "0:",
-            "ldr r12, [sp]",
-            "ldr r6, [r12, #0]",
-            "ldr r7, [r12, #4]",
+            "20:",
+            "ldr lr, [sp]",
+            "ldr r6, [lr, #0]",
+            "ldr r7, [lr, #4]",
+            "ldr r10, [lr, #56]",
+            "cmp r10, #0",
+            "beq 23f",
+            // Four joints per pass, i32 sums (lr = args throughout).
+            "21:",
+            "mov r10, #0",
+            "msr APSR_nzcvq, r10",
+            "ldrd r10, r11, [lr, #16]",
+            "mov r0, r10",
+            "mov r1, r10",
+            "mov r2, r10",
+            "mov r3, r10",
+            "mov r4, r11",
+            "mov r5, r11",
+            "mov r8, r11",
+            "mov r9, r11",
+            ".rept {pairs}",
+            "ldr r11, [r6, #{s}]",
+            "ldr r10, [r6], #4",
+            "ldr r12, [r7, #{s}]",
+            "smlad r1, r10, r12, r1",
+            "smlad r5, r11, r12, r5",
+            "ldr r12, [r7, #{s2}]",
+            "smlad r2, r10, r12, r2",
+            "smlad r8, r11, r12, r8",
+            "ldr r12, [r7, #{s3}]",
+            "smlad r3, r10, r12, r3",
+            "smlad r9, r11, r12, r9",
+            "ldr r12, [r7], #4",
+            "smlad r0, r10, r12, r0",
+            "smlad r4, r11, r12, r4",
+            ".endr",
+            ".rept {odd}",
+            "ldrh r11, [r6, #{s}]",
+            "ldrh r10, [r6], #2",
+            "ldrh r12, [r7, #{s}]",
+            "smlabb r1, r10, r12, r1",
+            "smlabb r5, r11, r12, r5",
+            "ldrh r12, [r7, #{s2}]",
+            "smlabb r2, r10, r12, r2",
+            "smlabb r8, r11, r12, r8",
+            "ldrh r12, [r7, #{s3}]",
+            "smlabb r3, r10, r12, r3",
+            "smlabb r9, r11, r12, r9",
+            "ldrh r12, [r7], #2",
+            "smlabb r0, r10, r12, r0",
+            "smlabb r4, r11, r12, r4",
+            ".endr",
+            // Back to row 0's start; r7 is at joint 1's start.
+            "sub r6, r6, #{s}",
+            "mrs r10, APSR",
+            "tst r10, #0x8000000",
+            "bne 24f",
+            "ldrd r10, r11, [lr, #24]",
+            "smmla r0, r0, r10, r11",
+            "smmla r1, r1, r10, r11",
+            "smmla r2, r2, r10, r11",
+            "smmla r3, r3, r10, r11",
+            "ldrd r10, r11, [lr, #40]",
+            "smmla r4, r4, r10, r11",
+            "smmla r5, r5, r10, r11",
+            "smmla r8, r8, r10, r11",
+            "smmla r9, r9, r10, r11",
+            "ldr r10, [lr, #32]",
+            "ldr r11, [lr, #48]",
+            "asr r0, r0, r10",
+            "asr r1, r1, r10",
+            "asr r2, r2, r10",
+            "asr r3, r3, r10",
+            "asr r4, r4, r11",
+            "asr r5, r5, r11",
+            "asr r8, r8, r11",
+            "asr r9, r9, r11",
+            concat!($sat, " r0, #", $bits, ", r0"),
+            concat!($sat, " r1, #", $bits, ", r1"),
+            concat!($sat, " r2, #", $bits, ", r2"),
+            concat!($sat, " r3, #", $bits, ", r3"),
+            concat!($sat, " r4, #", $bits, ", r4"),
+            concat!($sat, " r5, #", $bits, ", r5"),
+            concat!($sat, " r8, #", $bits, ", r8"),
+            concat!($sat, " r9, #", $bits, ", r9"),
+            // Row 0 in the low half, row 1 in the high half, per joint.
+            "pkhbt r0, r0, r4, lsl #16",
+            "pkhbt r1, r1, r5, lsl #16",
+            "pkhbt r2, r2, r8, lsl #16",
+            "pkhbt r3, r3, r9, lsl #16",
+            "ldrd r10, r11, [lr, #8]",
+            "str r0, [r10]",
+            "str r1, [r10, r11]",
+            "add r10, r10, r11, lsl #1",
+            "str r2, [r10]",
+            "str r3, [r10, r11]",
+            "add r10, r10, r11, lsl #1",
+            "str r10, [lr, #8]",
+            "add r7, r7, #{s3}",
+            "22:",
+            "ldr r10, [lr, #56]",
+            "subs r10, r10, #1",
+            "str r10, [lr, #56]",
+            "bne 21b",
+            // The pairs of joints left (0 or 1), no return to the loop.
+            "23:",
+            "ldr r10, [lr, #88]",
+            "cmp r10, #0",
+            "beq 27f",
+            "str r10, [lr, #76]",
+            "mov r10, #0",
+            "str r10, [lr, #92]",
+            "b 3f",
+            // A four-joint pass left i32: redo it two joints at a time in
+            // i64, then back to the loop's count.
+            "24:",
+            "sub r7, r7, #{s}",
+            "mov r10, #2",
+            "str r10, [lr, #76]",
+            "mov r10, #1",
+            "str r10, [lr, #92]",
+            // Two joints per pass, i64 sums ([lr, #76] passes).
             "3:",
             "ldr r12, [sp]",
             "ldrd r10, r11, [r12, #16]",
@@ -1564,11 +1698,15 @@ macro_rules! pair16_asm {
             "str r2, [r10, r11]",
             "add r10, r10, r11, lsl #1",
             "str r10, [lr, #8]",
-            "ldr r10, [lr, #56]",
+            "ldr r10, [lr, #76]",
             "subs r10, r10, #1",
-            "str r10, [lr, #56]",
+            "str r10, [lr, #76]",
             "bne 3b",
+            "ldr r10, [lr, #92]",
+            "cmp r10, #0",
+            "bne 22b",
             // An odd last joint (lr = args, r6 at row 0, r7 at the joint).
+            "27:",
             "ldr r10, [lr, #60]",
             "cmp r10, #0",
             "beq 5f",
@@ -1655,11 +1793,12 @@ macro_rules! pair16_asm {
             "str r0, [lr, #8]",
             "ldrd r0, r1, [lr, #80]",
             "strd r0, r1, [lr, #56]",
-            "b 0b",
+            "b 20b",
             "7:",
             "pop {{r0, r1, r6, r7}}",
             s = const 2 * $d,
             s2 = const 4 * $d,
+            s3 = const 6 * $d,
             pairs = const $d / 2,
             odd = const $d % 2,
             inout("r0") $args => _,
@@ -1684,15 +1823,15 @@ macro_rules! pair16_asm {
 /// # Safety
 ///
 /// `args` must describe valid memory as its field docs state: `w`
-/// readable for `4 · D · (1 + more)` bytes, `x` readable for `2 · count +
-/// single` rows of `D` i16, `out` (equal to `out_pair` on entry) writable
-/// at `out + 4p + k · stride` bytes for 4 bytes for every pair `p ≤ more`
-/// and `k < 2 · count + single`, `single` 0 or 1, 4-byte aligned with
-/// `stride` even, `count ≥ 1` (the same in `per_pair`), `next` readable
-/// for `more` pairs of requantizers (`hs` in `1 ..= 31`), and no other
-/// live reference to the memory
-/// written. (The requantizers must [fit](super::WideRequant::fits) for
-/// the result to be exact; that is not a memory-safety condition.)
+/// readable for `4 · D · (1 + more)` bytes, `x` readable for `n = 4 ·
+/// count + 2 · pairs2 + single` rows of `D` i16, `out` (equal to
+/// `out_pair` on entry) writable at `out + 4p + k · stride` bytes for 4
+/// bytes for every pair `p ≤ more` and `k < n`, `single` 0 or 1, `pairs2`
+/// 0 or 1, `n ≥ 2`, 4-byte aligned with `stride` even, `count` and
+/// `single` the same in `per_pair`, `next` readable for `more` pairs of
+/// requantizers (`hs` in `1 ..= 31`), and no other live reference to the
+/// memory written. (The requantizers must [fit](super::WideRequant::fits)
+/// for the result to be exact; that is not a memory-safety condition.)
 #[inline]
 unsafe fn pair16<const D: usize>(args: &mut Pair16Args, relu: bool) {
     let p: *mut Pair16Args = args;
@@ -1762,7 +1901,7 @@ pub(super) fn pairs_requant_w16(
     if !aligned(out.as_ptr()) {
         return None;
     }
-    let count = (n / 2) as u32;
+    let count = (n / 4) as u32;
     let single = (n % 2) as u32;
     let mut args = Pair16Args {
         w: rows.as_ptr(),
@@ -1775,18 +1914,21 @@ pub(super) fn pairs_requant_w16(
         more: (pairs - 1) as u32,
         next: q.as_ptr().wrapping_add(1),
         out_pair: out.as_mut_ptr(),
-        pad: 0,
+        passes2: 0,
         per_pair: [count, single],
+        pairs2: ((n % 4) / 2) as u32,
+        redo: 0,
     };
     // SAFETY: `rows` holds the 4·d bytes of each of the `pairs` pairs
-    // (pair p at 4·d·p), `x` n·d i16, all n = 2·count + single rows read
-    // for every pair, `out` spans the last pair's last joint (at +
+    // (pair p at 4·d·p), `x` n·d i16, all n = 4·count + 2·pairs2 +
+    // single rows read for every pair (count = n / 4, pairs2 = (n mod 4) /
+    // 2, single = n mod 2; n ≥ 2), `out` spans the last pair's last joint (at +
     // 2·(pairs − 1) + (n−1)·stride + 2, checked above), each pair's
     // outputs 2 i16 after the previous one's, aligned (checked) with an
     // even stride; the block reads the `more = pairs − 1` entries of `q`
     // after the first (`[WideRequant; 2]` is six words, `#[repr(C)]`),
-    // all with `hs` in 1 ..= 31 (checked); `count ≥ 1`. `out` is `&mut`,
-    // `rows`, `x` and `q` are not written.
+    // all with `hs` in 1 ..= 31 (checked). `out` is `&mut`, `rows`, `x`
+    // and `q` are not written.
     unsafe {
         if d == 10 {
             pair16::<10>(&mut args, relu);
