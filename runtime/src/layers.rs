@@ -230,7 +230,7 @@ fn paired(
         }
         if p > 0 {
             if let Some(rows2) = l.weight.get(o * d_in..(o + 2 * p) * d_in) {
-                let qs = &qs[..p];
+                let qs = qs.get(..p).unwrap_or(&[]);
                 let done = pairs_requant_w8(rows2, d_in, x, n, qs, relu, out, o - o0, stride, w2);
                 o += 2 * done;
                 if done > 0 {
@@ -379,7 +379,17 @@ fn paired16(
         let Some(rows) = l.weight.get(2 * o * d_in..2 * (o + 2 * p) * d_in) else {
             return o;
         };
-        let done = pairs_requant_w16(rows, d_in, x, n, &qs[..p], relu, out, o - o0, stride);
+        let done = pairs_requant_w16(
+            rows,
+            d_in,
+            x,
+            n,
+            qs.get(..p).unwrap_or(&[]),
+            relu,
+            out,
+            o - o0,
+            stride,
+        );
         if done == 0 {
             return o;
         }
