@@ -234,14 +234,17 @@ pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
         target_feature = "dsp",
         not(target_feature = "neon")
     ))]
+    cortex_m::decode_i16_row(bytes, out);
+    #[cfg(not(all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    )))]
     {
-        cortex_m::decode_i16_row(bytes, out);
-        return;
-    }
-    #[allow(unreachable_code)]
-    let (pairs, _) = bytes.as_chunks::<2>();
-    for (o, p) in out.iter_mut().zip(pairs) {
-        *o = i16::from_le_bytes(*p);
+        let (pairs, _) = bytes.as_chunks::<2>();
+        for (o, p) in out.iter_mut().zip(pairs) {
+            *o = i16::from_le_bytes(*p);
+        }
     }
 }
 
