@@ -629,10 +629,7 @@ pub fn pair_requant_w8(
     if !bias_fits(q[0].bias, d) || !bias_fits(q[1].bias, d) {
         return false;
     }
-    let last = (n - 1)
-        .checked_mul(stride)
-        .and_then(|v| v.checked_add(at + 2));
-    if last.is_none_or(|l| l > out.len()) {
+    if !joint_outputs_fit(n, stride, at, 2, out.len()) {
         return false;
     }
     let Some(w2) = scratch.get_mut(..2 * d) else {
@@ -710,10 +707,7 @@ pub fn pairs_requant_w8(
             && rows.len() >= 2 * d * q.len()
             && q.iter()
                 .all(|p| p.iter().all(|r| r.valid() && bias_fits(r.bias, d)));
-        let last = (n.max(1) - 1)
-            .checked_mul(stride)
-            .and_then(|v| v.checked_add(at + 2 * q.len()));
-        if ok && last.is_some_and(|l| l <= out.len()) {
+        if ok && joint_outputs_fit(n, stride, at, 2 * q.len(), out.len()) {
             if let Some(done) =
                 cortex_m::pairs_requant_w8(rows, d, x, n, q, relu, out, at, stride, scratch)
             {
@@ -721,15 +715,39 @@ pub fn pairs_requant_w8(
             }
         }
     }
+    each_pair(rows, 2 * d, q, |rows2, qp, p| {
+        pair_requant_w8(rows2, d, x, n, qp, relu, out, at + 2 * p, stride, scratch)
+    })
+}
+
+/// Whether a slice of `len` outputs holds `cols` outputs from `at + r ·
+/// stride` for each of `n ≥ 1` joints `r` (the last ends at `at + (n − 1) ·
+/// stride + cols`); `false` for `n = 0` or an overflowing span.
+#[inline]
+fn joint_outputs_fit(n: usize, stride: usize, at: usize, cols: usize, len: usize) -> bool {
+    n.checked_sub(1)
+        .and_then(|r| r.checked_mul(stride))
+        .and_then(|v| v.checked_add(at))
+        .and_then(|v| v.checked_add(cols))
+        .is_some_and(|last| last <= len)
+}
+
+/// The portable loop of the batched kernels: `pair(rows of pair p, q[p],
+/// p)` for the pairs in order, each `per_pair` bytes of `rows`, until one
+/// returns `false` or the rows run out; how many returned `true`.
+#[inline]
+fn each_pair<Q: Copy>(
+    rows: &[u8],
+    per_pair: usize,
+    q: &[[Q; 2]],
+    mut pair: impl FnMut(&[u8], [Q; 2], usize) -> bool,
+) -> usize {
     let mut done = 0;
     for (p, &qp) in q.iter().enumerate() {
-        let Some(rows2) = rows.get(2 * d * p..2 * d * (p + 1)) else {
-            break;
-        };
-        if !pair_requant_w8(rows2, d, x, n, qp, relu, out, at + 2 * p, stride, scratch) {
-            break;
+        match rows.get(per_pair * p..per_pair * (p + 1)) {
+            Some(rows2) if pair(rows2, qp, p) => done += 1,
+            _ => break,
         }
-        done += 1;
     }
     done
 }
@@ -826,10 +844,7 @@ pub fn pair_requant_w16(
     if rows2.len() < 4 * d || x.len() < n * d {
         return false;
     }
-    let last = (n - 1)
-        .checked_mul(stride)
-        .and_then(|v| v.checked_add(at + 2));
-    if last.is_none_or(|l| l > out.len()) {
+    if !joint_outputs_fit(n, stride, at, 2, out.len()) {
         return false;
     }
     let (r0, r1) = rows2[..4 * d].split_at(2 * d);
@@ -898,27 +913,16 @@ pub fn pairs_requant_w16(
             && x.len() >= n * d
             && rows.len() >= 4 * d * q.len()
             && q.iter().flatten().all(|r| r.fits(d));
-        let last = (n.max(1) - 1)
-            .checked_mul(stride)
-            .and_then(|v| v.checked_add(at + 2 * q.len()));
-        if ok && last.is_some_and(|l| l <= out.len()) {
+        if ok && joint_outputs_fit(n, stride, at, 2 * q.len(), out.len()) {
             if let Some(done) = cortex_m::pairs_requant_w16(rows, d, x, n, q, relu, out, at, stride)
             {
                 return done;
             }
         }
     }
-    let mut done = 0;
-    for (p, &qp) in q.iter().enumerate() {
-        let Some(rows2) = rows.get(4 * d * p..4 * d * (p + 1)) else {
-            break;
-        };
-        if !pair_requant_w16(rows2, d, x, n, qp, relu, out, at + 2 * p, stride) {
-            break;
-        }
-        done += 1;
-    }
-    done
+    each_pair(rows, 4 * d, q, |rows2, qp, p| {
+        pair_requant_w16(rows2, d, x, n, qp, relu, out, at + 2 * p, stride)
+    })
 }
 
 /// Weight `k` of an `i16` little-endian row (0 past its end).
@@ -1225,32 +1229,59 @@ pub fn requant_quads(
     }
 }
 
+/// The gate kernels of this target that do a prefix of a gate and
+/// return its length (the portable loops below finish the rest): the
+/// Cortex-M4/M7 assembly, the AVX2 kernels, or none.
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+))]
+use cortex_m_gates as gate_prefix;
+
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+use avx2 as gate_prefix;
+
+#[cfg(not(any(
+    all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon")
+    ),
+    all(target_arch = "x86_64", target_feature = "avx2")
+)))]
+mod gate_prefix {
+    pub(super) fn gate_sigmoid(_: &mut [i16], _: &[i16]) -> usize {
+        0
+    }
+    pub(super) fn gate_tanh(_: &mut [i16], _: &[i16], _: &[i16]) -> usize {
+        0
+    }
+    pub(super) fn gru_update(_: &mut [i16], _: &[i16], _: &[i16]) -> usize {
+        0
+    }
+}
+
+/// `s` past its first `done` elements (empty if shorter).
+#[inline]
+fn after_mut(s: &mut [i16], done: usize) -> &mut [i16] {
+    s.get_mut(done..).unwrap_or(&mut [])
+}
+
+/// `s` past its first `done` elements (empty if shorter).
+#[inline]
+fn after(s: &[i16], done: usize) -> &[i16] {
+    s.get(done..).unwrap_or(&[])
+}
+
 /// The G-GRU's gates `r` and `u`: `a[i] = σ(a[i] + b[i])` (the sum
 /// saturated to `i16`, Q4.11; [`sigmoid_q11`]) over the common prefix.
 pub fn gate_sigmoid(a: &mut [i16], b: &[i16]) {
     if MVE && sigmoid_add_q11(a, b) {
         return;
     }
-    #[cfg(all(
-        target_arch = "arm",
-        target_feature = "dsp",
-        not(target_feature = "neon")
-    ))]
-    let (a, b) = {
-        let done = cortex_m_gates::gate_sigmoid(a, b);
-        (
-            a.get_mut(done..).unwrap_or(&mut []),
-            b.get(done..).unwrap_or(&[]),
-        )
-    };
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    let (a, b) = {
-        let done = avx2::gate_sigmoid(a, b);
-        (
-            a.get_mut(done..).unwrap_or(&mut []),
-            b.get(done..).unwrap_or(&[]),
-        )
-    };
+    let done = gate_prefix::gate_sigmoid(a, b);
+    let (a, b) = (after_mut(a, done), after(b, done));
     for (a, &b) in a.iter_mut().zip(b) {
         *a = sigmoid_q11(a.saturating_add(b));
     }
@@ -1263,28 +1294,8 @@ pub fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) {
     if MVE && tanh_gate_q11(c, x, r) {
         return;
     }
-    #[cfg(all(
-        target_arch = "arm",
-        target_feature = "dsp",
-        not(target_feature = "neon")
-    ))]
-    let (c, x, r) = {
-        let done = cortex_m_gates::gate_tanh(c, x, r);
-        (
-            c.get_mut(done..).unwrap_or(&mut []),
-            x.get(done..).unwrap_or(&[]),
-            r.get(done..).unwrap_or(&[]),
-        )
-    };
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    let (c, x, r) = {
-        let done = avx2::gate_tanh(c, x, r);
-        (
-            c.get_mut(done..).unwrap_or(&mut []),
-            x.get(done..).unwrap_or(&[]),
-            r.get(done..).unwrap_or(&[]),
-        )
-    };
+    let done = gate_prefix::gate_tanh(c, x, r);
+    let (c, x, r) = (after_mut(c, done), after(x, done), after(r, done));
     for ((c, &xc), &rr) in c.iter_mut().zip(x).zip(r) {
         // |r · c| ≤ 2³⁰: the round-half-up product and the sum are exact
         // in i32 (the i64 form's integers, on 32-bit cores without a long
@@ -1301,28 +1312,8 @@ pub fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) {
     if MVE && state_update_q15(h, u, c) {
         return;
     }
-    #[cfg(all(
-        target_arch = "arm",
-        target_feature = "dsp",
-        not(target_feature = "neon")
-    ))]
-    let (h, u, c) = {
-        let done = cortex_m_gates::gru_update(h, u, c);
-        (
-            h.get_mut(done..).unwrap_or(&mut []),
-            u.get(done..).unwrap_or(&[]),
-            c.get(done..).unwrap_or(&[]),
-        )
-    };
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    let (h, u, c) = {
-        let done = avx2::gru_update(h, u, c);
-        (
-            h.get_mut(done..).unwrap_or(&mut []),
-            u.get(done..).unwrap_or(&[]),
-            c.get(done..).unwrap_or(&[]),
-        )
-    };
+    let done = gate_prefix::gru_update(h, u, c);
+    let (h, u, c) = (after_mut(h, done), after(u, done), after(c, done));
     for ((h, &u), &c) in h.iter_mut().zip(u).zip(c) {
         *h = if u >= 0 {
             // In i32 for u in [0, 32767] (a sigmoid): with A = u · h and
