@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::bone_scales::TemplateBones;
 use crate::error::{Error, Result};
 use crate::export::{self, Int16};
 use crate::files::{ModelDir, Template};
@@ -69,7 +70,9 @@ pub struct CaseRow {
     pub e_b_a_mm: [f64; 2],
     /// `JPD` against the template (all contact pairs): `[float, fixed]`.
     pub jpd_mm: [f64; 2],
-    /// Mean requested bone scale of B (`B_s` over bones of non-zero length).
+    /// Mean requested bone scale of B (`B_s` over bones of non-zero length,
+    /// [`TemplateBones::asked`]; a uniform scale leaves the zero-length
+    /// bones at 1, [`TemplateBones::uniform`]).
     pub b_scale_requested: f64,
     /// Mean reached bone scale of B (length ÷ template length, over frames
     /// and bones of non-zero length): `[float, fixed]`.
@@ -109,7 +112,8 @@ pub struct Report {
 
 /// `q'[t][j] = root[t] + scale · (q[t][j] − root[t])`: every bone scaled by
 /// `scale`, the root trajectory kept (a stand-in for a keyframed motion of
-/// a resized B).
+/// a resized B). A zero-length bone stays zero-length, so the skeleton is
+/// the one [`TemplateBones::uniform`] asks for.
 pub fn scale_about_root(q: &Clip, scale: f32) -> Result<Clip> {
     let mut data = Vec::with_capacity(q.data().len());
     for t in 0..q.frames() {
@@ -204,20 +208,6 @@ fn reached_scale(q: &Clip, parents: &[i64], tpl_lengths: &[f64]) -> Result<f64> 
     Ok(if n == 0 { 1.0 } else { sum / n as f64 })
 }
 
-fn requested_scale(b_s: &[f32], tpl_lengths: &[f64]) -> f64 {
-    let v: Vec<f64> = b_s
-        .iter()
-        .zip(tpl_lengths)
-        .filter(|(_, &l)| l >= metrics::ZERO_BONE)
-        .map(|(&s, _)| f64::from(s))
-        .collect();
-    if v.is_empty() {
-        1.0
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
-    }
-}
-
 /// One case's motions.
 struct Motions {
     name: String,
@@ -243,9 +233,10 @@ fn measure(md: &ModelDir, tpl: &Template, m: &Motions, dir: PathBuf) -> Result<C
     let len_b = metrics::bone_lengths(&tpl.q_b, 0, parents)?;
     let len_a = metrics::bone_lengths(&tpl.q_a, 0, parents)?;
     let bones = md.config.bones();
+    let skeleton = TemplateBones::of_template(tpl, &md.config)?;
     let b_s = match (&fl.b_s, m.scale) {
         (Some(b), _) => b.clone(),
-        (None, Some(s)) => vec![s; bones],
+        (None, Some(s)) => skeleton.uniform(s),
         (None, None) => vec![1.0; bones],
     };
     let ones = vec![1.0f32; bones];
@@ -269,7 +260,7 @@ fn measure(md: &ModelDir, tpl: &Template, m: &Motions, dir: PathBuf) -> Result<C
         e_b_b_mm: [e_b(&fl.q_b, &len_b, &b_s)?, e_b(&fx.q_b, &len_b, &b_s)?],
         e_b_a_mm: [e_b(&fl.q_a, &len_a, &ones)?, e_b(&fx.q_a, &len_a, &ones)?],
         jpd_mm: [jpd(fl)?, jpd(fx)?],
-        b_scale_requested: requested_scale(&b_s, &len_b),
+        b_scale_requested: skeleton.asked(&b_s),
         b_scale_reached: [
             reached_scale(&fl.q_b, parents, &len_b)?,
             reached_scale(&fx.q_b, parents, &len_b)?,
@@ -518,7 +509,7 @@ pub fn run(o: &Options) -> Result<Report> {
     // 3. The cases.
     let float = FloatModel::new(&md.config, &md.weights);
     let zero = Latents::zero(&md.config);
-    let bones = md.config.bones();
+    let skeleton = TemplateBones::of_template(tpl, &md.config)?;
     let mut cases = Vec::new();
     let mut todo: Vec<(Task, Option<f32>)> = vec![(Task::Generate, None)];
     todo.extend(o.scales.iter().map(|&s| (Task::Retarget, Some(s))));
@@ -547,7 +538,7 @@ pub fn run(o: &Options) -> Result<Report> {
                 )
             }
             (Task::Retarget, Some(s)) => {
-                let b_s = vec![s; bones];
+                let b_s = skeleton.uniform(s);
                 let fl = float.retarget(tpl, &b_s, &zero, 0)?;
                 let fx = host::run(
                     &model,
@@ -707,7 +698,6 @@ mod tests {
         let s = scale_about_root(&q, 0.8).unwrap();
         // The zero-length bone is left out.
         assert!((reached_scale(&s, &parents, &len).unwrap() - 0.8).abs() < 1e-6);
-        assert!((requested_scale(&[0.8, 3.0], &len) - 0.8).abs() < 1e-6);
     }
 
     #[test]

@@ -177,6 +177,23 @@ pub enum Error {
         reason: String,
     },
 
+    /// A given `B_s` scales a bone of zero length (its joint sits on its
+    /// parent), which must stay 1 as in training
+    /// ([`crate::bone_scales`]).
+    #[error(
+        "{input}: bone scales other than 1 on zero-length bones of template `{template}` \
+         (the joint sits on its parent; the model was trained with scale 1 there): {bones}"
+    )]
+    ZeroLengthBones {
+        /// Where the scales came from (a file, an option).
+        input: String,
+        /// The template whose B skeleton has the zero-length bones.
+        template: String,
+        /// The offending bones and their scales, e.g. `bone 10
+        /// (Hips→LowerBack) = 1.2`.
+        bones: String,
+    },
+
     /// A template name the model does not have.
     #[error("unknown template `{name}`; the model has: {available}")]
     UnknownTemplate {

@@ -1,12 +1,12 @@
 //! The export pipeline of `interaug export` and `interaug demo`: calibrate
-//! on a traces file, fold, quantize (the automatic int8/int16 policy of
+//! on the inputs of a calibration file, fold, quantize (the automatic int8/int16 policy of
 //! [`quant::quantize_auto`] or a given one) and write the blob's bytes,
 //! checked by the runtime's own loader.
 
 use std::path::Path;
 
 use crate::error::Result;
-use crate::files::{ModelDir, Traces};
+use crate::files::{Calibration, ModelDir, Traces};
 use crate::host::Worst;
 use crate::progress::Progress;
 use crate::quant::{self, folded::Folded, Policy, Quantized};
@@ -69,13 +69,13 @@ pub struct Exported {
     pub calibration_s: f64,
 }
 
-/// Calibrates `model` on `traces`, quantizes it under `int16` and returns
+/// Calibrates `model` on the inputs of `traces`, quantizes it under `int16` and returns
 /// the blob (already accepted by the runtime's loader; `out` names it in
 /// that loader's errors). `calibration` counts the calibration cases;
 /// `on_policy` hears each policy [`Int16::Auto`] tries.
 pub fn export(
     model: &ModelDir,
-    traces: &Traces,
+    traces: &Calibration,
     int16: &Int16,
     out: &Path,
     mut calibration: Progress,

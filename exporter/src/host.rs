@@ -8,6 +8,7 @@ use interaug_runtime::format::{Linear, Sizes, H_FRAC};
 use interaug_runtime::{Character, FrameSink, FrameSource, Latents, Model, Workspace};
 use serde::Serialize;
 
+use crate::bone_scales::TemplateBones;
 use crate::error::{Error, Result};
 use crate::files::{ModelDir, Template, TraceCase, Traces};
 use crate::float::Task;
@@ -135,6 +136,38 @@ pub fn template_index(model: &HostModel<'_>, name: &str) -> Result<usize> {
                 .collect::<Vec<_>>()
                 .join(", "),
         })
+}
+
+/// B's bones in the blob's template `name` ([`TemplateBones`]), from its
+/// first frame at the blob's position format and the blob's parents;
+/// `names` (one per joint, or empty) only name them in messages. A
+/// zero-length bone's joint has the same `i16` position as its parent, so it
+/// reads as length 0 here as in the float template (a bone shorter than one
+/// position step would too).
+pub fn template_bones(
+    model: &HostModel<'_>,
+    name: &str,
+    names: &[String],
+) -> Result<TemplateBones> {
+    let index = template_index(model, name)?;
+    let j = model.sizes().joints;
+    let frac = model.pos_frac();
+    let q_b = model
+        .template(index)
+        .map(|t| t.q_b)
+        .unwrap_or_default()
+        .chunks_exact(2)
+        .take(3 * j)
+        .map(|b| to_f32(i16::from_le_bytes([b[0], b[1]]), frac))
+        .collect();
+    let frame0 = Clip::from_vec(1, j, q_b)?;
+    let parents: Vec<i64> = model
+        .config()
+        .parents
+        .iter()
+        .map(|&p| if p == 0xFF { -1 } else { i64::from(p) })
+        .collect();
+    TemplateBones::new(name, &frame0, &parents, names)
 }
 
 /// Runs one task.

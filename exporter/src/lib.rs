@@ -17,7 +17,8 @@
 //!
 //! - [`files`]: loaders and their checks; every failure is an [`Error`].
 //! - [`float`]: the float path and its numeric contract.
-//! - [`metrics`]: `E_r`, `E_b`, `JPD`.
+//! - [`metrics`]: `E_r`, `E_b`, `JPD`; [`bone_scales`]: `B_s` from a uniform
+//!   scale and the zero-length-bone check (zero-length bones stay at 1).
 //! - [`tensor`]: the owned [`Matrix`](tensor::Matrix) and
 //!   [`Clip`](tensor::Clip) types.
 //! - [`export`]: the export pipeline (calibrate → quantize → blob) and
@@ -29,6 +30,7 @@
 //! The binary `interaug` is a thin command line over this library.
 #![deny(missing_docs)]
 
+pub mod bone_scales;
 pub mod demo;
 pub mod error;
 pub mod export;

@@ -25,6 +25,7 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+use interaug_exporter::bone_scales::TemplateBones;
 use interaug_exporter::files::ModelDir;
 use interaug_exporter::float::{FloatModel, Latents, Output};
 use interaug_exporter::progress::Progress;
@@ -92,9 +93,11 @@ enum Command {
         /// Sampler seed of the latents (docs/SAMPLER.md); zero latents if absent.
         #[arg(long)]
         seed: Option<u64>,
-        /// Uniform bone scale of B: the B_s of `retarget`, or for `adapt` the
-        /// factor by which B's template is scaled about its root each frame
-        /// (a stand-in for a keyframed motion). Default 1.
+        /// Uniform bone scale of B: for `retarget` the B_s of every bone with
+        /// length (zero-length bones, where a joint sits on its parent, stay at
+        /// 1 as in training), or for `adapt` the factor by which B's template
+        /// is scaled about its root each frame (a stand-in for a keyframed
+        /// motion). Default 1.
         #[arg(long)]
         scale: Option<f32>,
     },
@@ -108,15 +111,16 @@ enum Command {
         /// The blob to write.
         #[arg(short, long)]
         out: PathBuf,
-        /// Calibration inputs, in the traces format (default: the folder's
-        /// calibration.safetensors, whose cases are disjoint from the golden traces).
+        /// Calibration inputs, in the traces format; only the cases' inputs are
+        /// read (default: the folder's calibration.safetensors, whose cases are
+        /// disjoint from the golden traces).
         #[arg(long)]
         traces: Option<PathBuf>,
         /// Layers (name prefixes, comma-separated, e.g. `ggru1.h,ggru2.head`)
         /// that keep 16-bit weights; `none` for all int8. Default `auto`:
         /// stgcn3, ggru*.x, ggru*.head.2, then more groups (heads, gates,
-        /// MLP2) until the runtime meets the accuracy bounds on the traces
-        /// with 20 % headroom.
+        /// MLP2) until the runtime meets the accuracy bounds on the calibration
+        /// cases (against the float path) with 20 % headroom.
         #[arg(long, value_delimiter = ',')]
         int16: Vec<String>,
     },
@@ -139,10 +143,12 @@ enum Command {
         /// Safetensors with `z_s` (d_z), `z_B` (J × d_h), `z_A` (J × d_h), f32.
         #[arg(long)]
         latents: Option<PathBuf>,
-        /// Uniform bone scale for retarget.
+        /// Uniform bone scale for retarget: every bone with length gets it;
+        /// zero-length bones (a joint on its parent) stay at 1 as in training.
         #[arg(long, conflicts_with = "scales")]
         scale: Option<f32>,
-        /// Safetensors with `b_s` (J − 1 values, f32) for retarget.
+        /// Safetensors with `b_s` (J − 1 values, f32) for retarget; its
+        /// zero-length bones must be 1 (an error names any that is not).
         #[arg(long)]
         scales: Option<PathBuf>,
         /// Safetensors with `q_B` (T × J × 3, f32 metres) for adapt.
@@ -364,7 +370,7 @@ fn demo(
     println!();
     println!("E_r A, E_r B, max: fixed point against float, mean and largest joint position difference (mm).");
     println!("E_b B: B's bone lengths against the template's × B_s (mm). JPD: contact-pair distances against the template's (mm).");
-    println!("B scale: asked (mean B_s) and reached (mean bone length ÷ template length, over all frames).");
+    println!("B scale: asked (mean B_s) and reached (mean bone length ÷ template length, over all frames), both over the bones with length; zero-length bones keep scale 1.");
     println!("Key contact pair: {}.", r.contact.1);
     println!();
     println!("files in {}:", r.out_dir.display());
@@ -394,11 +400,11 @@ fn file_name(p: &Path) -> String {
 
 fn export(dir: &Path, out: &Path, traces: Option<&Path>, int16: &[String]) -> Result<(), Error> {
     use interaug_exporter::export::{self, Int16};
-    use interaug_exporter::files::{Traces, CALIBRATION_FILE};
+    use interaug_exporter::files::{Calibration, CALIBRATION_FILE};
     use interaug_exporter::quant;
     let model = ModelDir::load(dir)?;
     let traces_path = traces.map_or_else(|| dir.join(CALIBRATION_FILE), |p| p.to_owned());
-    let traces = Traces::load(&traces_path, &model.config, &model.templates)?;
+    let traces = Calibration::load(&traces_path, &model.config, &model.templates)?;
     let policy = Int16::from_args(int16);
     let e = export::export(
         &model,
@@ -498,14 +504,19 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
         (None, Some(seed)) => HostLatents::Seeded(seed),
         (None, None) => HostLatents::Zero,
     };
+    // B's bones in the template: a uniform scale leaves the zero-length ones
+    // at 1, and a --scales file must too.
+    let bones = host::template_bones(&model, &a.template, &names)?;
     let b_s = match (task, a.scale, &a.scales) {
-        (Task::Retarget, _, Some(path)) => Some(
-            host::read_f32_tensors(path, &[("b_s", &[j - 1])])?
+        (Task::Retarget, _, Some(path)) => {
+            let b_s = host::read_f32_tensors(path, &[("b_s", &[j - 1])])?
                 .pop()
                 .map(|(_, v)| v)
-                .unwrap_or_default(),
-        ),
-        (Task::Retarget, scale, None) => Some(vec![scale.unwrap_or(1.0); j - 1]),
+                .unwrap_or_default();
+            bones.check(&b_s, &path.display().to_string())?;
+            Some(b_s)
+        }
+        (Task::Retarget, scale, None) => Some(bones.uniform(scale.unwrap_or(1.0))),
         (_, None, None) => None,
         _ => {
             return Err(Error::BadInput {
@@ -538,6 +549,9 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
         }
         (_, None) => None,
     };
+    if let Some(b_s) = &b_s {
+        println!("{}", asked_line(&bones, b_s));
+    }
     let mut ws = host::workspace();
     let out = host::run(
         &model,
@@ -572,6 +586,26 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
         println!("wrote {}", list.join(", "));
     }
     Ok(())
+}
+
+/// `B_s asked: mean 1.2000 over the 18 bones with length; the 6 zero-length
+/// bones (bone 0 (Hips→LHipJoint), …) at 1`.
+fn asked_line(bones: &TemplateBones, b_s: &[f32]) -> String {
+    let zero = bones.zero_length();
+    let mut line = format!(
+        "B_s asked: mean {:.4} over the {} bones with length",
+        bones.asked(b_s),
+        bones.len() - zero.len()
+    );
+    if !zero.is_empty() {
+        let names: Vec<String> = zero.iter().map(|&k| bones.name(k)).collect();
+        line.push_str(&format!(
+            "; the {} zero-length bones ({}) at 1",
+            zero.len(),
+            names.join(", ")
+        ));
+    }
+    line
 }
 
 fn json_string<T: serde::Serialize>(v: &T) -> Result<String, Error> {
@@ -713,7 +747,7 @@ fn float(
     let out = match task {
         TaskArg::Generate => float_model.generate(tpl, &latents, 0)?,
         TaskArg::Retarget => {
-            let b_s = vec![scale; config.bones()];
+            let b_s = TemplateBones::of_template(tpl, config)?.uniform(scale);
             float_model.retarget(tpl, &b_s, &latents, 0)?
         }
         TaskArg::Adapt => {
@@ -745,13 +779,19 @@ fn summarize(
 ) -> Result<(), Error> {
     let parents = &model.config.parents;
     if let Some(b_s) = &out.b_s {
+        let bones = TemplateBones::of_template(tpl, &model.config)?;
         let (lo, hi) = b_s
             .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+            .enumerate()
+            .filter(|&(k, _)| !bones.is_zero(k))
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (_, &v)| {
                 (lo.min(v), hi.max(v))
             });
-        let mean = b_s.iter().map(|&v| f64::from(v)).sum::<f64>() / b_s.len().max(1) as f64;
-        println!("B_s: min {lo:.4}, mean {mean:.4}, max {hi:.4}");
+        println!(
+            "B_s over the {} bones with length: min {lo:.4}, mean {:.4}, max {hi:.4}",
+            bones.len() - bones.zero_length().len(),
+            bones.asked(b_s)
+        );
         let lengths = metrics::bone_lengths(&tpl.q_b, 0, parents)?;
         let e_b = metrics::e_b(&out.q_b, parents, &lengths, b_s)?;
         println!(

@@ -215,6 +215,124 @@ fn safetensors_f32(path: &Path, key: &str) -> (Vec<usize>, Vec<f32>) {
     (v.shape().to_vec(), data)
 }
 
+/// The zero-length bones of B in `template` of the model folder `dir`
+/// (six in the 25-joint fixture skeleton).
+fn zero_length_bones(dir: &Path, template: &str) -> Vec<usize> {
+    use interaug_exporter::bone_scales::TemplateBones;
+    let md = interaug_exporter::files::ModelDir::load(dir).unwrap();
+    let tpl = md.templates.get(template).unwrap();
+    let zero = TemplateBones::of_template(tpl, &md.config)
+        .unwrap()
+        .zero_length();
+    assert_eq!(zero.len(), 6, "zero-length bones of the fixture: {zero:?}");
+    zero
+}
+
+fn write_b_s(path: &Path, b_s: &[f32]) {
+    let bytes: Vec<u8> = b_s.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let view =
+        safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![b_s.len()], &bytes)
+            .unwrap();
+    std::fs::write(path, safetensors::serialize([("b_s", view)], None).unwrap()).unwrap();
+}
+
+#[test]
+fn zero_length_bones_keep_scale_one() {
+    let Some(dir) = fixture() else {
+        panic!("fixtures/cmu25-small is needed");
+    };
+    let tmp = tmp_dir("zero-bones");
+    let blob = tmp.join("small.postcard");
+    let b = blob.to_str().unwrap();
+    let d = dir.to_str().unwrap();
+    ok(&interaug(&["export", d, "-o", b, "--int16", "none"]));
+    let zero = zero_length_bones(&dir, "pull");
+    let config = dir.join("config.json");
+    let cfg = config.to_str().unwrap();
+    let out = tmp.join("m.safetensors");
+    let o = out.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "run",
+            b,
+            "--task",
+            "retarget",
+            "--template",
+            "pull",
+            "--out",
+            o,
+        ];
+        args.extend_from_slice(extra);
+        interaug(&args)
+    };
+
+    // --scale: asked is the mean over the bones with length.
+    let printed = ok(&run(&["--scale", "1.2", "--config", cfg]));
+    assert!(
+        printed.contains("B_s asked: mean 1.2000 over the 18 bones with length")
+            && printed.contains("6 zero-length bones (bone 0 (Hips→LHipJoint)"),
+        "{printed}"
+    );
+
+    // A --scales file that keeps the zero-length bones at 1 runs, and its
+    // B_s is used as given.
+    let mut b_s = vec![1.1f32; 24];
+    for &k in &zero {
+        b_s[k] = 1.0;
+    }
+    let good = tmp.join("good.safetensors");
+    write_b_s(&good, &b_s);
+    ok(&run(&["--scales", good.to_str().unwrap()]));
+    let (_, out_b_s) = safetensors_f32(&out, "b_s");
+    for (k, (&got, &want)) in out_b_s.iter().zip(&b_s).enumerate() {
+        assert!((got - want).abs() < 1e-3, "bone {k}: {got} for {want}");
+    }
+
+    // One that scales a zero-length bone is an error naming the bones, by
+    // joint name with --config and by index without.
+    b_s[zero[2]] = 1.2;
+    b_s[zero[3]] = 0.8;
+    let bad_file = tmp.join("bad.safetensors");
+    write_b_s(&bad_file, &b_s);
+    let bf = bad_file.to_str().unwrap();
+    let bad = run(&["--scales", bf, "--config", cfg]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    for needle in [
+        "bad.safetensors",
+        "zero-length",
+        &format!("bone {} (Hips→LowerBack) = 1.2", zero[2]),
+        &format!("bone {} (Spine1→Neck) = 0.8", zero[3]),
+    ] {
+        assert!(err.contains(needle), "{needle:?} not in {err}");
+    }
+    assert!(!err.contains(&format!("bone {} (", zero[0])), "{err}");
+    let bad = run(&["--scales", bf]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains(&format!("bone {} (joint 0→joint 11) = 1.2", zero[2])),
+        "{err}"
+    );
+
+    // The float path's --scale too.
+    let printed = ok(&interaug(&[
+        "float",
+        d,
+        "--task",
+        "retarget",
+        "--template",
+        "pull",
+        "--scale",
+        "1.2",
+    ]));
+    assert!(
+        printed.contains("B_s over the 18 bones with length: min 1.2000, mean 1.2000, max 1.2000"),
+        "{printed}"
+    );
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
 fn tmp_dir(name: &str) -> PathBuf {
     let tmp = std::env::temp_dir().join(format!("interaug-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
@@ -295,7 +413,12 @@ fn run_writes_csv_npy_and_c3d_with_the_same_numbers_as_safetensors() {
         (shape_b.clone(), q_b.clone())
     );
     assert_eq!(read_npy(&npy.join("b_s.npy")), (vec![24], b_s.clone()));
-    assert!(b_s.iter().all(|&v| (v - 0.9).abs() < 1e-3), "{b_s:?}");
+    // --scale 0.9: the bones with length at 0.9, the zero-length ones at 1.
+    let zero = zero_length_bones(&dir, "highfive");
+    for (k, &v) in b_s.iter().enumerate() {
+        let want = if zero.contains(&k) { 1.0 } else { 0.9 };
+        assert!((v - want).abs() < 1e-3, "bone {k}: {v} ({b_s:?})");
+    }
 
     // CSV: joint-named columns, A's frames then B's, values that parse back
     // to the same f32.
@@ -534,6 +657,12 @@ fn demo_writes_what_it_names_and_its_numbers_match_its_files() {
                 let asked = c["b_scale_requested"].as_f64().unwrap();
                 if task == "retarget" {
                     assert!((asked - 0.9).abs() < 1e-6, "{asked}");
+                    // The uniform 0.9 leaves the zero-length bones at 1.
+                    let zero = zero_length_bones(&dir, "highfive");
+                    for (k, &v) in b_s.iter().enumerate() {
+                        let want = if zero.contains(&k) { 1.0 } else { 0.9 };
+                        assert!((v - want).abs() < 1e-3, "{name} bone {k}: {v}");
+                    }
                 }
             }
         }

@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::OnceLock;
 
-use interaug_exporter::files::{ModelDir, Traces, CALIBRATION_FILE};
+use interaug_exporter::files::{Calibration, ModelDir, CALIBRATION_FILE};
 use interaug_exporter::host::HostModel;
 use interaug_exporter::quant::{self, folded::Folded, Policy};
 use interaug_runtime::error::{Capacity, Error, Field, Module, Section, Where};
@@ -62,7 +62,7 @@ fn fixtures() -> &'static [Fixture] {
 
 fn export(path: &Path) -> Fixture {
     let dir = ModelDir::load(path).unwrap_or_else(|e| panic!("{e}"));
-    let mut cal = Traces::load(&path.join(CALIBRATION_FILE), &dir.config, &dir.templates)
+    let mut cal = Calibration::load(&path.join(CALIBRATION_FILE), &dir.config, &dir.templates)
         .unwrap_or_else(|e| panic!("{e}"));
     cal.cases.truncate(CALIBRATION_CASES);
     let folded = Folded::new(&dir.config, &dir.weights);

@@ -25,7 +25,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use interaug_exporter::files::{ModelDir, Traces, CALIBRATION_FILE};
+use interaug_exporter::files::{Calibration, ModelDir, CALIBRATION_FILE};
 use interaug_exporter::host::{self, HostModel, HostWorkspace};
 use interaug_exporter::quant::{self, folded::Folded, Policy};
 use interaug_runtime::format::{self, crc32, read_i16, ConfigRecord, Linear, Tensors};
@@ -65,8 +65,8 @@ fn blobs() -> &'static Blobs {
     })
 }
 
-fn calibration(dir: &ModelDir, path: &Path, cases: usize) -> Traces {
-    let mut t = Traces::load(&path.join(CALIBRATION_FILE), &dir.config, &dir.templates)
+fn calibration(dir: &ModelDir, path: &Path, cases: usize) -> Calibration {
+    let mut t = Calibration::load(&path.join(CALIBRATION_FILE), &dir.config, &dir.templates)
         .unwrap_or_else(|e| panic!("{e}"));
     t.cases.truncate(cases);
     t

@@ -9,9 +9,11 @@
 use std::path::Path;
 
 use interaug_exporter::files::{
-    Config, ModelDir, Templates, Traces, Weights, CONFIG_FILE, TEMPLATES_FILE, TRACES_FILE,
-    WEIGHTS_FILE,
+    Calibration, Config, LatentSource, ModelDir, Templates, TraceCase, Traces, Weights,
+    CALIBRATION_FILE, CONFIG_FILE, TEMPLATES_FILE, TRACES_FILE, WEIGHTS_FILE,
 };
+use interaug_exporter::float::{Latents, Task};
+use interaug_exporter::quant::{self, folded::Folded};
 use interaug_exporter::Error;
 use interaug_tests::{any_model_dir, rewrite_safetensors, write_safetensors, OwnedTensor, TempDir};
 use safetensors::Dtype;
@@ -667,4 +669,278 @@ fn traces_metadata_errors() {
     );
     assert!(matches!(&e, Error::BadCase { .. }), "{e:?}");
     assert_mentions(&e, &["tango"]);
+}
+
+// ---- slim fixtures: derived latents, no intermediates, inputs-only calibration ----
+
+/// The latent keys a task stores.
+fn latent_keys(task: Task) -> &'static [&'static str] {
+    match task {
+        Task::Generate => &["z_s", "z_b", "z_a"],
+        Task::Retarget => &["z_b", "z_a"],
+        Task::Adapt => &["z_a"],
+    }
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Case names of `traces` matching `task` and `latents`.
+fn names_of(traces: &Traces, task: Task, latents: LatentSource) -> Vec<String> {
+    traces
+        .cases
+        .iter()
+        .filter(|c| c.info.task == task && c.info.latents == latents)
+        .map(|c| c.info.name.clone())
+        .collect()
+}
+
+fn the_case<'t>(traces: &'t Traces, name: &str) -> &'t TraceCase {
+    traces.cases.iter().find(|c| c.info.name == name).unwrap()
+}
+
+/// Edits one case's entry of the `cases` metadata.
+fn edit_case(
+    meta: &mut std::collections::HashMap<String, String>,
+    name: &str,
+    key: &str,
+    value: Value,
+) {
+    let mut cases: Vec<Value> = serde_json::from_str(&meta["cases"]).unwrap();
+    let case = cases
+        .iter_mut()
+        .find(|c| c["name"] == name)
+        .unwrap_or_else(|| panic!("no case {name}"));
+    case[key] = value;
+    meta.insert("cases".into(), serde_json::to_string(&cases).unwrap());
+}
+
+#[test]
+fn missing_latents_are_derived_from_the_metadata() {
+    let (dir, config) = copy();
+    let path = dir.join(TRACES_FILE);
+    let templates = Templates::load(&dir.join(TEMPLATES_FILE), &config).unwrap();
+    let before = Traces::load(&path, &config, &templates).unwrap();
+    // One case of each task and latent source, where the fixture has one.
+    let mut dropped = Vec::new();
+    for task in [Task::Generate, Task::Retarget, Task::Adapt] {
+        for latents in [LatentSource::Seeded, LatentSource::Zero] {
+            dropped.extend(names_of(&before, task, latents).into_iter().take(1));
+        }
+    }
+    let seeded = dropped
+        .iter()
+        .filter(|n| the_case(&before, n).info.latents == LatentSource::Seeded)
+        .count();
+    assert!(
+        seeded >= 2,
+        "the fixture has too few seeded cases: {dropped:?}"
+    );
+    rewrite_safetensors(&path, |t, _| {
+        for name in &dropped {
+            for k in latent_keys(the_case(&before, name).info.task) {
+                t.remove(&format!("{name}.{k}")).unwrap();
+            }
+        }
+    });
+    let after = Traces::load(&path, &config, &templates).unwrap_or_else(|e| panic!("{e}"));
+    for name in &dropped {
+        let (b, a) = (the_case(&before, name), the_case(&after, name));
+        // The stored latents were the sampler's (or zeros); the derived ones
+        // are the same bits, so the whole case reads the same.
+        assert_eq!(a, b, "{name}");
+        let expected = match b.info.seed {
+            Some(seed) => Latents::seeded(seed, &config),
+            None => Latents::zero(&config),
+        };
+        assert_eq!(bits(a.z_a.data()), bits(expected.z_a.data()), "{name}: z_a");
+        if let Some(z_b) = &a.z_b {
+            assert_eq!(bits(z_b.data()), bits(expected.z_b.data()), "{name}: z_b");
+        }
+        if let Some(z_s) = &a.z_s {
+            assert_eq!(bits(z_s), bits(&expected.z_s), "{name}: z_s");
+        }
+        if b.info.seed.is_some() {
+            assert!(a.z_a.data().iter().any(|&v| v != 0.0), "{name}: zero z_a");
+        }
+    }
+}
+
+#[test]
+fn a_stored_latent_must_be_what_the_metadata_says() {
+    let (dir, config) = copy();
+    let path = dir.join(TRACES_FILE);
+    let templates = Templates::load(&dir.join(TEMPLATES_FILE), &config).unwrap();
+    let traces = Traces::load(&path, &config, &templates).unwrap();
+    for (latents, key, rule) in [
+        (LatentSource::Seeded, "z_a", "seed"),
+        (LatentSource::Zero, "z_b", "zero"),
+    ] {
+        let name = names_of(&traces, Task::Retarget, latents)
+            .into_iter()
+            .next()
+            .unwrap();
+        let copy = dir.join("edited.safetensors");
+        std::fs::copy(&path, &copy).unwrap();
+        rewrite_safetensors(&copy, |t, _| {
+            let z = t.get_mut(&format!("{name}.{key}")).unwrap();
+            let mut v = z.values();
+            v[7] += 0.5;
+            *z = OwnedTensor::f32(z.shape.clone(), &v);
+        });
+        let e = Traces::load(&copy, &config, &templates).unwrap_err();
+        assert!(
+            matches!(&e, Error::BadCase { case, .. } if *case == name),
+            "{e:?}"
+        );
+        assert_mentions(&e, &[&name, &format!("{name}.{key}"), "index 7", rule]);
+    }
+}
+
+#[test]
+fn a_case_without_intermediates_reads_with_none() {
+    let (dir, config) = copy();
+    let path = dir.join(TRACES_FILE);
+    let templates = Templates::load(&dir.join(TEMPLATES_FILE), &config).unwrap();
+    let before = Traces::load(&path, &config, &templates).unwrap();
+    let retarget = names_of(&before, Task::Retarget, LatentSource::Zero)[0].clone();
+    let adapt = names_of(&before, Task::Adapt, LatentSource::Zero)[0].clone();
+    let slim = |t: &mut std::collections::HashMap<String, OwnedTensor>,
+                m: &mut std::collections::HashMap<String, String>| {
+        for name in [&retarget, &adapt] {
+            edit_case(m, name, "steps_traced", Value::from(0));
+            t.retain(|k, _| !k.starts_with(&format!("{name}.ggru")));
+        }
+    };
+    rewrite_safetensors(&path, slim);
+    let after = Traces::load(&path, &config, &templates).unwrap_or_else(|e| panic!("{e}"));
+    for name in [&retarget, &adapt] {
+        let (b, a) = (the_case(&before, name), the_case(&after, name));
+        assert_eq!(a.info.steps_traced, 0);
+        assert!(a.ggru1.is_none() && a.ggru2.is_none(), "{name}");
+        assert!(b.ggru2.is_some(), "{name}: the fixture traced it");
+        assert_eq!(
+            (&a.q_b, &a.c_b, &a.q_a, &a.b_s),
+            (&b.q_b, &b.c_b, &b.q_a, &b.b_s)
+        );
+    }
+    // steps_traced > 0 still needs its intermediates.
+    let traced = before
+        .cases
+        .iter()
+        .find(|c| ![&retarget, &adapt].contains(&&c.info.name))
+        .unwrap();
+    let key = format!("{}.ggru2.delta", traced.info.name);
+    rewrite_safetensors(&path, |t, _| {
+        t.remove(&key).unwrap();
+    });
+    let e = Traces::load(&path, &config, &templates).unwrap_err();
+    match &e {
+        Error::MissingKey { key: k, .. } => assert_eq!(*k, key),
+        other => panic!("expected MissingKey, got {other:?}"),
+    }
+}
+
+/// The input keys of a task (latents aside).
+fn input_keys(task: Task) -> &'static [&'static str] {
+    match task {
+        Task::Generate => &[],
+        Task::Retarget => &["b_s_in"],
+        Task::Adapt => &["q_b_in"],
+    }
+}
+
+#[test]
+fn a_calibration_file_of_inputs_only_reads() {
+    let (dir, _) = copy();
+    let path = dir.join(CALIBRATION_FILE);
+    let model = ModelDir::load(dir.path()).unwrap();
+    let full = model.calibration().unwrap_or_else(|e| panic!("{e}"));
+    assert!(full.cases.len() > 4, "too few calibration cases");
+    let tasks: std::collections::HashMap<String, Task> = full
+        .cases
+        .iter()
+        .map(|c| (c.info.name.clone(), c.info.task))
+        .collect();
+    // Only the task inputs: no latents, no outputs, no intermediates.
+    rewrite_safetensors(&path, |t, m| {
+        t.retain(|k, _| {
+            tasks.iter().any(|(name, task)| {
+                k.strip_prefix(name.as_str())
+                    .and_then(|rest| rest.strip_prefix('.'))
+                    .is_some_and(|what| input_keys(*task).contains(&what))
+            })
+        });
+        for name in tasks.keys() {
+            edit_case(m, name, "steps_traced", Value::from(0));
+        }
+    });
+    let keys = interaug_tests::read_safetensors(&path).0;
+    assert!(
+        keys.keys()
+            .all(|k| k.ends_with(".b_s_in") || k.ends_with(".q_b_in")),
+        "{:?}",
+        keys.keys().collect::<Vec<_>>()
+    );
+    let slim = model.calibration().unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(slim.cases.len(), full.cases.len());
+    for (s, f) in slim.cases.iter().zip(&full.cases) {
+        let mut f = f.clone();
+        f.info.steps_traced = 0;
+        assert_eq!(*s, f, "{}", f.info.name);
+    }
+    // Calibration sees the same activations from either file.
+    let folded = Folded::new(&model.config, &model.weights);
+    let few = |c: &Calibration| Calibration {
+        cases: c.cases[..4].to_vec(),
+    };
+    let ranges = |c: &Calibration| {
+        format!(
+            "{:?}",
+            quant::calibrate(&model, &folded, &few(c), |_, _| {})
+        )
+    };
+    assert_eq!(ranges(&slim), ranges(&full));
+    // The same file is no golden traces file: its outputs are missing.
+    let e = Traces::load(&path, &model.config, &model.templates).unwrap_err();
+    match &e {
+        Error::MissingKey { key, .. } => {
+            assert!([".b_s", ".q_b"].iter().any(|o| key.ends_with(o)), "{key}")
+        }
+        other => panic!("expected MissingKey, got {other:?}"),
+    }
+    assert_mentions(&e, &[CALIBRATION_FILE]);
+}
+
+#[test]
+fn a_golden_trace_without_an_output_is_an_error() {
+    let (dir, config) = copy();
+    let path = dir.join(TRACES_FILE);
+    let templates = Templates::load(&dir.join(TEMPLATES_FILE), &config).unwrap();
+    let traces = Traces::load(&path, &config, &templates).unwrap();
+    for (task, output) in [
+        (Task::Retarget, "b_s"),
+        (Task::Generate, "q_b"),
+        (Task::Adapt, "c_b"),
+        (Task::Adapt, "q_a"),
+    ] {
+        let name = names_of(&traces, task, LatentSource::Zero)[0].clone();
+        let copy = dir.join("edited.safetensors");
+        std::fs::copy(&path, &copy).unwrap();
+        let key = format!("{name}.{output}");
+        rewrite_safetensors(&copy, |t, _| {
+            t.remove(&key).unwrap();
+        });
+        let e = Traces::load(&copy, &config, &templates).unwrap_err();
+        match &e {
+            Error::MissingKey { key: k, .. } => assert_eq!(*k, key),
+            other => panic!("expected MissingKey for {key}, got {other:?}"),
+        }
+        assert_mentions(&e, &[&key, "edited.safetensors"]);
+        // Its inputs are all still there.
+        let inputs =
+            Calibration::load(&copy, &config, &templates).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(inputs.cases.len(), traces.cases.len());
+    }
 }

@@ -1,10 +1,14 @@
 //! Golden test: the Rust float path against the PyTorch reference's traces.
 //!
 //! For every model folder under `fixtures/` with a `traces.safetensors`,
-//! every case is rerun from its stored inputs and every stored output and
-//! intermediate is compared. Tolerance: 1e-5 (metres for motions) on the
-//! max absolute error of each tensor. The worst error of each case is
-//! printed (`cargo test -- --nocapture` to see it when green).
+//! every case is rerun from its inputs (latents stored or derived from the
+//! seed) and every stored output and intermediate is compared. Tolerance:
+//! 1e-5 (metres for motions) on the max absolute error of each tensor. The
+//! worst error of each case is printed (`cargo test -- --nocapture` to see it
+//! when green). Intermediates (`ggru{k}.*`) are stored only for cases with
+//! `steps_traced > 0`; every model must have at least one such case for each
+//! rollout (G-GRU1 and G-GRU2), so that the step-by-step comparison cannot
+//! pass on zero cases.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use interaug_exporter::files::{LatentSource, ModelDir, TraceCase};
@@ -75,12 +79,18 @@ fn compare_case(ours: &Output, case: &TraceCase) -> Vec<Compared> {
     compare(&mut out, "q_b", ours.q_b.data(), case.q_b.data());
     compare(&mut out, "c_b", ours.c_b.data(), case.c_b.data());
     compare(&mut out, "q_a", ours.q_a.data(), case.q_a.data());
+    // Intermediates where the trace has them (steps_traced > 0).
     match (&ours.ggru1, &case.ggru1) {
         (Some(a), Some(b)) => compare_rollout(&mut out, "ggru1", a, b),
-        (None, None) => {}
-        _ => panic!("ggru1 trace presence differs"),
+        (_, None) => {}
+        (None, Some(_)) => panic!(
+            "{}: ggru1 traced, but the task has no G-GRU1",
+            case.info.name
+        ),
     }
-    compare_rollout(&mut out, "ggru2", &ours.ggru2, &case.ggru2);
+    if let Some(theirs) = &case.ggru2 {
+        compare_rollout(&mut out, "ggru2", &ours.ggru2, theirs);
+    }
     out
 }
 
@@ -103,6 +113,16 @@ fn float_path_matches_every_trace_case() {
         );
         let model = FloatModel::new(&dir.config, &dir.weights);
         println!("{} ({} cases):", dir.config.name, traces.cases.len());
+        let traced = |g: fn(&TraceCase) -> bool| traces.cases.iter().filter(|c| g(c)).count();
+        let (with_ggru1, with_ggru2) =
+            (traced(|c| c.ggru1.is_some()), traced(|c| c.ggru2.is_some()));
+        println!("  intermediates: {with_ggru1} cases with ggru1, {with_ggru2} with ggru2");
+        assert!(
+            with_ggru1 > 0 && with_ggru2 > 0,
+            "{}: traces.safetensors needs at least one case with G-GRU1 and one with G-GRU2 \
+             intermediates (steps_traced > 0); found {with_ggru1} and {with_ggru2}",
+            path.display()
+        );
         let mut worst_overall: Option<(f32, String)> = None;
         for case in &traces.cases {
             let ours = run_case(&model, &dir, case);
@@ -184,4 +204,49 @@ fn seeded_cases_store_exactly_the_sampler_latents() {
         }
     }
     assert!(seeded > 0, "no seeded case in any traces file");
+}
+
+/// The reference's uniform scalings keep zero-length bones at 1, and
+/// `TemplateBones::uniform` (what `interaug run/float --scale` and the demo
+/// use) builds exactly the same `B_s`.
+#[test]
+fn uniform_scale_cases_are_what_the_cli_builds() {
+    use interaug_exporter::bone_scales::TemplateBones;
+    let dirs = traced_model_dirs();
+    assert!(
+        !dirs.is_empty(),
+        "no traced model under {}",
+        fixtures_dir().display()
+    );
+    let mut checked = 0;
+    for path in dirs {
+        let dir = ModelDir::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let traces = dir.traces().unwrap_or_else(|e| panic!("{e}"));
+        for case in &traces.cases {
+            let (Task::Retarget, Some(scale)) = (case.info.task, &case.info.scale) else {
+                continue;
+            };
+            let Some(x) = scale.strip_prefix("uniform ") else {
+                continue;
+            };
+            let x: f32 = x.parse().unwrap_or_else(|e| panic!("{scale:?}: {e}"));
+            let tpl = dir.templates.get(&case.info.template).unwrap();
+            let bones = TemplateBones::of_template(tpl, &dir.config).unwrap();
+            assert!(
+                !bones.zero_length().is_empty(),
+                "{}: the template has no zero-length bone",
+                case.info.name
+            );
+            let b_s_in = case.b_s_in.as_ref().unwrap();
+            assert_eq!(
+                bones.uniform(x),
+                *b_s_in,
+                "{}: B_s of a uniform {x}",
+                case.info.name
+            );
+            assert!((bones.asked(b_s_in) - f64::from(x)).abs() < 1e-6);
+            checked += 1;
+        }
+    }
+    assert!(checked > 0, "no uniform retarget case in any traces file");
 }

@@ -1,5 +1,7 @@
 //! Loading a model folder: `config.json`, `weights.safetensors`,
-//! `templates.safetensors` and (for tests) `traces.safetensors`.
+//! `templates.safetensors`, the calibration inputs
+//! (`calibration.safetensors`, read by [`Calibration`]) and, for tests and
+//! `verify`, the golden `traces.safetensors` (read by [`Traces`]).
 //!
 //! Every loader checks what it reads against the config and returns a
 //! specific [`Error`](crate::Error) for a missing file, bad JSON, an
@@ -19,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 pub use config::Config;
 pub use templates::{Template, Templates};
-pub use traces::{CaseInfo, LatentSource, TraceCase, Traces};
+pub use traces::{Calibration, CaseInfo, CaseInputs, LatentSource, TraceCase, Traces};
 pub use weights::Weights;
 
 use crate::error::Result;
@@ -32,9 +34,11 @@ pub const WEIGHTS_FILE: &str = "weights.safetensors";
 pub const TEMPLATES_FILE: &str = "templates.safetensors";
 /// File name of the golden traces inside a model folder.
 pub const TRACES_FILE: &str = "traces.safetensors";
-/// The calibration inputs beside the weights: the traces format, with cases
-/// disjoint from the golden ones in [`TRACES_FILE`], so that the golden tests
-/// measure inputs the exporter's calibration never saw.
+/// The calibration inputs beside the weights: the traces format, inputs only
+/// (outputs and intermediates may be absent and are never read; see
+/// [`Calibration`]), with cases disjoint from the golden ones in
+/// [`TRACES_FILE`], so that the golden tests measure inputs the exporter's
+/// calibration never saw.
 pub const CALIBRATION_FILE: &str = "calibration.safetensors";
 
 /// A loaded, checked model folder.
@@ -75,10 +79,10 @@ impl ModelDir {
         Traces::load(&self.path.join(TRACES_FILE), &self.config, &self.templates)
     }
 
-    /// Loads the folder's `calibration.safetensors` (the exporter's default
-    /// calibration inputs).
-    pub fn calibration(&self) -> Result<Traces> {
-        Traces::load(
+    /// Loads the inputs of the folder's `calibration.safetensors` (the
+    /// exporter's default calibration inputs).
+    pub fn calibration(&self) -> Result<Calibration> {
+        Calibration::load(
             &self.path.join(CALIBRATION_FILE),
             &self.config,
             &self.templates,

@@ -26,7 +26,7 @@ use interaug_runtime::format::{self, ConfigRecord, Sizes, GATE_FRAC, H_FRAC};
 use interaug_runtime::kernels::pack_i8_row;
 
 use crate::error::{Error, Result};
-use crate::files::{ModelDir, Traces};
+use crate::files::{Calibration, ModelDir};
 use crate::float::Task;
 use folded::{Dense, Folded, Ranges};
 
@@ -376,12 +376,14 @@ fn f64s(v: &[f32]) -> Vec<f64> {
     v.iter().map(|&x| f64::from(x)).collect()
 }
 
-/// Runs the folded model over every case of `traces` (and every template),
-/// recording ranges. `progress` is called after each case.
+/// Runs the folded model over every case of `traces` from its inputs (and
+/// over every template), recording ranges. Only inputs are read, so a
+/// calibration file without outputs is enough ([`Calibration`]).
+/// `progress` is called after each case.
 pub fn calibrate(
     model: &ModelDir,
     folded: &Folded,
-    traces: &Traces,
+    traces: &Calibration,
     mut progress: impl FnMut(usize, usize),
 ) -> Ranges {
     let config = &model.config;
@@ -902,22 +904,25 @@ pub struct AutoResult {
     pub policy: Policy,
     /// Its blob.
     pub blob: Vec<u8>,
-    /// Its accuracy on the traces.
+    /// Its accuracy on the calibration cases, against the float path.
     pub report: crate::host::VerifyReport,
     /// `(groups added, flash bytes, worst)` of every policy tried.
     pub tried: Vec<(String, usize, crate::host::Worst)>,
 }
 
-/// Quantizes with [`DEFAULT_INT16`], runs the runtime on every trace case,
-/// and moves [`AUTO_GROUPS`] to 16 bits one at a time until the worst case
-/// is within [`AUTO_MARGIN`] of [`BOUNDS`] (or every group is 16-bit).
+/// Quantizes with [`DEFAULT_INT16`], runs the runtime on every case of
+/// `traces` and compares it with the Rust float path on the same inputs
+/// ([`Calibration::float_traces`], run once), and moves [`AUTO_GROUPS`] to
+/// 16 bits one at a time until the worst case is within [`AUTO_MARGIN`] of
+/// [`BOUNDS`] (or every group is 16-bit). Only the cases' inputs are read.
 pub fn quantize_auto(
     model: &ModelDir,
     folded: &Folded,
     ranges: &Ranges,
-    traces: &Traces,
+    traces: &Calibration,
     mut progress: impl FnMut(&str, usize, &crate::host::Worst),
 ) -> Result<AutoResult> {
+    let reference = traces.float_traces(model)?;
     let mut policy = Policy::default_int16();
     let mut tried = Vec::new();
     let mut added = String::from("default");
@@ -927,7 +932,7 @@ pub fn quantize_auto(
         let blob = quantized.to_blob()?;
         let report = {
             let m = crate::host::load(&blob, &model.path)?;
-            crate::host::verify(&m, model, traces)?
+            crate::host::verify(&m, model, &reference)?
         };
         progress(&added, blob.len(), &report.worst);
         tried.push((added.clone(), blob.len(), report.worst.clone()));
