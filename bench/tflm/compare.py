@@ -13,12 +13,28 @@ pairs from float rollouts of the calibration cases
 (`calibration.safetensors`); the error is measured on the golden cases of
 `traces.safetensors`, which the conversion never sees.
 
+Both files are read as fixtures/README.md describes them. A case's latents
+may be absent: they are then derived from its metadata (zeros for
+`latents = "zero"`, the sampler of docs/SAMPLER.md for `"seeded"`, via
+`reference/interaug_ref/sampler.py`); a stored latent must equal that value
+exactly. The calibration file is read for its inputs only (`b_s_in` of
+retarget cases, the latents); a generate case's B_s is the numpy MLP2 of its
+`z_s`. Its outputs, where a file (of the older format) still has them, only
+serve as a check of the float path: traced `q_b` against the numpy rollout,
+traced `b_s` of generate cases against the numpy MLP2. The golden file must
+have `b_s` and `q_b`, and `ggru1.h` / `ggru1.delta` when `steps_traced > 0`
+(with `steps_traced = 0` only `q_b` is compared).
+
 Usage (`run.sh` sets up the environment and the interaug inputs):
 
     python bench/tflm/compare.py [--model-dir fixtures/cmu25-paper]
+        [--traces FILE] [--calibration FILE] [--check-inputs]
         [--out bench/tflm/out] [--schemes f32,int8,16x8] [--no-fold]
         [--ours-inspect INSPECT.json] [--ours-verify VERIFY.json]
         [--interaug target/release/interaug --blob BLOB]
+
+`--check-inputs` stops after reading the cases, the numpy float check and
+building the representative dataset: no TensorFlow, no TFLM, nothing written.
 """
 
 from __future__ import annotations
@@ -46,6 +62,12 @@ REPO = Path(__file__).resolve().parents[2]
 # Float path check: the numpy and TF float rollouts must reproduce the traced
 # B positions to this many metres (the traces are f32 from PyTorch).
 FLOAT_TOLERANCE_M = 2e-5
+# The same check on the traced H^{t+1} and Δ^{t+1} of the first steps.
+TRACE_TOLERANCE = 1e-4
+# The numpy MLP2 (float64) against a traced B_s of a generate case (PyTorch f32).
+MLP2_TOLERANCE = 1e-5
+
+SAMPLER_PY = REPO / "reference" / "interaug_ref" / "sampler.py"
 
 
 class BenchError(Exception):
@@ -85,11 +107,17 @@ class Case:
     name: str
     task: str
     template: str
-    b_s: np.ndarray  # [J-1]
-    z_b: np.ndarray  # [J, d_h]
-    q_b: np.ndarray | None  # traced B motion [T, J, 3]
-    h: np.ndarray | None  # traced H^{t+1}, [S, J, d_h]
-    delta: np.ndarray | None  # traced Δ^{t+1}, [S, J, 3]
+    latents: str  # "zero" or "seeded"
+    seed: int | None
+    steps_traced: int
+    b_s: np.ndarray  # [J-1], G-GRU1's input: b_s_in (retarget) or MLP2(z_s) (generate)
+    z_b: np.ndarray  # [J, d_h], stored or derived
+    z_s: np.ndarray | None  # [d_z], generate only, stored or derived
+    b_s_traced: np.ndarray | None  # the file's b_s of a generate case (a check), if any
+    q_b: np.ndarray | None  # traced B motion [T, J, 3], if the file has it
+    h: np.ndarray | None  # traced H^{t+1}, [S, J, d_h], if traced
+    delta: np.ndarray | None  # traced Δ^{t+1}, [S, J, 3], if traced
+    stored_latents: list = field(default_factory=list)  # the latent keys the file had
 
 
 def load_config(model_dir: Path) -> dict:
@@ -162,11 +190,109 @@ def load_templates(model_dir: Path, config: dict) -> dict[str, np.ndarray]:
     return out
 
 
-def load_cases(path: Path, config: dict, templates: dict, tasks: set[str]) -> list[Case]:
-    """The cases of a traces file whose task runs G-GRU1 and is in `tasks`."""
+_SAMPLER = None
+
+
+def sampler_latents(seed: int, j: int, d_h: int, d_z: int):
+    """(z_s, z_B, z_A) of `seed`, float32: `latents()` of
+    reference/interaug_ref/sampler.py (numpy only; loaded from its file so
+    that the package, which needs PyTorch, is not imported)."""
+    global _SAMPLER
+    if _SAMPLER is None:
+        import importlib.util
+
+        if not SAMPLER_PY.is_file():
+            raise BenchError(f"{SAMPLER_PY}: not found (needed to derive seeded latents)")
+        spec = importlib.util.spec_from_file_location("interaug_sampler", SAMPLER_PY)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        _SAMPLER = mod
+    return _SAMPLER.latents(seed, j, d_h, d_z)
+
+
+def derived_latents(latents: str, seed, j: int, d_h: int, d_z: int) -> dict:
+    """The latents a case's metadata stands for (fixtures/README.md)."""
+    if latents == "seeded":
+        z_s, z_b, z_a = sampler_latents(seed, j, d_h, d_z)
+    else:
+        z_s, z_b, z_a = (
+            np.zeros(d_z, np.float32),
+            np.zeros((j, d_h), np.float32),
+            np.zeros((j, d_h), np.float32),
+        )
+    return {"z_s": z_s, "z_b": z_b, "z_a": z_a}
+
+
+def _latent(handle, keys: set, name: str, what: str, derived: np.ndarray, where: Path, source: str):
+    """The stored latent `<name>.<what>` (which must equal `derived` exactly),
+    else `derived`; and whether it was stored."""
+    key = f"{name}.{what}"
+    if key not in keys:
+        return derived, False
+    t = _tensor(handle, key, derived.shape, where)
+    diff = np.flatnonzero(t.reshape(-1) != derived.reshape(-1))
+    if diff.size:
+        i = int(diff[0])
+        raise BenchError(
+            f"{where}: case {name}: {key} has {float(t.reshape(-1)[i])!r} at flat index {i}, "
+            f"but the metadata implies {float(derived.reshape(-1)[i])!r} ({source})"
+        )
+    return t, True
+
+
+def _case_meta(e, path: Path, templates: dict) -> tuple:
+    """(name, task, template, latents, seed, steps_traced), checked."""
+    if not isinstance(e, dict):
+        raise BenchError(f"{path}: a 'cases' entry is not an object: {e!r}")
+    name = e.get("name")
+    if not isinstance(name, str) or not name:
+        raise BenchError(f"{path}: a case without a name: {e!r}")
+    bad = lambda why: BenchError(f"{path}: case {name}: {why}")  # noqa: E731
+    task, template = e.get("task"), e.get("template")
+    if task not in ("generate", "retarget", "adapt"):
+        raise bad(f"unknown task {task!r}")
+    latents, seed = e.get("latents"), e.get("seed")
+    if latents == "seeded":
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 1 << 64:
+            raise bad(f"latents are `seeded` but `seed` is {seed!r} (must be a u64)")
+    elif latents == "zero":
+        if seed is not None:
+            raise bad(f"latents are `zero` but `seed` is {seed!r} (must be null)")
+    else:
+        raise bad(f"`latents` is {latents!r}, expected \"zero\" or \"seeded\"")
+    steps = e.get("steps_traced", 0)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        raise bad(f"`steps_traced` is {steps!r}, expected an integer >= 0")
+    if template not in templates:
+        raise bad(f"unknown template {template!r}")
+    frames = templates[template].shape[0]
+    if steps > frames:
+        raise bad(f"steps_traced = {steps} exceeds the template's {frames} frames")
+    return name, task, template, latents, seed, steps
+
+
+def load_cases(
+    path: Path,
+    config: dict,
+    templates: dict,
+    tasks: set[str],
+    skeleton_prior,
+    golden: bool,
+) -> list[Case]:
+    """The cases of a traces or calibration file whose task runs G-GRU1 and
+    is in `tasks`.
+
+    Inputs: `b_s_in` (retarget), the latents `z_s` (generate) and `z_b`,
+    derived from the metadata where absent. A generate case's B_s is
+    `skeleton_prior(z_s)` (the numpy MLP2). `golden`: the file is the golden
+    traces, which must have `b_s`, `q_b` and, for `steps_traced > 0`,
+    `ggru1.h` and `ggru1.delta`. Otherwise (calibration) those are optional
+    and read only as checks when present; the intermediates are not read.
+    """
     if not path.is_file():
         raise BenchError(f"{path}: not found")
     j, d = config["joints"], config["hidden"]
+    d_z = int(config.get("skeleton_latent", d))
     cases = []
     with safe_open(path, "np") as f:
         meta = f.metadata() or {}
@@ -176,31 +302,92 @@ def load_cases(path: Path, config: dict, templates: dict, tasks: set[str]) -> li
             entries = json.loads(meta["cases"])
         except json.JSONDecodeError as e:
             raise BenchError(f"{path}: 'cases' metadata is not JSON: {e}") from e
+        if not isinstance(entries, list):
+            raise BenchError(f"{path}: 'cases' metadata is not a JSON array")
         keys = set(f.keys())
+        seen = set()
         for e in entries:
-            name, task, template = e.get("name"), e.get("task"), e.get("template")
+            name, task, template, latents, seed, steps = _case_meta(e, path, templates)
+            if name in seen:
+                raise BenchError(f"{path}: case {name}: the name is used twice")
+            seen.add(name)
+            # Every case's stored latents are checked, whatever the task.
+            derived = derived_latents(latents, seed, j, d, d_z)
+            source = (
+                f"the sampler's value for seed {seed}, docs/SAMPLER.md"
+                if latents == "seeded"
+                else "latents are `zero`"
+            )
+            uses = {"generate": ("z_s", "z_b", "z_a"), "retarget": ("z_b", "z_a")}.get(
+                task, ("z_a",)
+            )
+            got, stored = {}, []
+            for what in uses:
+                got[what], was = _latent(f, keys, name, what, derived[what], path, source)
+                if was:
+                    stored.append(what)
             if task not in tasks:
                 continue
-            if template not in templates:
-                raise BenchError(f"{path}: case {name}: unknown template {template!r}")
             frames = templates[template].shape[0]
-            traced = f"{name}.ggru1.h" in keys
-            s = int(e.get("steps_traced", 0))
+            key = lambda what: f"{name}.{what}"  # noqa: E731
+            has = lambda what: key(what) in keys  # noqa: E731
+            b_s_traced = None
+            if task == "retarget":
+                b_s = _tensor(f, key("b_s_in"), (j - 1,), path)
+                if golden or has("b_s"):
+                    out = _tensor(f, key("b_s"), (j - 1,), path)
+                    if not np.array_equal(out, b_s):
+                        raise BenchError(f"{path}: case {name}: b_s differs from b_s_in")
+            elif task == "generate":
+                b_s = np.asarray(skeleton_prior(got["z_s"]), np.float32)
+                if golden or has("b_s"):
+                    b_s_traced = _tensor(f, key("b_s"), (j - 1,), path)
+            else:
+                raise BenchError(f"{path}: case {name}: task {task} does not run G-GRU1")
+            q_b = (
+                _tensor(f, key("q_b"), (frames, j, 3), path) if golden or has("q_b") else None
+            )
+            # Intermediates: golden only, and only the `steps_traced` the
+            # metadata announces (none with 0).
+            traced = golden and steps > 0
             cases.append(
                 Case(
                     name=name,
                     task=task,
                     template=template,
-                    b_s=_tensor(f, f"{name}.b_s", (j - 1,), path),
-                    z_b=_tensor(f, f"{name}.z_b", (j, d), path),
-                    q_b=_tensor(f, f"{name}.q_b", (frames, j, 3), path),
-                    h=_tensor(f, f"{name}.ggru1.h", (s, j, d), path) if traced else None,
-                    delta=_tensor(f, f"{name}.ggru1.delta", (s, j, 3), path) if traced else None,
+                    latents=latents,
+                    seed=seed,
+                    steps_traced=steps,
+                    b_s=b_s,
+                    z_b=got["z_b"],
+                    z_s=got.get("z_s"),
+                    b_s_traced=b_s_traced,
+                    q_b=q_b,
+                    h=_tensor(f, key("ggru1.h"), (steps, j, d), path) if traced else None,
+                    delta=_tensor(f, key("ggru1.delta"), (steps, j, 3), path) if traced else None,
+                    stored_latents=stored,
                 )
             )
     if not cases:
         raise BenchError(f"{path}: no cases with task in {sorted(tasks)}")
     return cases
+
+
+def load_mlp2(model_dir: Path, config: dict) -> list:
+    """MLP2's four layers (weight [out, in], bias), f32 (MODEL.md §6)."""
+    path = model_dir / "weights.safetensors"
+    if not path.is_file():
+        raise BenchError(f"{path}: not found")
+    d_z = int(config.get("skeleton_latent", config["hidden"]))
+    widths = [d_z, 128, 64, 32, config["joints"] - 1]
+    with safe_open(path, "np") as f:
+        return [
+            (
+                _tensor(f, f"mlp2.{i}.weight", (widths[i + 1], widths[i]), path),
+                _tensor(f, f"mlp2.{i}.bias", (widths[i + 1],), path),
+            )
+            for i in range(4)
+        ]
 
 
 # ----------------------------------------------------------------------------
@@ -233,15 +420,25 @@ class FloatCell:
         return h_next, lin(y, self.head[2])
 
 
+def skeleton_prior(layers: list, z_s: np.ndarray) -> np.ndarray:
+    """MLP2 in float64: `B_s = L4(relu(L3(relu(L2(relu(L1(z_s)))))))`, `[J-1]`."""
+    x = z_s.astype(np.float64)
+    for i, (wt, b) in enumerate(layers):
+        x = x @ wt.astype(np.float64).T + b.astype(np.float64)
+        if i < 3:
+            x = np.maximum(x, 0.0)
+    return x
+
+
 def input_static(case: Case, q_hat: np.ndarray) -> np.ndarray:
     """`[s | q̂⁰ | q̂^{T-1}]`, `[J, 7]` (the columns of X that do not change)."""
     s = np.concatenate([[1.0], case.b_s]).astype(np.float64)[:, None]
     return np.concatenate([s, q_hat[0], q_hat[-1]], axis=1)
 
 
-def rollout(step, case: Case, q_hat: np.ndarray, record: bool = False):
+def rollout(step, case: Case, q_hat: np.ndarray, record: bool = False, keep: int = 3):
     """MODEL.md §3 with `step(X, H) -> (H', Δ)` in float; returns q'_B
-    `[T, J, 3]`, the first three (H', Δ) and, if `record`, every (X, H) fed."""
+    `[T, J, 3]`, the first `keep` (H', Δ) and, if `record`, every (X, H) fed."""
     static = input_static(case, q_hat)
     h = case.z_b.astype(np.float64)
     delta = np.zeros((q_hat.shape[1], 3))
@@ -254,7 +451,7 @@ def rollout(step, case: Case, q_hat: np.ndarray, record: bool = False):
         h, delta = step(x, h)
         h, delta = np.asarray(h, np.float64), np.asarray(delta, np.float64)
         out[t] = q_hat[t] + delta
-        if t < 3:
+        if t < keep:
             first.append((h, delta))
     return out, first, fed
 
@@ -641,6 +838,20 @@ def markdown(report: dict) -> str:
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model-dir", type=Path, default=REPO / "fixtures" / "cmu25-paper")
+    ap.add_argument(
+        "--traces", type=Path, help="golden traces (default: MODEL_DIR/traces.safetensors)"
+    )
+    ap.add_argument(
+        "--calibration",
+        type=Path,
+        help="calibration cases (default: MODEL_DIR/calibration.safetensors)",
+    )
+    ap.add_argument(
+        "--check-inputs",
+        action="store_true",
+        help="only read the cases (deriving absent latents), run the numpy float check and "
+        "build the representative dataset; no TensorFlow/TFLM, nothing written",
+    )
     ap.add_argument("--out", type=Path, default=REPO / "bench" / "tflm" / "out")
     ap.add_argument("--schemes", default="f32,int8,16x8", help="comma list of f32, int8, 16x8")
     ap.add_argument("--no-fold", action="store_true", help="keep W_g as its own layer")
@@ -667,35 +878,67 @@ def main(argv: list[str]) -> int:
     config = load_config(args.model_dir)
     j, d_h = config["joints"], config["hidden"]
     w = load_ggru(args.model_dir, config, 1)
+    mlp2 = load_mlp2(args.model_dir, config)
+    prior = lambda z_s: skeleton_prior(mlp2, z_s)  # noqa: E731
     templates = load_templates(args.model_dir, config)
-    golden = load_cases(args.model_dir / "traces.safetensors", config, templates, tasks)
+    traces_path = args.traces or args.model_dir / "traces.safetensors"
+    calib_path = args.calibration or args.model_dir / "calibration.safetensors"
+    golden = load_cases(traces_path, config, templates, tasks, prior, golden=True)
     calib = load_cases(
-        args.model_dir / "calibration.safetensors", config, templates, {"retarget", "generate"}
+        calib_path, config, templates, {"retarget", "generate"}, prior, golden=False
     )
     if {c.name for c in golden} & {c.name for c in calib}:
         raise BenchError("calibration and golden cases overlap")
-    args.out.mkdir(parents=True, exist_ok=True)
     print(f"model {args.model_dir.name}: J={j} d_h={d_h} d_in={w.inputs}; G-GRU1 (B, cond = s)")
     frames = sum(templates[c.template].shape[0] for c in golden)
-    print(f"golden retarget cases: {len(golden)}, {frames} frames")
+    print(f"golden retarget cases: {len(golden)}, {frames} frames ({traces_path})")
+    for what, cs in (("golden", golden), ("calibration", calib)):
+        derived = sum(1 for c in cs if len(c.stored_latents) < (3 if c.task == "generate" else 2))
+        print(
+            f"{what} cases: {len(cs)} ({sum(c.task == 'generate' for c in cs)} generate), "
+            f"{sum(c.latents == 'seeded' for c in cs)} seeded; latents derived from the metadata "
+            f"in {derived}; q_b traced in {sum(c.q_b is not None for c in cs)}; "
+            f"G-GRU1 steps traced in {sum(c.h is not None for c in cs)}"
+        )
 
-    # 1. The float path against the traces (numpy, unfolded, float64).
+    # 1. The float path: numpy (unfolded, float64) against whatever the files
+    # traced, and the representative dataset from the calibration inputs.
     cell = FloatCell(w)
     worst = 0.0
+    worst_bs = 0.0
+    compared = {"golden": 0, "calibration": 0}
     representative = []
+    for c in golden + calib:
+        if c.b_s_traced is not None:
+            off = float(np.abs(c.b_s.astype(np.float64) - c.b_s_traced).max())
+            worst_bs = max(worst_bs, off)
+            if off > MLP2_TOLERANCE:
+                raise BenchError(f"{c.name}: numpy MLP2 is {off:.3g} off the traced b_s")
     for c in calib:
         q, _, fed = rollout(cell.step, c, templates[c.template], record=True)
-        worst = max(worst, float(np.abs(q - c.q_b).max()))
+        if c.q_b is not None:
+            worst = max(worst, float(np.abs(q - c.q_b).max()))
+            compared["calibration"] += 1
         representative += fed[:: args.rep_stride]
     for c in golden:
-        q, first, _ = rollout(cell.step, c, templates[c.template])
+        steps = 0 if c.h is None else c.h.shape[0]
+        q, first, _ = rollout(cell.step, c, templates[c.template], keep=steps)
         worst = max(worst, float(np.abs(q - c.q_b).max()))
-        if c.h is not None:
-            for t, (h, dl) in enumerate(first[: c.h.shape[0]]):
-                worst_h = float(np.abs(h - c.h[t]).max())
-                if worst_h > 1e-4:
-                    raise BenchError(f"{c.name}: numpy H^{t + 1} off the trace by {worst_h:.3g}")
-    print(f"numpy float rollout vs traced q_b (golden + calibration): max |Δ| = {worst:.3g} m")
+        compared["golden"] += 1
+        for t, (h, dl) in enumerate(first):
+            worst_h = float(np.abs(h - c.h[t]).max())
+            if worst_h > TRACE_TOLERANCE:
+                raise BenchError(f"{c.name}: numpy H^{t + 1} off the trace by {worst_h:.3g}")
+            worst_d = float(np.abs(dl - c.delta[t]).max())
+            if worst_d > TRACE_TOLERANCE:
+                raise BenchError(f"{c.name}: numpy Δ^{t + 1} off the trace by {worst_d:.3g}")
+    print(
+        f"numpy float rollout vs traced q_b ({compared['golden']} golden + "
+        f"{compared['calibration']} of {len(calib)} calibration cases that have q_b): "
+        f"max |Δ| = {worst:.3g} m"
+    )
+    if any(c.b_s_traced is not None for c in golden + calib):
+        print(f"numpy MLP2 vs traced b_s (generate cases): max |Δ| = {worst_bs:.3g}")
     if worst > FLOAT_TOLERANCE_M:
         raise BenchError(
             f"numpy float path is {worst:.3g} m off the traces (> {FLOAT_TOLERANCE_M})"
@@ -703,6 +946,15 @@ def main(argv: list[str]) -> int:
     print(
         f"representative dataset: {len(representative)} (X, H) pairs from {len(calib)} calibration cases"
     )
+    if args.check_inputs:
+        xs = np.stack([x for x, _ in representative])
+        hs = np.stack([h for _, h in representative])
+        print(
+            f"check-inputs: X {xs.shape} in [{xs.min():.4g}, {xs.max():.4g}], "
+            f"H {hs.shape} in [{hs.min():.4g}, {hs.max():.4g}]; stopping before TensorFlow"
+        )
+        return 0
+    args.out.mkdir(parents=True, exist_ok=True)
 
     import tensorflow as tf
 
@@ -781,6 +1033,9 @@ def main(argv: list[str]) -> int:
         "inputs": w.inputs,
         "golden_cases": [c.name for c in golden],
         "calibration_cases": [c.name for c in calib],
+        "traces_file": str(traces_path),
+        "calibration_file": str(calib_path),
+        "float_check_calibration_cases_with_q_b": compared["calibration"],
         "representative_pairs": len(representative),
         "float_check_numpy_max_m": worst,
         "float_check_tf_max_m": worst_tf,
