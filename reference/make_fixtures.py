@@ -25,7 +25,7 @@ from safetensors.numpy import save_file as save_np
 from safetensors.torch import load_file, save_file
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from interaug_ref import data, dataset, sampler  # noqa: E402
+from interaug_ref import data, dataset, report, sampler  # noqa: E402
 from interaug_ref.model import InterAug  # noqa: E402
 from interaug_ref.train import evaluate, train  # noqa: E402
 
@@ -140,11 +140,24 @@ def calibration_cases(ds):
     return cases
 
 
+#: The golden cases whose G-GRU intermediates (steps 0..STEPS_TRACED-1) are stored; the
+#: rest store inputs and outputs only (tests compare intermediates where present). One
+#: case per task and latent kind keeps the check of every gate while fixtures/ stays small.
+TRACED = {"retarget-pull-u1.25-zero", "retarget-handshake-u0.75-seed11", "generate-pull-seed106",
+          "adapt-pull-uniform0.80-zero"}
+
+
 @torch.no_grad()
-def write_traces(model, cfg, ds, templates, path, cases=None):
+def write_traces(model, cfg, ds, templates, path, cases=None, inputs_only=False):
+    """Write golden traces (or, with `inputs_only`, the calibration inputs).
+
+    Latents are not stored: `latents` + `seed` name them (zeros, or docs/SAMPLER.md), and
+    the Rust reader derives them. Calibration files hold only what a case needs as input
+    (`b_s_in`, `q_b_in`); the exporter computes the activations through its float path."""
     J, d_h, d_z = cfg["joints"], cfg["hidden"], cfg["skeleton_latent"]
     tensors, meta = {}, []
     for name, task, tpl, lat, seed, words, arg in (cases if cases is not None else trace_cases(ds)):
+        steps = STEPS_TRACED if (name in TRACED and not inputs_only) else 0
         if lat == "seeded":
             z_s, z_b, z_a = sampler.latents(seed, J, d_h, d_z)
         else:
@@ -159,27 +172,26 @@ def write_traces(model, cfg, ds, templates, path, cases=None):
         else:
             if task == "generate":
                 b_s = model.decode_bs(torch.tensor(z_s).unsqueeze(0))
-                t["z_s"] = torch.tensor(z_s)
             else:
                 b_s = torch.tensor(arg).unsqueeze(0)
                 t["b_s_in"] = b_s[0]
-            t["z_b"] = torch.tensor(z_b)
-            q_b, tr1 = model.retarget_b(torch.tensor(z_b).unsqueeze(0), b_s, qb_hat, STEPS_TRACED)
-            t["b_s"] = b_s[0]
-            for k, v in tr1.items():
-                t[f"ggru1.{k}"] = torch.stack([x[0] for x in v])
-        c_b = model.condition(q_b)
-        q_a, tr2 = model.adapt_a(torch.tensor(z_a).unsqueeze(0), c_b, qa_hat, STEPS_TRACED)
-        t["z_a"] = torch.tensor(z_a)
-        t["q_b"] = q_b[0]
-        t["c_b"] = c_b[0]
-        t["q_a"] = q_a[0]
-        for k, v in tr2.items():
-            t[f"ggru2.{k}"] = torch.stack([x[0] for x in v])
+            if not inputs_only:
+                q_b, tr1 = model.retarget_b(torch.tensor(z_b).unsqueeze(0), b_s, qb_hat, steps)
+                t["b_s"] = b_s[0]
+                for k, v in tr1.items():
+                    t[f"ggru1.{k}"] = torch.stack([x[0] for x in v])
+        if not inputs_only:
+            c_b = model.condition(q_b)
+            q_a, tr2 = model.adapt_a(torch.tensor(z_a).unsqueeze(0), c_b, qa_hat, steps)
+            t["q_b"] = q_b[0]
+            t["c_b"] = c_b[0]
+            t["q_a"] = q_a[0]
+            for k, v in tr2.items():
+                t[f"ggru2.{k}"] = torch.stack([x[0] for x in v])
         for k, v in t.items():
             tensors[f"{name}.{k}"] = v.detach().to(torch.float32).clone().contiguous()
         meta.append({"name": name, "task": task, "template": tpl, "latents": lat, "seed": seed,
-                     "scale": words, "steps_traced": STEPS_TRACED})
+                     "scale": words, "steps_traced": steps})
     save_file(tensors, path, metadata={"cases": json.dumps(meta)})
     return len(meta)
 
@@ -195,123 +207,53 @@ def cpu_name():
     return platform.processor() or platform.machine()
 
 
-PROBE_SCALES = (0.65, 0.8, 0.9, 1.1, 1.2, 1.3)
+BUDGET_MIN = {  # training minutes per split (one torch thread each)
+    "cmu25-small": {"random": 25, "cross-scale": 6, "cross": 5},
+    "cmu25-paper": {"random": 60, "cross-scale": 8, "cross": 6},
+}
 
 
-@torch.no_grad()
-def scale_response(model, cfg, templates):
-    out = {}
-    parents = cfg["parents"]
-    for tpl, (_, qb) in templates.items():
-        lb = data.bone_lengths(qb[0].astype(np.float64), parents)
-        nz = lb > 1e-6
-        ratios = []
-        for s in PROBE_SCALES:
-            b_s = torch.tensor(np.where(nz, s, 1.0), dtype=torch.float32).unsqueeze(0)
-            q, _ = model.retarget_b(torch.zeros(1, cfg["joints"], cfg["hidden"]), b_s,
-                                    torch.tensor(qb).unsqueeze(0))
-            ratios.append(float((data.bone_lengths(q[0].numpy().astype(np.float64), parents)[:, nz]
-                                 / lb[nz]).mean()))
-        out[tpl] = ratios
-    return out
+#: peak learning rate per model (cosine decay over the budget). The small model's decoders
+#: underfit at 1e-3 (B's bone ratio stalled at 82 % of the asked change).
+LR_PEAK = {"cmu25-small": 2e-3, "cmu25-paper": 1e-3}
 
 
-SCALE_HEADING = "## Does B follow B_s? (shipped model, zero latents, uniform scales)"
+def budget_for(name, split, override):
+    if override is not None:
+        return 60 * override
+    b = BUDGET_MIN[name]
+    return 60 * b.get(split, b["cross"])
 
 
-def baseline_rows(cfg, ds, splits, templates):
-    """E_r / E_b / JPD of the unchanged template against the same test targets."""
-    parents = cfg["parents"]
-    rows = []
-    for split, (_, test) in splits.items():
-        er, eb, jpd = [], [], []
-        for i in test:
-            qa_t, qb_t = (np.asarray(ds[k][i], dtype=np.float64) for k in ("q_a", "q_b"))
-            qa_h, qb_h = (np.asarray(x, dtype=np.float64) for x in templates[ds["template"][i]])
-            er.append(0.5 * (np.linalg.norm(qa_h - qa_t, axis=-1).mean() + np.linalg.norm(qb_h - qb_t, axis=-1).mean()))
-            la, lb = data.bone_lengths(qa_t[0], parents), data.bone_lengths(qb_t[0], parents)
-            nz = la > 1e-6
-            eb.append(0.5 * (np.abs(data.bone_lengths(qa_h, parents) - la)[:, nz].mean()
-                             + np.abs(data.bone_lengths(qb_h, parents) - lb)[:, nz].mean()))
-            jpd.append(np.mean([np.abs(np.linalg.norm(qa_h[:, a] - qb_h[:, b], axis=-1)
-                                       - np.linalg.norm(qa_t[:, a] - qb_t[:, b], axis=-1)).mean()
-                                for a, b in cfg["contact_pairs"]]))
-        rows.append(f"| {split} | {1000 * np.mean(er):.1f} | {1000 * np.mean(eb):.1f} | {1000 * np.mean(jpd):.1f} |")
-    return rows
-
-
-def scale_section(model, cfg, templates, ds, splits):
-    lines = [SCALE_HEADING, "",
-             "Mean ratio of B's generated bone lengths to its template lengths, over frames and "
-             "non-zero bones (1.0 = the template unchanged; the target is the scale):", "",
-             "| template | " + " | ".join(f"{s:.2f}" for s in PROBE_SCALES) + " |",
-             "|---|" + "---|" * len(PROBE_SCALES)]
-    for tpl, ratios in scale_response(model, cfg, templates).items():
-        lines.append(f"| {tpl} | " + " | ".join(f"{r:.3f}" for r in ratios) + " |")
-    lines += ["", "For scale, the unchanged template (no retargeting at all) scores against the "
-              "same test targets:", "", "| split | E_r (mm) | E_b (mm) | JPD (mm) |", "|---|---|---|---|"]
-    return lines + baseline_rows(cfg, ds, splits, templates) + [""]
-
-
-def refresh_scale_section(path, model, cfg, templates, ds, splits):
-    """Rewrite (or append) the scale-response section of an existing REPORT.md."""
-    text = open(path).read() if os.path.exists(path) else ""
-    head, sep, rest = text.partition(SCALE_HEADING)
-    tail = ""
-    if sep:
-        nxt = rest.find("\n## ")
-        mach = rest.find("\nMachine:")
-        cut = min([x for x in (nxt, mach) if x >= 0], default=-1)
-        tail = rest[cut:] if cut >= 0 else ""
-    else:
-        head = text.rstrip("\n") + "\n\n"
-    with open(path, "w") as f:
-        f.write(head + "\n".join(scale_section(model, cfg, templates, ds, splits)) + "\n" + tail)
-
-
-def write_report(path, cfg, ds, splits, results, imesh_stats, model, templates):
-    lines = [f"# {cfg['name']}: training and float accuracy", "",
-             f"J={cfg['joints']}, d_h={cfg['hidden']}, d_z={cfg['skeleton_latent']}, "
-             f"d_c={cfg['condition']}, k_t={cfg['temporal_kernel']}.", "",
-             "## Data", "",
-             f"{len(ds['template'])} clips: the four CMU base pairs (handshake 18_01+19_01, "
-             "high five 20_11+21_11, pull 18_03+19_03, stumble 22_12+23_12; A = the first subject, "
-             "B = the second), each with 11 uniform scalings of B (0.75 … 1.25 step 0.05) and "
-             "10 upper-body bones × 10 single-bone scalings, solved by the InteractionMesh-style "
-             "optimisation of `reference/interaug_ref/imesh.py`.", "",
-             f"InteractionMesh solve time: {imesh_stats['mean']:.2f} s per clip on average "
-             f"({imesh_stats['per_frame_ms']:.1f} ms per frame, {imesh_stats['total']:.0f} s for all "
-             f"clips, one core each of 2 processes, {cpu_name()}); the paper quotes ~120 s per "
-             "optimisation (with manual weight tuning).", "",
-             "## Results (retargeting, B_s given, zero latents, against the InteractionMesh targets)", "",
-             "| split | train clips | test clips | epochs | training time | E_r (mm) | E_b (mm) | JPD (mm) |",
-             "|---|---|---|---|---|---|---|---|"]
-    for split, r in results.items():
-        lines.append(f"| {split} | {len(splits[split][0])} | {len(splits[split][1])} | "
-                     f"{r['train']['warmup_epochs']} uniform-only + {r['train']['epochs']} | "
-                     f"{r['train']['seconds'] / 60:.1f} min | {r['eval']['E_r_mm']:.1f} | "
-                     f"{r['eval']['E_b_mm']:.1f} | {r['eval']['JPD_mm']:.1f} |")
-    lines += [""] + scale_section(model, cfg, templates, ds, splits)
-    lines += ["", f"Machine: {cpu_name()}, {results['random']['train']['machine']}.",
-              "E_r and E_b are averaged over A and B (E_b over non-zero bones; A against its own "
-              "lengths, B against the target lengths); JPD over the contact pairs "
-              f"{cfg['contact_pairs']} ([A joint, B joint]).", "",
-              "The shipped weights (`weights.safetensors`) are the model trained on the random "
-              "split; the cross-scale model is trained only for this report.", ""]
-    for split, r in results.items():
-        lines.append(f"Loss per epoch ({split}): " + ", ".join(f"{x:.4f}" for x in r["train"]["loss"]))
-        lines.append("")
-    with open(path, "w") as f:
-        f.write("\n".join(lines))
+def header_lines(cfg, ds, imesh_stats):
+    return [f"# {cfg['name']}: training and motion quality", "",
+            f"J={cfg['joints']}, d_h={cfg['hidden']}, d_z={cfg['skeleton_latent']}, "
+            f"d_c={cfg['condition']}, k_t={cfg['temporal_kernel']}.", "",
+            "## Data", "",
+            f"{len(ds['template'])} clips: the four CMU base pairs (handshake 18_01+19_01, "
+            "high five 20_11+21_11, pull 18_03+19_03, stumble 22_12+23_12; A = the first subject, "
+            "B = the second), each with 11 uniform scalings of B (0.75 … 1.25 step 0.05; bones "
+            "of length 0 keep scale 1) and 10 upper-body bones × 10 single-bone scalings, solved "
+            "by the InteractionMesh-style optimisation of `reference/interaug_ref/imesh.py`.", "",
+            f"InteractionMesh solve time: {imesh_stats['mean']:.2f} s per clip on average "
+            f"({imesh_stats['per_frame_ms']:.1f} ms per frame, {imesh_stats['total']:.0f} s for all "
+            f"clips, one core each of 2 processes, {cpu_name()}); the paper quotes ~120 s per "
+            "optimisation (with manual weight tuning).", "",
+            "The shipped weights (`weights.safetensors`) are the model trained on the random "
+            "split; the other splits' models are trained only for this report.", ""]
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", choices=list(MODELS), action="append")
-    ap.add_argument("--traces-only", action="store_true")
-    ap.add_argument("--epochs", type=int, default=None)
-    ap.add_argument("--budget-min", type=float, default=None, help="stop training after this long")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--traces-only", action="store_true",
+                    help="reuse weights.safetensors; rewrite traces and calibration inputs only")
+    ap.add_argument("--split", action="append",
+                    help="train these splits (default: all; 'random' is always trained, it ships)")
+    ap.add_argument("--budget-min", type=float, default=None,
+                    help="training minutes per split (default: BUDGET_MIN); the schedule spans it")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (1 leaves a core free)")
+    ap.add_argument("--no-report", action="store_true")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     pairs, names, parents = data.load_pairs()
@@ -332,32 +274,31 @@ def main():
             tpl[f"{k}.q_a"] = np.ascontiguousarray(qa, dtype=np.float32)
             tpl[f"{k}.q_b"] = np.ascontiguousarray(qb, dtype=np.float32)
         save_np(tpl, os.path.join(out, "templates.safetensors"))
-        small = name == "cmu25-small"
-        epochs = args.epochs or (40 if small else 12)
-        budget = 60 * (args.budget_min or (15 if small else 45))
         if args.traces_only:
             model = InterAug(cfg)
             load_inference_weights(model, os.path.join(out, "weights.safetensors"))
+            model.identity_input_norm()
             model.eval()
-            refresh_scale_section(os.path.join(out, "REPORT.md"), model, cfg, pairs, ds, splits)
         else:
-            results = {}
-            model = None
-            for split in ("random", "cross-scale"):
-                m, info = train(cfg, ds, pairs, splits[split][0], epochs, budget)
-                ev = evaluate(m, cfg, ds, pairs, splits[split][1])
-                print(name, split, ev, flush=True)
-                results[split] = {"train": info, "eval": ev}
-                if split == "random":
-                    model = m
-                    save_file(m.inference_state_dict(), os.path.join(out, "weights.safetensors"))
-                    torch.save(m.state_dict(), os.path.join(CACHE, f"{name}-full.pt"))
-            write_report(os.path.join(out, "REPORT.md"), cfg, ds, splits, results, imesh_stats,
-                         model, pairs)
+            wanted = args.split or list(splits)
+            wanted = ["random"] + [s for s in wanted if s != "random"]
+            models, infos = {}, {}
+            for split in wanted:
+                ck = os.path.join(CACHE, f"{name}-{split}.ckpt")
+                m, info = train(cfg, ds, pairs, splits[split][0], budget_for(name, split, args.budget_min),
+                                log=lambda x: print(x, flush=True), checkpoint=ck, lr=LR_PEAK[name])
+                models[split], infos[split] = m, info
+                print(name, split, evaluate(m, cfg, ds, pairs, splits[split][1]), flush=True)
+            model = models["random"]
+            save_file(model.inference_state_dict(), os.path.join(out, "weights.safetensors"))
+            if not args.no_report:
+                machine = f"{cpu_name()}, {infos['random']['machine']}"
+                report.write(os.path.join(out, "REPORT.md"), cfg, ds, splits, models, infos, pairs,
+                             header_lines(cfg, ds, imesh_stats), machine)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "traces.safetensors"))
         print(f"{name}: {n} trace cases written", flush=True)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "calibration.safetensors"),
-                         calibration_cases(ds))
+                         calibration_cases(ds), inputs_only=True)
         print(f"{name}: {n} calibration cases written", flush=True)
 
 

@@ -93,7 +93,11 @@ def build(cache_path, processes=2):
 
 
 def splits(ds, seed=0):
-    """{'random': (train_idx, test_idx), 'cross-scale': (train_idx, test_idx)} (paper §5.1)."""
+    """{'random', 'cross-scale', 'cross-<template>'...: (train_idx, test_idx)} (paper §5.1).
+
+    random: 80 / 20 of all clips. cross-scale: train on scales within 0.95–1.05, test on
+    scales ≤ 0.85 or ≥ 1.15. cross-<t> (cross-interaction): train on the other three
+    templates, test on every clip of template t."""
     n = len(ds["template"])
     rng = np.random.default_rng(seed)
     perm = rng.permutation(n)
@@ -101,8 +105,12 @@ def splits(ds, seed=0):
     scale = np.array(ds["scale"], dtype=np.float64)
     tr = [i for i in range(n) if 0.95 - 1e-9 <= scale[i] <= 1.05 + 1e-9]
     te = [i for i in range(n) if scale[i] <= 0.85 + 1e-9 or scale[i] >= 1.15 - 1e-9]
-    return {"random": (sorted(perm[:k].tolist()), sorted(perm[k:].tolist())),
-            "cross-scale": (tr, te)}
+    out = {"random": (sorted(perm[:k].tolist()), sorted(perm[k:].tolist())),
+           "cross-scale": (tr, te)}
+    for t in sorted(set(ds["template"])):
+        out[f"cross-{t}"] = ([i for i in range(n) if ds["template"][i] != t],
+                             [i for i in range(n) if ds["template"][i] == t])
+    return out
 
 
 if __name__ == "__main__":

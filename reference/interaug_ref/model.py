@@ -39,7 +39,15 @@ class MLP1(nn.Module):
 
 
 class GGRU(nn.Module):
-    """G-GRU cell + output head (MODEL.md §2)."""
+    """G-GRU cell + output head (MODEL.md §2).
+
+    Training-side input normalisation: the cell sees `X · in_scale + in_shift` per input
+    channel. Both are fixed buffers (not learned) and fold exactly into `x_{r,u,c}` when
+    the inference weights are saved (`folded_x`), so the saved weights follow MODEL.md and
+    take the raw inputs. G-GRU1 uses it to feed 10·(s − 1) instead of s ≈ 1 ± 0.25 (a raw
+    s is almost a constant, and B was slow to follow it) and both decoders feed 10·Δ (Δ is
+    centimetres in metres' units).
+    """
 
     def __init__(self, J, d_in, d_h, adjacency):
         super().__init__()
@@ -49,12 +57,29 @@ class GGRU(nn.Module):
         self.x_r, self.x_u, self.x_c = (nn.Linear(d_in, d_h) for _ in range(3))
         self.h_r, self.h_u, self.h_c = (nn.Linear(d_h, d_h) for _ in range(3))
         self.head = nn.ModuleList([nn.Linear(d_h, d_h), nn.Linear(d_h, d_h), nn.Linear(d_h, 3)])
+        self.register_buffer("in_scale", torch.ones(d_in), persistent=False)
+        self.register_buffer("in_shift", torch.zeros(d_in), persistent=False)
         with torch.no_grad():
             self.head[2].weight.mul_(0.1)
             self.head[2].bias.zero_()
 
+    def set_input_norm(self, scale, shift):
+        self.in_scale.copy_(torch.as_tensor(scale, dtype=torch.float32))
+        self.in_shift.copy_(torch.as_tensor(shift, dtype=torch.float32))
+
+    def folded_x(self):
+        """(weight, bias) of x_r, x_u, x_c with the input normalisation folded in:
+        W·(x·a + b) + c = (W·diag(a))·x + (W·b + c)."""
+        out = []
+        for lin in (self.x_r, self.x_u, self.x_c):
+            w = lin.weight * self.in_scale[None, :]
+            b = lin.bias + lin.weight @ self.in_shift
+            out.append((w, b))
+        return out
+
     def cell(self, X, H):
-        """X [B, J, d_in], H [B, J, d_h] → (H', r, u, c)."""
+        """X [B, J, d_in], H [B, J, d_h] → (H', r, u, c). The reference form (traces)."""
+        X = X * self.in_scale + self.in_shift
         G = torch.matmul(self.adjacency, torch.matmul(H, self.w_g.t()))
         r = torch.sigmoid(self.x_r(X) + self.h_r(G))
         u = torch.sigmoid(self.x_u(X) + self.h_u(G))
@@ -66,6 +91,8 @@ class GGRU(nn.Module):
 
     def rollout(self, z, cond, q_hat, trace_steps=0):
         """MODEL.md §3. z [B,J,d_h], cond [B,J,c], q_hat [B,T,J,3] → q' [B,T,J,3] (+ trace)."""
+        if trace_steps == 0:
+            return self.rollout_fast(z, cond, q_hat), {}
         B, T, J, _ = q_hat.shape
         H = z
         delta = torch.zeros(B, J, 3, dtype=q_hat.dtype, device=q_hat.device)
@@ -82,6 +109,37 @@ class GGRU(nn.Module):
                     trace[k].append(v)
         return torch.stack(frames, dim=1), trace
 
+    def rollout_fast(self, z, cond, q_hat):
+        """The same rollout with fewer operations per step (training and evaluation): the
+        three input and three hidden linears each run as one matrix product, and the input
+        term of the constant channels (cond, q̂⁰, q̂^{T−1}) is computed once per clip.
+        Equal to `rollout` up to float rounding (checked by `check_fast_rollout`)."""
+        B, T, J, _ = q_hat.shape
+        d_h = self.w_g.shape[0]
+        (wr, br), (wu, bu), (wc, bc) = self.folded_x()
+        w_x = torch.cat([wr, wu, wc], 0)                       # [3 d_h, d_in]
+        b_x = torch.cat([br, bu, bc], 0)
+        w_h = torch.cat([self.h_r.weight, self.h_u.weight, self.h_c.weight], 0)
+        b_h = torch.cat([self.h_r.bias, self.h_u.bias, self.h_c.bias], 0)
+        n_const = w_x.shape[1] - 3
+        const = torch.cat([cond, q_hat[:, 0], q_hat[:, T - 1]], dim=-1)
+        x_const = torch.addmm(b_x, const.reshape(-1, n_const), w_x[:, :n_const].t()).reshape(B, J, -1)
+        w_d = w_x[:, n_const:].t()                             # [3, 3 d_h]
+        # (A·(H W_gᵀ)) W_hᵀ = A·(H (W_h W_g)ᵀ): one product per step instead of two
+        w_hg = (w_h @ self.w_g).t()                           # [d_h, 3 d_h]
+        H = z
+        delta = torch.zeros(B, J, 3, dtype=q_hat.dtype, device=q_hat.device)
+        frames = []
+        for t in range(T):
+            gx = x_const + delta @ w_d
+            gh = torch.matmul(self.adjacency, H @ w_hg) + b_h
+            ru = torch.sigmoid(gx[..., :2 * d_h] + gh[..., :2 * d_h])
+            r, u = ru[..., :d_h], ru[..., d_h:]
+            c = torch.tanh(gx[..., 2 * d_h:] + r * gh[..., 2 * d_h:])
+            H = c + u * (H - c)
+            delta = self.out(H)
+            frames.append(delta)
+        return q_hat + torch.stack(frames, dim=1)
 
 class STGCNBlock(nn.Module):
     """One ST-GCN block (MODEL.md §4), tensors [B, T, J, C]."""
@@ -111,6 +169,23 @@ class STGCNBlock(nn.Module):
         y = self.tconv(s.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)   # [B, T', J, C]
         return self.drop(self._bn(self.bn2, y))
 
+    @staticmethod
+    def _bn_groups(bn, xs):
+        """BatchNorm in training over several groups of clips at once (each [B_k, T_k, J, C],
+        T_k differing): the batch statistics are those of all groups together."""
+        C = xs[0].shape[-1]
+        flat = torch.cat([x.reshape(-1, C) for x in xs], 0)
+        out = F.batch_norm(flat, bn.running_mean, bn.running_var, bn.weight, bn.bias,
+                           training=True, momentum=bn.momentum, eps=bn.eps)
+        sizes = [x.numel() // C for x in xs]
+        return [o.reshape(x.shape) for o, x in zip(out.split(sizes, 0), xs)]
+
+    def forward_groups(self, xs, A_n):
+        ss = [F.relu(torch.einsum("ij,btjc->btic", A_n, x @ self.w) + x @ self.u + self.b) for x in xs]
+        ss = [F.relu(s) for s in self._bn_groups(self.bn1, ss)]
+        ys = [self.tconv(s.permute(0, 3, 1, 2)).permute(0, 2, 3, 1) for s in ss]
+        return [self.drop(y) for y in self._bn_groups(self.bn2, ys)]
+
 
 class STGCN(nn.Module):
     """Five blocks, strides 1,2,2,2,1, then the mean over time → [B, J, C_last]."""
@@ -127,6 +202,17 @@ class STGCN(nn.Module):
             x = blk(x, self.adjacency)
         return x.mean(dim=1)
 
+    def forward_groups(self, xs):
+        """Training forward over groups of clips of different lengths whose BatchNorm batch
+        statistics are taken over all groups together; [mean over time] per group."""
+        for blk in self.blocks:
+            xs = blk.forward_groups(xs, self.adjacency)
+        return [x.mean(dim=1) for x in xs]
+
+
+COND_GAIN = 10.0
+DELTA_GAIN = 10.0
+
 
 class InterAug(nn.Module):
     def __init__(self, cfg):
@@ -142,14 +228,35 @@ class InterAug(nn.Module):
         self.ggru2 = GGRU(J, d_c + 9, d_h, adj)
         self.stgcn3 = STGCN(3, [d_c] * 5, strides, k_t, adj, dropout=0.1)
         # training side
-        enc = [32, 64, 128, d_h, d_h]
+        # the posterior encoders are training-only and only shape the latents' spread: narrow
+        # channels (their temporal convolutions at 128–256 channels were most of a step)
+        enc = [16, 32, 32, 64, 64]
         self.mlp1 = MLP1(J, d_z)
         self.stgcn1 = STGCN(4, enc, strides, k_t, adj, dropout=0.1)
-        self.fc1 = nn.Linear(d_h + 6, 2 * d_h)
+        self.fc1 = nn.Linear(enc[-1] + 6, 2 * d_h)
         self.stgcn2 = STGCN(3, enc, strides, k_t, adj, dropout=0.1)
-        self.fc2 = nn.Sequential(nn.Linear(d_h + d_c + 6, d_h), nn.ReLU(), nn.Linear(d_h, 2 * d_h))
+        # training only: B_s read back from c_B. Without it c_B carried too little of B's
+        # skeleton (its only signal was G-GRU2's loss, through a decoder that first learns to
+        # output nothing) and A never adapted: with this head, or with an oracle condition,
+        # G-GRU2 learns; with c_B alone A's error stayed at the template's.
+        self.cond_head = nn.Linear(J * d_c, J - 1)
+        self.fc2 = nn.Sequential(nn.Linear(enc[-1] + d_c + 6, d_h), nn.ReLU(), nn.Linear(d_h, 2 * d_h))
         with torch.no_grad():  # the prior decoder starts at the template skeleton
             self.mlp2[3].bias.fill_(1.0)
+        # training-side input normalisation of the decoders (folded into x_* when saved):
+        # G-GRU1's channel 0 is s → 10·(s − 1); both decoders' Δ channels (the last three) × 10
+        sc1, sh1 = torch.ones(10), torch.zeros(10)
+        sc1[0], sh1[0] = COND_GAIN, -COND_GAIN
+        sc1[-3:] = DELTA_GAIN
+        self.ggru1.set_input_norm(sc1, sh1)
+        sc2 = torch.ones(d_c + 9)
+        sc2[-3:] = DELTA_GAIN
+        self.ggru2.set_input_norm(sc2, torch.zeros(d_c + 9))
+
+    def identity_input_norm(self):
+        """For weights loaded from a saved file: those already take the raw inputs."""
+        for g in (self.ggru1, self.ggru2):
+            g.set_input_norm(torch.ones_like(g.in_scale), torch.zeros_like(g.in_shift))
 
     # ---- inference side (MODEL.md §1–§5) ----
     def decode_bs(self, z_s):
@@ -177,7 +284,11 @@ class InterAug(nn.Module):
     def inference_state_dict(self):
         keep = ("mlp2.", "ggru1.", "ggru2.", "stgcn3.")
         out = {}
-        for k, v in self.state_dict().items():
+        sd = dict(self.state_dict())
+        for name in ("ggru1", "ggru2"):   # the input normalisation folds into x_* (MODEL.md keys)
+            for lin, (w, b) in zip(("x_r", "x_u", "x_c"), getattr(self, name).folded_x()):
+                sd[f"{name}.{lin}.weight"], sd[f"{name}.{lin}.bias"] = w, b
+        for k, v in sd.items():
             if not k.startswith(keep) or k.endswith("num_batches_tracked"):
                 continue
             if k.endswith("tconv.weight"):
@@ -189,10 +300,11 @@ class InterAug(nn.Module):
     #: Probability that a training batch decodes from z = 0 (the prior mean) instead of a
     #: posterior sample. Zero latents are the default at inference (MODEL.md §5); training on
     #: them directly makes the decoders carry B_s (and c_B) rather than the posterior latent.
-    ZERO_LATENT_P = 0.5
+    ZERO_LATENT_P = 0.7
 
-    def _sample(self, mu, logvar):
-        if self.training and torch.rand(()) < self.ZERO_LATENT_P:
+    def _sample(self, mu, logvar, zero_p=None):
+        p = self.ZERO_LATENT_P if zero_p is None else zero_p
+        if self.training and torch.rand(()) < p:
             return torch.zeros_like(mu)
         return mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
 
@@ -207,42 +319,87 @@ class InterAug(nn.Module):
         kl = 0.5 * (mu.pow(2) + logvar.exp() - 1.0 - logvar)
         return kl.reshape(kl.shape[0], -1).sum(-1).mean()
 
-    def forward_train(self, b_s, qa_hat, qb_hat, qa, qb):
+    def forward_train(self, b_s, qa_hat, qb_hat, qa, qb, qb_others=()):
+        """Training forward. `qb_others`: B motions of clips of the other templates (one
+        tensor [n, T_k, J, 3] per template), which ST-GCN3's BatchNorm takes into its batch
+        statistics (see `STGCN.forward_groups`). A batch holds one template (its clips share
+        T); with that template's statistics alone, training normalised c_B differently from
+        inference (running statistics over all templates) and G-GRU2 saw a condition at
+        inference that it never saw in training.
+
+        A batch decodes from zero latents with probability ZERO_LATENT_P, drawn per batch
+        and per character; such a batch skips that character's posterior encoder (and its
+        KL), which is most of a step's arithmetic."""
         B, T, J, _ = qa.shape
         mu_s, lv_s = self.mlp1(b_s)
-        b_rec = self.decode_bs(self._sample(mu_s, lv_s))
-        s = self.per_joint_scale(b_s)                                # [B,J,1]
-        x1 = torch.cat([qb - qb_hat, s.unsqueeze(1).expand(B, T, J, 1)], dim=-1)
-        e1 = torch.cat([self.stgcn1(x1), qb_hat[:, 0], qb_hat[:, -1]], dim=-1)
-        mu_b, lv_b = self.fc1(e1).chunk(2, dim=-1)
-        qb_pred, _ = self.retarget_b(self._sample(mu_b, lv_b), b_s, qb_hat)
-        c_b = self.condition(qb)
-        e2 = torch.cat([self.stgcn2(qa - qa_hat), c_b, qa_hat[:, 0], qa_hat[:, -1]], dim=-1)
-        mu_a, lv_a = self.fc2(e2).chunk(2, dim=-1)
-        qa_pred, _ = self.adapt_a(self._sample(mu_a, lv_a), c_b, qa_hat)
-        return {"b_rec": b_rec, "kl_s": self.kl(mu_s, lv_s), "qb": qb_pred, "kl_b": self.kl(mu_b, lv_b),
-                "qa": qa_pred, "kl_a": self.kl(mu_a, lv_a)}
+        # MLP2 always decodes a posterior sample: generation samples z_s ~ N(0, I), so the
+        # prior must cover the training skeletons rather than collapse onto their mean
+        b_rec = self.decode_bs(self._sample(mu_s, lv_s, zero_p=0.0))
+        d_h = self.cfg["hidden"]
+        zero = torch.zeros((), dtype=qa.dtype)
+        if self.training and torch.rand(()) < self.ZERO_LATENT_P:
+            z_b, kl_b = torch.zeros(B, J, d_h), zero
+        else:
+            s = self.per_joint_scale(b_s)                                # [B,J,1]
+            x1 = torch.cat([qb - qb_hat, s.unsqueeze(1).expand(B, T, J, 1)], dim=-1)
+            e1 = torch.cat([self.stgcn1(x1), qb_hat[:, 0], qb_hat[:, -1]], dim=-1)
+            mu_b, lv_b = self.fc1(e1).chunk(2, dim=-1)
+            z_b, kl_b = self._sample(mu_b, lv_b, zero_p=0.0), self.kl(mu_b, lv_b)
+        qb_pred, _ = self.retarget_b(z_b, b_s, qb_hat)
+        c_b = self.stgcn3.forward_groups([qb] + list(qb_others))[0] if self.training else self.condition(qb)
+        if self.training and torch.rand(()) < self.ZERO_LATENT_P:
+            z_a, kl_a = torch.zeros(B, J, d_h), zero
+        else:
+            e2 = torch.cat([self.stgcn2(qa - qa_hat), c_b, qa_hat[:, 0], qa_hat[:, -1]], dim=-1)
+            mu_a, lv_a = self.fc2(e2).chunk(2, dim=-1)
+            z_a, kl_a = self._sample(mu_a, lv_a, zero_p=0.0), self.kl(mu_a, lv_a)
+        qa_pred, _ = self.adapt_a(z_a, c_b, qa_hat)
+        return {"b_rec": b_rec, "mu_s": mu_s, "lv_s": lv_s, "qb": qb_pred, "kl_b": kl_b,
+                "qa": qa_pred, "kl_a": kl_a, "b_from_c": self.cond_head(c_b.reshape(B, -1)) + 1.0}
 
 
-W1, W2, W3 = 0.75, 0.1, 0.05
-W4 = 1.0 - W1 - W2 - W3
+# Eq. 6/8 weights: position, velocity, bone length, KL.
+W1, W2, W3, W4 = 0.75, 0.1, 0.5, 0.1
+#: The position and bone-length terms are L1 below a knee and quadratic above it
+#: (|e| + e² / (2·knee), metres). With a plain L1 the many clips where A barely moves (one
+#: bone of B changed a little) pulled G-GRU2's output to zero for every clip, uniform
+#: scalings included (A stayed put where the targets move it ~3–6 cm), and B's legs kept
+#: their template length; the quadratic part makes the large errors count.
+POS_KNEE, BONE_KNEE = 0.02, 0.01
+#: MLP2's reconstruction is a Gaussian likelihood with this per-bone standard deviation
+#: (so the KL is weighed against it, as in a VAE); with the plain mean squared error the
+#: posterior collapsed and every seed decoded to B_s ≈ 1 ± 0.001.
+BS_SIGMA = 0.02
+#: weight and scale of the auxiliary B_s-from-c_B term (training only, `cond_head`)
+W_COND, COND_SIGMA = 0.05, 0.05
 
 
 def bone_len(q, parents):
     p = torch.as_tensor(parents[1:])
-    return torch.linalg.norm(q[..., 1:, :] - q[..., p, :], dim=-1)
+    return torch.linalg.norm(q[..., 1:, :] - q[..., p, :] + 1e-12, dim=-1)
+
+
+def _l1_knee(e, knee):
+    return (e.abs() + e.pow(2) / (2 * knee)).mean()
 
 
 def motion_loss(pred, target, kl, parents):
-    """Eq. 6/8: ω1·L1(pos) + ω2·L1(vel) + ω3·BL + ω4·KL (means over elements and frames)."""
-    l_pos = (pred - target).abs().mean()
+    """Eq. 6/8: ω1·pos + ω2·L1(vel) + ω3·bone length + ω4·KL (means over elements and
+    frames; pos and bone length as `_l1_knee`). The bone term covers the zero-length
+    bones too (target 0)."""
+    l_pos = _l1_knee(pred - target, POS_KNEE)
     l_vel = ((pred[:, 1:] - pred[:, :-1]) - (target[:, 1:] - target[:, :-1])).abs().mean()
-    l_bl = (bone_len(pred, parents) - bone_len(target, parents)).pow(2).sum(-1).mean()
+    l_bl = _l1_knee(bone_len(pred, parents) - bone_len(target, parents), BONE_KNEE)
     return W1 * l_pos + W2 * l_vel + W3 * l_bl + W4 * kl
 
 
 def loss(out, b_s, qa, qb, parents):
-    l_bs = (out["b_rec"] - b_s).pow(2).mean() + out["kl_s"]
+    rec = (out["b_rec"] - b_s).pow(2).sum(-1).mean() / (2 * BS_SIGMA ** 2)
+    l_bs = rec + InterAug.kl(out["mu_s"], out["lv_s"])
     l_bm = motion_loss(out["qb"], qb, out["kl_b"], parents)
     l_am = motion_loss(out["qa"], qa, out["kl_a"], parents)
-    return l_bs + l_bm + l_am, {"bs": l_bs.item(), "bm": l_bm.item(), "am": l_am.item()}
+    l_cb = W_COND * (out["b_from_c"] - b_s).pow(2).mean() / (2 * COND_SIGMA ** 2)
+    # l_bs only reaches MLP1/MLP2, whose gradients are clipped apart; its scale (a VAE's
+    # negative log-likelihood in nats) does not weigh against the motion terms
+    return l_bs * 1e-3 + l_bm + l_am + l_cb, {"bs": l_bs.item(), "bm": l_bm.item(), "am": l_am.item(),
+                                               "cb": l_cb.item()}

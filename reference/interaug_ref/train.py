@@ -1,6 +1,7 @@
-"""Training on the augmented CMU dataset (paper §3.3 losses, Adam lr 1e-3, batch 32)."""
+"""Training on the augmented CMU dataset (paper §3.3 losses; Adam, cosine learning rate over a time budget, batch 16, resumable)."""
 from __future__ import annotations
 
+import os
 import platform
 import time
 
@@ -12,7 +13,6 @@ from .model import InterAug, loss
 
 
 UNIFORM_REPEAT = 10
-WARMUP_EPOCHS = 10
 
 
 def _batches(idx, ds, batch, rng):
@@ -60,10 +60,32 @@ def _probe(model, cfg, templates):
     return "bone ratio " + ", ".join(out)
 
 
-def _step(model, opt, ds, ids, templates, parents):
+#: BatchNorm momentum of ST-GCN3 (its running statistics are what inference uses)
+BN_MOMENTUM = 0.05
+#: clips of every other template added to ST-GCN3's BatchNorm batch statistics per step
+BN_OTHERS = 4
+#: clips per Adam step (one template per batch: clips of a template share T). Smaller
+#: batches gave more steps for the same arithmetic, and the decoders learn faster per second.
+BATCH = int(os.environ.get("INTERAUG_BATCH", "16"))
+
+
+def _others(ds, by_template, ids, rng):
+    """B motions of BN_OTHERS training clips of each other template (ST-GCN3's BatchNorm)."""
+    own = ds["template"][ids[0]]
+    out = []
+    for t, idx in by_template.items():
+        if t == own or not idx:
+            continue
+        pick = rng.choice(idx, min(BN_OTHERS, len(idx)), replace=False)
+        out.append(torch.tensor(np.stack([ds["q_b"][i] for i in pick])))
+    return out
+
+
+def _step(model, opt, ds, ids, templates, parents, by_template, rng):
     """One Adam step on the clips `ids`; returns the loss."""
     b_s, qa_hat, qb_hat, qa, qb = _tensors(ds, ids, templates)
-    l, _ = loss(model.forward_train(b_s, qa_hat, qb_hat, qa, qb), b_s, qa, qb, parents)
+    others = _others(ds, by_template, ids, rng)
+    l, _ = loss(model.forward_train(b_s, qa_hat, qb_hat, qa, qb, others), b_s, qa, qb, parents)
     opt.zero_grad()
     l.backward()
     # clip per top-level module: a global norm would let the large early KL
@@ -71,42 +93,96 @@ def _step(model, opt, ds, ids, templates, parents):
     for sub in model.children():
         torch.nn.utils.clip_grad_norm_(sub.parameters(), 5.0)
     opt.step()
-    return float(l)
+    return float(l.detach())
 
 
-def train(cfg, ds, templates, train_idx, epochs, budget_s, seed=0, log=print):
+LR = 1e-3
+LR_END = 3e-5
+#: share of the budget spent on the uniform scalings only (before the full mix)
+WARMUP_SHARE = 0.15
+
+
+def _lr(frac, peak=LR):
+    """Cosine decay from `peak` to LR_END over the budget (frac = elapsed / budget)."""
+    frac = min(max(frac, 0.0), 1.0)
+    return LR_END + 0.5 * (peak - LR_END) * (1.0 + np.cos(np.pi * frac))
+
+
+def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint=None,
+          checkpoint_every_s=120.0, lr=LR):
+    """Train for `budget_s` seconds of training time (warm-up included), resumable.
+
+    The learning rate follows a cosine over the budget, so a budget is a schedule, not
+    only a stop. With `checkpoint` (a path), the model, optimiser, RNG states and the
+    training time used so far are saved every `checkpoint_every_s` and at the end; an
+    existing checkpoint is resumed (the budget counts the time of every sitting).
+    """
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = InterAug(cfg)
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    for m in model.stgcn3.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            m.momentum = BN_MOMENTUM
+    opt = torch.optim.Adam(model.parameters(), lr=LR)
     parents = cfg["parents"]
+    used = 0.0          # training seconds of earlier sittings
+    history, epoch, warm_epochs = [], 0, 0
+    if checkpoint is not None and os.path.exists(checkpoint):
+        ck = torch.load(checkpoint, weights_only=False)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        torch.set_rng_state(ck["torch_rng"])
+        rng.bit_generator.state = ck["np_rng"]
+        used, history, epoch = ck["seconds"], ck["loss"], ck["epoch"]
+        warm_epochs = ck.get("warm_epochs", 0)
+        log(f"[{cfg['name']}] resumed {checkpoint}: {used:.0f} s of {budget_s:.0f} s used, "
+            f"epoch {epoch}")
+
     t0 = time.time()
-    history = []
-    done = 0
+    last_ck = t0
+
+    def elapsed():
+        return used + time.time() - t0
+
+    def save():
+        if checkpoint is None:
+            return
+        tmp = checkpoint + ".tmp"
+        torch.save({"model": model.state_dict(), "opt": opt.state_dict(),
+                    "torch_rng": torch.get_rng_state(), "np_rng": rng.bit_generator.state,
+                    "seconds": elapsed(), "loss": history, "epoch": epoch,
+                    "warm_epochs": warm_epochs}, tmp)
+        os.replace(tmp, checkpoint)
+
     uniform_idx = [i for i in train_idx if ds["label"][i].startswith("uniform")]
-    for ep in range(WARMUP_EPOCHS):
+    by_template = {}
+    for i in train_idx:
+        by_template.setdefault(ds["template"][i], []).append(i)
+    while elapsed() < budget_s:
+        warm = elapsed() < WARMUP_SHARE * budget_s
         # warm-up on the uniform scalings only: on the full mix the decoders first settle on
         # the template (most clips change one bone a little) and are slow to leave it
         model.train()
-        for ids in _batches(uniform_idx, ds, 32, rng):
-            _step(model, opt, ds, ids, templates, parents)
-        log(f"[{cfg['name']}] warm-up {ep + 1}/{WARMUP_EPOCHS} ({time.time() - t0:.0f} s); "
-            f"{_probe(model, cfg, templates)}")
-    for ep in range(epochs):
-        model.train()
         tot, nb = 0.0, 0
-        for ids in _batches(train_idx, ds, 32, rng):
-            tot += _step(model, opt, ds, ids, templates, parents)
+        for ids in _batches(uniform_idx if warm else train_idx, ds, BATCH, rng):
+            for g in opt.param_groups:
+                g["lr"] = _lr(elapsed() / budget_s, lr)
+            tot += _step(model, opt, ds, ids, templates, parents, by_template, rng)
             nb += 1
-        done = ep + 1
+            if time.time() - last_ck > checkpoint_every_s:
+                save()
+                last_ck = time.time()
+            if elapsed() >= budget_s:
+                break
+        epoch += 1
+        warm_epochs += warm
         history.append(tot / max(nb, 1))
-        log(f"[{cfg['name']}] epoch {ep + 1}/{epochs} loss {history[-1]:.5f} "
-            f"({time.time() - t0:.0f} s); {_probe(model, cfg, templates)}")
-        if time.time() - t0 > budget_s:
-            log(f"[{cfg['name']}] time budget reached after {done} epochs")
-            break
+        log(f"[{cfg['name']}] {'warm-up ' if warm else ''}epoch {epoch} loss {history[-1]:.5f} "
+            f"lr {_lr(elapsed() / budget_s, lr):.1e} ({elapsed():.0f} / {budget_s:.0f} s); "
+            f"{_probe(model, cfg, templates)}")
+    save()
     model.eval()
-    return model, {"epochs": done, "warmup_epochs": WARMUP_EPOCHS, "seconds": time.time() - t0, "loss": history,
+    return model, {"epochs": epoch, "warmup_epochs": warm_epochs, "seconds": elapsed(), "loss": history,
                    "machine": f"{platform.processor() or platform.machine()}, "
                               f"{torch.get_num_threads()} torch threads, torch {torch.__version__}"}
 

@@ -1,0 +1,134 @@
+"""fixtures/<model>/REPORT.md: training record and motion quality (see quality.py)."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import quality as Q
+
+# Targets of the model-quality issue; REPORT.md marks each figure against them.
+RATIO_TOL = {0.75: 0.02, 0.9: 0.02, 1.1: 0.02, 1.25: 0.02, 0.65: 0.05, 1.35: 0.05}
+BONE_MAX_MM, ZERO_BONE_MM, ACCEL_MAX = 10.0, 5.0, 1.1
+RANDOM_ER_MM, RANDOM_EB_MM, RANDOM_JPD_MM = 3.6, 0.9, 4.7
+
+
+def mark(ok):
+    return "yes" if ok else "**no**"
+
+
+def train_rows(splits, infos):
+    lines = ["| split | train clips | test clips | epochs (uniform-only warm-up + full mix) | "
+             "training time | sittings |", "|---|---|---|---|---|---|"]
+    for split, info in infos.items():
+        tr, te = splits[split]
+        lines.append(f"| {split} | {len(tr)} | {len(te)} | {info['warmup_epochs']} + "
+                     f"{info['epochs'] - info['warmup_epochs']} | {info['seconds'] / 60:.1f} min | "
+                     f"{info.get('sittings', 1)} |")
+    return lines + [""]
+
+
+def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine):
+    """models: {split: trained model}; 'random' is the shipped one."""
+    model = models["random"]
+    parents = cfg["parents"]
+    L = list(header_lines)
+    L += ["## Training", ""] + train_rows(splits, infos)
+    L += [f"Machine: {machine}. Budgets are training time (a cosine learning-rate schedule "
+          "over the budget); a run resumes from its checkpoint in `reference/.cache/`.", ""]
+    L += ["## Quality (float path, zero latents, against the InteractionMesh targets)", "",
+          "Methods: **network** = retargeting through the model (G-GRU1 → ST-GCN3 → G-GRU2); "
+          "**template** = the unchanged template (doing nothing); **naive** = B's template "
+          "re-posed with the asked bone lengths, every bone keeping its template direction "
+          "(root trajectory kept), A unchanged. E_r and E_b average A and B (E_b over bones "
+          "with length; A against its own lengths, B against the target lengths); JPD over "
+          f"the contact pairs {cfg['contact_pairs']} ([A joint, B joint]). The fixed-point "
+          "runtime adds at most the bounds of `tests/tests/quantized.rs` (E_r ≤ 0.3 mm).", ""]
+    res, n = Q.split_table(model, cfg, ds, templates, splits["random"][1])
+    L += Q.table_lines("### Random split, all test clips", res, n)
+    net, tpl = res["network"], res["template"]
+    L += [f"Targets: E_r ≤ {RANDOM_ER_MM} mm: {mark(net[0] <= RANDOM_ER_MM)}; "
+          f"E_b ≤ {RANDOM_EB_MM} mm: {mark(net[3] <= RANDOM_EB_MM)}; "
+          f"JPD ≤ {RANDOM_JPD_MM} mm: {mark(net[4] <= RANDOM_JPD_MM)}; "
+          f"A's E_r below the template's A: {mark(net[1] < tpl[1])}; "
+          f"beats naive on E_r and JPD: {mark(net[0] < res['naive'][0] and net[4] < res['naive'][4])}.", ""]
+    res_u, n_u = Q.split_table(model, cfg, ds, templates, splits["random"][1],
+                               only=lambda lab: lab.startswith("uniform"))
+    L += Q.table_lines("### Random split, uniform-scale test clips only", res_u, n_u)
+    L += [f"Target: E_r ≤ 0.5 × the template's: "
+          f"{mark(res_u['network'][0] <= 0.5 * res_u['template'][0])} "
+          f"({res_u['network'][0] / max(res_u['template'][0], 1e-9):.2f} ×).", ""]
+    if "cross-scale" in models:
+        res_c, n_c = Q.split_table(models["cross-scale"], cfg, ds, templates, splits["cross-scale"][1])
+        L += Q.table_lines("### Cross-scale split (trained on scales 0.95–1.05, tested on ≤ 0.85 "
+                           "and ≥ 1.15)", res_c, n_c)
+        L += [f"Targets: E_r below the template's: {mark(res_c['network'][0] < res_c['template'][0])}; "
+              f"E_b below the template's: {mark(res_c['network'][3] < res_c['template'][3])}.", ""]
+    cross = [s for s in models if s.startswith("cross-") and s != "cross-scale"]
+    if cross:
+        L += ["### Cross-interaction (trained on three templates, tested on all clips of the fourth)", "",
+              "| held out | clips | network E_r | template E_r | naive E_r | network E_b | template E_b "
+              "| naive E_b | network JPD | template JPD | naive JPD |", "|---|" + "---|" * 10]
+        for s in cross:
+            r, n_x = Q.split_table(models[s], cfg, ds, templates, splits[s][1])
+            L.append(f"| {s[6:]} | {n_x} | " + " | ".join(
+                f"{r[m][k]:.2f}" for k in (0, 3, 4) for m in ("network", "template", "naive")) + " |")
+        L += ["", "No bar is set for this split yet (a held-out interaction is a motion the "
+              "decoders never saw).", ""]
+    missing = [s for s in splits if s not in models]
+    if missing:
+        L += [f"Not trained for this report: {', '.join(missing)}.", ""]
+
+    # B follows B_s
+    ratios = Q.ratio_table(model, cfg, templates)
+    L += ["### Does B follow B_s?", "",
+          "B's mean bone-length ratio reached (over frames and bones with length) for a uniform "
+          "scale asked; zero-length bones stay at 1. Target: within 2 % at 0.75–1.25, 5 % at "
+          "0.65 and 1.35 (outside the training range).", "",
+          "| template | " + " | ".join(f"{s:.2f}" for s in Q.RATIO_SCALES) + " |",
+          "|---|" + "---|" * len(Q.RATIO_SCALES)]
+    all_ok = True
+    for t, row in ratios.items():
+        cells = []
+        for s, r in zip(Q.RATIO_SCALES, row):
+            ok = abs(r / s - 1) <= RATIO_TOL[s]
+            all_ok &= ok
+            cells.append(f"{r:.3f}" + ("" if ok else " ✗"))
+        L.append(f"| {t} | " + " | ".join(cells) + " |")
+    L += ["", f"All within their tolerance: {mark(all_ok)} (✗ marks a miss).", ""]
+
+    rows, bmax, bstd, bnames, nz = Q.bone_keeping(model, cfg, templates)
+    worst_len = max(r[2] for r in rows)
+    worst_zero = max(r[4] for r in rows)
+    L += ["### Do B's bones keep their length?", "",
+          "Network output as it comes (no projection), uniform scales "
+          f"{', '.join(str(s) for s in Q.BONE_SCALES)}, every frame. Targets: each bone with "
+          f"length within {BONE_MAX_MM:.0f} mm of its asked length, zero-length bones within "
+          f"{ZERO_BONE_MM:.0f} mm of 0.", "",
+          "| template | scale | max \\|length − asked\\| (mm) | largest within-clip std (mm) | "
+          "largest zero-length bone (mm) |", "|---|---|---|---|---|"]
+    for t, s, e, sd, z in rows:
+        L.append(f"| {t} | {s:.1f} | {e:.1f} | {sd:.1f} | {z:.1f} |")
+    L += ["", f"Worst bone error {worst_len:.1f} mm: {mark(worst_len <= BONE_MAX_MM)}; worst "
+          f"zero-length bone {worst_zero:.1f} mm: {mark(worst_zero <= ZERO_BONE_MM)}.", "",
+          "Per bone, over all templates and these scales (mm):", "",
+          "| bone | template length > 0 | max error | max within-clip std |", "|---|---|---|---|"]
+    for k, name in enumerate(bnames):
+        L.append(f"| {name} | {'yes' if nz[k] else 'no'} | {bmax[k]:.1f} | {bstd[k]:.1f} |")
+    L.append("")
+
+    sm = Q.smoothness(model, cfg, templates)
+    worst = max(max(a, b) for _, _, a, b in sm)
+    L += ["### Still smooth?", "",
+          "Mean joint acceleration of the output ÷ the template's (1.0 = as smooth). Target ≤ "
+          f"{ACCEL_MAX}.", "", "| template | scale | A | B |", "|---|---|---|---|"]
+    L += [f"| {t} | {s:.2f} | {a:.3f} | {b:.3f} |" for t, s, a, b in sm]
+    L += ["", f"Worst {worst:.3f}: {mark(worst <= ACCEL_MAX)}.", ""]
+
+    gen = Q.generation(model, cfg, templates)
+    train_spread = Q.training_spread(ds, splits["random"][0], nz)
+    L += ["### Generation: MLP2's sampled skeletons", "",
+          "Mean bone scale (bones with length) of B_s decoded from z_s of seeds 1–64 "
+          "(docs/SAMPLER.md), beside the training clips' B_s.", "",
+          "| | mean | std | min | max |", "|---|---|---|---|---|",
+          Q.stats_line("MLP2, 64 seeds", gen), Q.stats_line("training clips", train_spread), ""]
+    with open(path, "w") as f:
+        f.write("\n".join(L))
