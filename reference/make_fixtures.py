@@ -15,6 +15,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: the solver's
 import argparse
 import json
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -31,6 +32,9 @@ from interaug_ref.train import evaluate, train  # noqa: E402
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 CACHE = os.path.join(ROOT, "reference", ".cache")
+#: checkpoints committed so that training spanning sessions resumes on a fresh checkout
+#: (reference/checkpoints/README.md)
+CHECKPOINTS = os.path.join(ROOT, "reference", "checkpoints")
 
 MODELS = {
     "cmu25-small": {"hidden": 64, "skeleton_latent": 64, "condition": 16},
@@ -126,7 +130,9 @@ def calibration_cases(ds):
     uni = _uniform_scales()
     cases = []
     for k, tpl in enumerate(data.PAIRS):
-        for s in (0.7, 0.8, 0.95, 1.05, 1.2):
+        # 0.6 and 1.4 bracket the golden cases' 0.65 … 1.3: ranges calibrated inside the
+        # training scales only saturated the paper model's activations at 1.3 (E_r 0.33 mm)
+        for s in (0.6, 0.7, 0.8, 0.95, 1.05, 1.2, 1.4):
             cases.append((f"cal-retarget-{tpl}-u{s:.2f}-zero", "retarget", tpl, "zero", None,
                           f"uniform {s:.2f}", uni(s)))
         seed = 500 + k
@@ -213,6 +219,12 @@ BUDGET_MIN = {  # training minutes per split (one torch thread each)
 }
 
 
+#: splits trained by default (the rest with --split NAME): every split for the small model;
+#: for the paper-size model only the shipped one (an epoch costs about 7 × the small
+#: model's on this machine; its report splits are future work, `--split cross-scale` etc.)
+DEFAULT_SPLITS = {"cmu25-paper": ["random"]}
+
+
 #: peak learning rate per model (cosine decay over the budget). The small model's decoders
 #: underfit at 1e-3 (B's bone ratio stalled at 82 % of the asked change).
 LR_PEAK = {"cmu25-small": 2e-3, "cmu25-paper": 1e-3}
@@ -280,21 +292,32 @@ def main():
             model.identity_input_norm()
             model.eval()
         else:
-            wanted = args.split or list(splits)
+            wanted = args.split or DEFAULT_SPLITS.get(name, list(splits))
             wanted = ["random"] + [s for s in wanted if s != "random"]
             models, infos = {}, {}
             for split in wanted:
                 ck = os.path.join(CACHE, f"{name}-{split}.ckpt")
+                committed = os.path.join(CHECKPOINTS, f"{name}-{split}.ckpt")
+                if not os.path.exists(ck) and os.path.exists(committed):
+                    # a run that did not finish in one session resumes from the committed copy
+                    os.makedirs(CACHE, exist_ok=True)
+                    shutil.copyfile(committed, ck)
+                    print(f"{name} {split}: resuming from {committed}", flush=True)
                 m, info = train(cfg, ds, pairs, splits[split][0], budget_for(name, split, args.budget_min),
                                 log=lambda x: print(x, flush=True), checkpoint=ck, lr=LR_PEAK[name])
                 models[split], infos[split] = m, info
                 print(name, split, evaluate(m, cfg, ds, pairs, splits[split][1]), flush=True)
-            model = models["random"]
-            save_file(model.inference_state_dict(), os.path.join(out, "weights.safetensors"))
+            save_file(models["random"].inference_state_dict(), os.path.join(out, "weights.safetensors"))
+            # traces from the saved (folded) weights, exactly what every other implementation loads
+            model = InterAug(cfg)
+            load_inference_weights(model, os.path.join(out, "weights.safetensors"))
+            model.identity_input_norm()
+            model.eval()
             if not args.no_report:
                 machine = f"{cpu_name()}, {infos['random']['machine']}"
-                report.write(os.path.join(out, "REPORT.md"), cfg, ds, splits, models, infos, pairs,
-                             header_lines(cfg, ds, imesh_stats), machine)
+                summary = report.write(os.path.join(out, "REPORT.md"), cfg, ds, splits, models, infos,
+                                       pairs, header_lines(cfg, ds, imesh_stats), machine)
+                print(f"{name} summary: {json.dumps(summary)}", flush=True)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "traces.safetensors"))
         print(f"{name}: {n} trace cases written", flush=True)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "calibration.safetensors"),

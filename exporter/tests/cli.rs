@@ -509,7 +509,12 @@ fn export_and_verify_show_progress() {
     ok(&e);
     let err = String::from_utf8_lossy(&e.stderr);
     assert!(err.contains("calibrating ["), "{err}");
-    assert!(err.contains("36/36 cases"), "{err}");
+    // as many cases as the calibration file holds
+    let n = interaug_exporter::files::ModelDir::load(&dir)
+        .and_then(|d| d.calibration())
+        .map(|c| c.cases.len())
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(err.contains(&format!("{n}/{n} cases")), "{err}");
     let v = interaug(&[
         "verify",
         blob.to_str().unwrap(),

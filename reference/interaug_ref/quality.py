@@ -131,7 +131,8 @@ def bone_keeping(model, cfg, templates):
             err = np.abs(ln - lb * b_s)                          # zero-length: |len − 0|
             std = ln.std(axis=0)
             rows.append((tpl, s, 1000 * err[:, nz].max(), 1000 * std[nz].max(),
-                         1000 * err[:, ~nz].max() if (~nz).any() else 0.0))
+                         1000 * err[:, ~nz].max() if (~nz).any() else 0.0,
+                         1000 * err[1:, nz].max(), 1000 * err[:, nz].mean()))
             per_bone_max = np.maximum(per_bone_max, 1000 * err.max(axis=0))
             per_bone_std = np.maximum(per_bone_std, 1000 * std)
     bone_names = [f"{names[parents[j]]}→{names[j]}" for j in range(1, len(parents))]

@@ -103,11 +103,14 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
           f"{', '.join(str(s) for s in Q.BONE_SCALES)}, every frame. Targets: each bone with "
           f"length within {BONE_MAX_MM:.0f} mm of its asked length, zero-length bones within "
           f"{ZERO_BONE_MM:.0f} mm of 0.", "",
-          "| template | scale | max \\|length − asked\\| (mm) | largest within-clip std (mm) | "
-          "largest zero-length bone (mm) |", "|---|---|---|---|---|"]
-    for t, s, e, sd, z in rows:
-        L.append(f"| {t} | {s:.1f} | {e:.1f} | {sd:.1f} | {z:.1f} |")
-    L += ["", f"Worst bone error {worst_len:.1f} mm: {mark(worst_len <= BONE_MAX_MM)}; worst "
+          "| template | scale | max \\|length − asked\\| (mm) | the same from frame 1 on | mean "
+          "(mm) | largest within-clip std (mm) | largest zero-length bone (mm) |",
+          "|---|---|---|---|---|---|---|"]
+    for t, s, e, sd, z, e1, em in rows:
+        L.append(f"| {t} | {s:.1f} | {e:.1f} | {e1:.1f} | {em:.1f} | {sd:.1f} | {z:.1f} |")
+    L += ["", "Frame 0 is emitted after a single cell step from H⁰ = z = 0; the first two "
+          "columns show how much of the worst case is that frame.", "",
+          f"Worst bone error {worst_len:.1f} mm: {mark(worst_len <= BONE_MAX_MM)}; worst "
           f"zero-length bone {worst_zero:.1f} mm: {mark(worst_zero <= ZERO_BONE_MM)}.", "",
           "Per bone, over all templates and these scales (mm):", "",
           "| bone | template length > 0 | max error | max within-clip std |", "|---|---|---|---|"]
@@ -132,3 +135,11 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
           Q.stats_line("MLP2, 64 seeds", gen), Q.stats_line("training clips", train_spread), ""]
     with open(path, "w") as f:
         f.write("\n".join(L))
+    ratio_arr = np.array(list(ratios.values()))
+    return {"random": {k: [round(float(x), 2) for x in v] for k, v in res.items()},
+            "uniform": {k: [round(float(x), 2) for x in v] for k, v in res_u.items()},
+            "ratio_min_max": {str(s): [round(float(ratio_arr[:, i].min()), 3), round(float(ratio_arr[:, i].max()), 3)]
+                              for i, s in enumerate(Q.RATIO_SCALES)},
+            "bone_worst_mm": round(float(worst_len), 1), "zero_bone_worst_mm": round(float(worst_zero), 1),
+            "accel_worst": round(float(worst), 3),
+            "generation": [round(float(x), 3) for x in (gen.mean(), gen.std(), gen.min(), gen.max())]}

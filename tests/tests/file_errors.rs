@@ -682,6 +682,29 @@ fn latent_keys(task: Task) -> &'static [&'static str] {
     }
 }
 
+/// Stores the sampler's latents (or zeros) of `names` in the file, as a
+/// traces file that keeps its latents does (the shipped fixtures leave them
+/// out: they follow from the metadata).
+fn store_latents(path: &Path, traces: &Traces, names: &[String], config: &Config) {
+    rewrite_safetensors(path, |t, _| {
+        for name in names {
+            let c = the_case(traces, name);
+            let z = match c.info.seed {
+                Some(seed) => Latents::seeded(seed, config),
+                None => Latents::zero(config),
+            };
+            for k in latent_keys(c.info.task) {
+                let (shape, v) = match *k {
+                    "z_s" => (vec![z.z_s.len()], z.z_s.clone()),
+                    "z_b" => (vec![config.joints, config.hidden], z.z_b.data().to_vec()),
+                    _ => (vec![config.joints, config.hidden], z.z_a.data().to_vec()),
+                };
+                t.insert(format!("{name}.{k}"), OwnedTensor::f32(shape, &v));
+            }
+        }
+    });
+}
+
 fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
@@ -737,6 +760,9 @@ fn missing_latents_are_derived_from_the_metadata() {
         seeded >= 2,
         "the fixture has too few seeded cases: {dropped:?}"
     );
+    // Stored latents that are the sampler's are accepted and read as stored.
+    store_latents(&path, &before, &dropped, &config);
+    let stored = Traces::load(&path, &config, &templates).unwrap_or_else(|e| panic!("{e}"));
     rewrite_safetensors(&path, |t, _| {
         for name in &dropped {
             for k in latent_keys(the_case(&before, name).info.task) {
@@ -746,9 +772,11 @@ fn missing_latents_are_derived_from_the_metadata() {
     });
     let after = Traces::load(&path, &config, &templates).unwrap_or_else(|e| panic!("{e}"));
     for name in &dropped {
-        let (b, a) = (the_case(&before, name), the_case(&after, name));
+        let (b, a) = (the_case(&stored, name), the_case(&after, name));
         // The stored latents were the sampler's (or zeros); the derived ones
-        // are the same bits, so the whole case reads the same.
+        // are the same bits, so the whole case reads the same. (That the
+        // derived latents are the reference's own is held by
+        // float_vs_reference.rs: its seeded cases run on them.)
         assert_eq!(a, b, "{name}");
         let expected = match b.info.seed {
             Some(seed) => Latents::seeded(seed, &config),
@@ -783,6 +811,7 @@ fn a_stored_latent_must_be_what_the_metadata_says() {
             .unwrap();
         let copy = dir.join("edited.safetensors");
         std::fs::copy(&path, &copy).unwrap();
+        store_latents(&copy, &traces, std::slice::from_ref(&name), &config);
         rewrite_safetensors(&copy, |t, _| {
             let z = t.get_mut(&format!("{name}.{key}")).unwrap();
             let mut v = z.values();
@@ -804,8 +833,15 @@ fn a_case_without_intermediates_reads_with_none() {
     let path = dir.join(TRACES_FILE);
     let templates = Templates::load(&dir.join(TEMPLATES_FILE), &config).unwrap();
     let before = Traces::load(&path, &config, &templates).unwrap();
-    let retarget = names_of(&before, Task::Retarget, LatentSource::Zero)[0].clone();
-    let adapt = names_of(&before, Task::Adapt, LatentSource::Zero)[0].clone();
+    // Cases that the fixture traced (most are stored with steps_traced 0).
+    let traced_of = |task| {
+        names_of(&before, task, LatentSource::Zero)
+            .into_iter()
+            .find(|n| the_case(&before, n).ggru2.is_some())
+            .unwrap_or_else(|| panic!("no traced zero-latent {task:?} case"))
+    };
+    let retarget = traced_of(Task::Retarget);
+    let adapt = traced_of(Task::Adapt);
     let slim = |t: &mut std::collections::HashMap<String, OwnedTensor>,
                 m: &mut std::collections::HashMap<String, String>| {
         for name in [&retarget, &adapt] {
@@ -829,8 +865,8 @@ fn a_case_without_intermediates_reads_with_none() {
     let traced = before
         .cases
         .iter()
-        .find(|c| ![&retarget, &adapt].contains(&&c.info.name))
-        .unwrap();
+        .find(|c| ![&retarget, &adapt].contains(&&c.info.name) && c.ggru2.is_some())
+        .expect("a third traced case");
     let key = format!("{}.ggru2.delta", traced.info.name);
     rewrite_safetensors(&path, |t, _| {
         t.remove(&key).unwrap();
