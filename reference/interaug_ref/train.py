@@ -127,6 +127,7 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
     parents = cfg["parents"]
     used = 0.0          # training seconds of earlier sittings
     history, epoch, warm_epochs, sittings = [], 0, 0, 1
+    threads = {torch.get_num_threads()}   # torch threads of every sitting that trained
     if checkpoint is not None and os.path.exists(checkpoint):
         ck = torch.load(checkpoint, weights_only=False)
         model.load_state_dict(ck["model"])
@@ -136,6 +137,7 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
         used, history, epoch = ck["seconds"], ck["loss"], ck["epoch"]
         warm_epochs = ck.get("warm_epochs", 0)
         sittings = ck.get("sittings", 1) + (1 if used < budget_s else 0)
+        threads = set(ck.get("threads", [])) | (threads if used < budget_s else set())
         log(f"[{cfg['name']}] resumed {checkpoint}: {used:.0f} s of {budget_s:.0f} s used, "
             f"epoch {epoch}")
 
@@ -152,7 +154,8 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
         torch.save({"model": model.state_dict(), "opt": opt.state_dict(),
                     "torch_rng": torch.get_rng_state(), "np_rng": rng.bit_generator.state,
                     "seconds": elapsed(), "loss": history, "epoch": epoch,
-                    "warm_epochs": warm_epochs, "sittings": sittings}, tmp)
+                    "warm_epochs": warm_epochs, "sittings": sittings,
+                    "threads": sorted(threads)}, tmp)
         os.replace(tmp, checkpoint)
 
     uniform_idx = [i for i in train_idx if ds["label"][i].startswith("uniform")]
@@ -185,7 +188,8 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
     model.eval()
     return model, {"epochs": epoch, "warmup_epochs": warm_epochs, "sittings": sittings, "seconds": elapsed(), "loss": history,
                    "machine": f"{platform.processor() or platform.machine()}, "
-                              f"{torch.get_num_threads()} torch threads, torch {torch.__version__}"}
+                              f"torch threads {'/'.join(map(str, sorted(threads))) or 'not recorded'}, "
+                              f"torch {torch.__version__}"}
 
 
 @torch.no_grad()
