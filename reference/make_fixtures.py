@@ -26,7 +26,7 @@ from safetensors.numpy import save_file as save_np
 from safetensors.torch import load_file, save_file
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from interaug_ref import data, dataset, report, sampler  # noqa: E402
+from interaug_ref import data, dataset, quality, report, sampler  # noqa: E402
 from interaug_ref.model import InterAug  # noqa: E402
 from interaug_ref.train import evaluate, train  # noqa: E402
 
@@ -63,14 +63,12 @@ def load_inference_weights(model, path):
     assert not unexpected, unexpected
     inf = [k for k in missing if k.startswith(("mlp2.", "ggru", "stgcn3.")) and "num_batches" not in k]
     assert not inf, inf
+    model.identity_input_norm()   # saved weights take the raw inputs (normalisation folded)
 
 
-def _uniform_scales():
-    """s ↦ B_s of a uniform scaling: zero-length bones have no scale to change and stay at 1,
-    as in the training data."""
-    pairs, _, parents = data.load_pairs()
-    nonzero = data.bone_lengths(pairs["handshake"][1][0].astype(np.float64), parents) > 1e-6
-    return lambda s: np.where(nonzero, s, 1.0).astype(np.float32)
+def _uniform_scales(templates, parents):
+    """s ↦ B_s of a uniform scaling (zero-length bones stay at 1, as in the training data)."""
+    return lambda s: quality.uniform_bs(templates["handshake"][1], parents, s)
 
 
 def _adapt_case(ds, prefix, tpl, label, lat, seed):
@@ -82,11 +80,11 @@ def _adapt_case(ds, prefix, tpl, label, lat, seed):
             f"B motion solved for {label}", idx[0])
 
 
-def trace_cases(ds):
+def trace_cases(ds, templates, parents):
     """The golden cases: (name, task, template, latents, seed, scale words, b_s or dataset index)."""
     J = 25
     cases = []
-    uni = _uniform_scales()
+    uni = _uniform_scales(templates, parents)
 
     def bone(b, s):
         v = np.ones(J - 1, dtype=np.float32)
@@ -123,11 +121,11 @@ def trace_cases(ds):
     return cases
 
 
-def calibration_cases(ds):
+def calibration_cases(ds, templates, parents):
     """Inputs for the exporter's calibration, disjoint from the golden cases of `trace_cases`:
     other scales, seeds and adapted motions, so the golden tests measure inputs that
     calibration never saw."""
-    uni = _uniform_scales()
+    uni = _uniform_scales(templates, parents)
     cases = []
     for k, tpl in enumerate(data.PAIRS):
         # 0.6 and 1.4 bracket the golden cases' 0.65 … 1.3: ranges calibrated inside the
@@ -162,7 +160,9 @@ def write_traces(model, cfg, ds, templates, path, cases=None, inputs_only=False)
     (`b_s_in`, `q_b_in`); the exporter computes the activations through its float path."""
     J, d_h, d_z = cfg["joints"], cfg["hidden"], cfg["skeleton_latent"]
     tensors, meta = {}, []
-    for name, task, tpl, lat, seed, words, arg in (cases if cases is not None else trace_cases(ds)):
+    if cases is None:
+        cases = trace_cases(ds, templates, cfg["parents"])
+    for name, task, tpl, lat, seed, words, arg in cases:
         steps = STEPS_TRACED if (name in TRACED and not inputs_only) else 0
         if lat == "seeded":
             z_s, z_b, z_a = sampler.latents(seed, J, d_h, d_z)
@@ -289,7 +289,6 @@ def main():
         if args.traces_only:
             model = InterAug(cfg)
             load_inference_weights(model, os.path.join(out, "weights.safetensors"))
-            model.identity_input_norm()
             model.eval()
         else:
             wanted = args.split or DEFAULT_SPLITS.get(name, list(splits))
@@ -311,7 +310,6 @@ def main():
             # traces from the saved (folded) weights, exactly what every other implementation loads
             model = InterAug(cfg)
             load_inference_weights(model, os.path.join(out, "weights.safetensors"))
-            model.identity_input_norm()
             model.eval()
             if not args.no_report:
                 machine = f"{cpu_name()}, {infos['random']['machine']}"
@@ -321,7 +319,7 @@ def main():
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "traces.safetensors"))
         print(f"{name}: {n} trace cases written", flush=True)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "calibration.safetensors"),
-                         calibration_cases(ds), inputs_only=True)
+                         calibration_cases(ds, pairs, parents), inputs_only=True)
         print(f"{name}: {n} calibration cases written", flush=True)
 
 

@@ -158,33 +158,25 @@ class STGCNBlock(nn.Module):
         self.drop = nn.Dropout(dropout)
 
     @staticmethod
-    def _bn(bn, x):
-        # per channel over [B, T, J, C]
-        B, T, J, C = x.shape
-        return bn(x.reshape(-1, C)).reshape(B, T, J, C)
-
-    def forward(self, x, A_n):
-        s = F.relu(torch.einsum("ij,btjc->btic", A_n, x @ self.w) + x @ self.u + self.b)
-        s = F.relu(self._bn(self.bn1, s))
-        y = self.tconv(s.permute(0, 3, 1, 2)).permute(0, 2, 3, 1)   # [B, T', J, C]
-        return self.drop(self._bn(self.bn2, y))
-
-    @staticmethod
     def _bn_groups(bn, xs):
-        """BatchNorm in training over several groups of clips at once (each [B_k, T_k, J, C],
-        T_k differing): the batch statistics are those of all groups together."""
+        """BatchNorm per channel over several groups of clips at once (each [B_k, T_k, J, C],
+        T_k differing). In training the batch statistics are those of all groups together;
+        in eval mode the running statistics (as the module itself would)."""
         C = xs[0].shape[-1]
-        flat = torch.cat([x.reshape(-1, C) for x in xs], 0)
+        flat = torch.cat([x.reshape(-1, C) for x in xs], 0) if len(xs) > 1 else xs[0].reshape(-1, C)
         out = F.batch_norm(flat, bn.running_mean, bn.running_var, bn.weight, bn.bias,
-                           training=True, momentum=bn.momentum, eps=bn.eps)
+                           training=bn.training, momentum=bn.momentum, eps=bn.eps)
         sizes = [x.numel() // C for x in xs]
         return [o.reshape(x.shape) for o, x in zip(out.split(sizes, 0), xs)]
 
     def forward_groups(self, xs, A_n):
         ss = [F.relu(torch.einsum("ij,btjc->btic", A_n, x @ self.w) + x @ self.u + self.b) for x in xs]
         ss = [F.relu(s) for s in self._bn_groups(self.bn1, ss)]
-        ys = [self.tconv(s.permute(0, 3, 1, 2)).permute(0, 2, 3, 1) for s in ss]
+        ys = [self.tconv(s.permute(0, 3, 1, 2)).permute(0, 2, 3, 1) for s in ss]   # [B, T', J, C]
         return [self.drop(y) for y in self._bn_groups(self.bn2, ys)]
+
+    def forward(self, x, A_n):
+        return self.forward_groups([x], A_n)[0]
 
 
 class STGCN(nn.Module):
@@ -198,9 +190,7 @@ class STGCN(nn.Module):
                                      for i in range(len(strides))])
 
     def forward(self, x):
-        for blk in self.blocks:
-            x = blk(x, self.adjacency)
-        return x.mean(dim=1)
+        return self.forward_groups([x])[0]
 
     def forward_groups(self, xs):
         """Training forward over groups of clips of different lengths whose BatchNorm batch
@@ -346,7 +336,7 @@ class InterAug(nn.Module):
             mu_b, lv_b = self.fc1(e1).chunk(2, dim=-1)
             z_b, kl_b = self._sample(mu_b, lv_b, zero_p=0.0), self.kl(mu_b, lv_b)
         qb_pred, _ = self.retarget_b(z_b, b_s, qb_hat)
-        c_b = self.stgcn3.forward_groups([qb] + list(qb_others))[0] if self.training else self.condition(qb)
+        c_b = self.stgcn3.forward_groups([qb] + list(qb_others))[0]
         if self.training and torch.rand(()) < self.ZERO_LATENT_P:
             z_a, kl_a = torch.zeros(B, J, d_h), zero
         else:

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import torch
 
-from . import data
+from . import data, quality
 from .model import InterAug, loss
 
 
@@ -66,7 +66,7 @@ BN_MOMENTUM = 0.05
 BN_OTHERS = 4
 #: clips per Adam step (one template per batch: clips of a template share T). Smaller
 #: batches gave more steps for the same arithmetic, and the decoders learn faster per second.
-BATCH = int(os.environ.get("INTERAUG_BATCH", "16"))
+BATCH = 16
 
 
 def _others(ds, by_template, ids, rng):
@@ -192,37 +192,11 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
                               f"torch {torch.__version__}"}
 
 
-@torch.no_grad()
 def evaluate(model, cfg, ds, templates, test_idx):
-    """Retargeting with zero latents (B_s given) against the InteractionMesh targets.
-
-    E_r: mean joint L2 error (m), averaged over A and B. E_b: mean |bone length − target|
-    over non-zero bones, averaged over A (its own lengths) and B (the target lengths).
-    JPD: mean over frames and contact pairs of the |A-joint–B-joint distance error|.
-    """
+    """Retargeting with zero latents (B_s given) against the InteractionMesh targets: mean
+    E_r, E_b and JPD over `test_idx` in mm (`quality.metrics` defines them)."""
     model.eval()
-    parents = cfg["parents"]
-    J, d_h = cfg["joints"], cfg["hidden"]
-    er, eb, jpd = [], [], []
-    for i in test_idx:
-        ids = [i]
-        b_s, qa_hat, qb_hat, qa, qb = _tensors(ds, ids, templates)
-        z = torch.zeros(1, J, d_h)
-        qb_p, _ = model.retarget_b(z, b_s, qb_hat)
-        qa_p, _ = model.adapt_a(z, model.condition(qb_p), qa_hat)
-        qa_p, qb_p, qa, qb = (x[0].numpy().astype(np.float64) for x in (qa_p, qb_p, qa, qb))
-        er.append(0.5 * (np.linalg.norm(qa_p - qa, axis=-1).mean() + np.linalg.norm(qb_p - qb, axis=-1).mean()))
-        la = data.bone_lengths(qa[0], parents)
-        lb = data.bone_lengths(qb[0], parents)
-        nz = la > 1e-6
-        eb_a = np.abs(data.bone_lengths(qa_p, parents) - la)[:, nz].mean()
-        eb_b = np.abs(data.bone_lengths(qb_p, parents) - lb)[:, nz].mean()
-        eb.append(0.5 * (eb_a + eb_b))
-        d = []
-        for a, b in cfg["contact_pairs"]:
-            d_p = np.linalg.norm(qa_p[:, a] - qb_p[:, b], axis=-1)
-            d_t = np.linalg.norm(qa[:, a] - qb[:, b], axis=-1)
-            d.append(np.abs(d_p - d_t).mean())
-        jpd.append(np.mean(d))
-    return {"E_r_mm": 1000 * float(np.mean(er)), "E_b_mm": 1000 * float(np.mean(eb)),
-            "JPD_mm": 1000 * float(np.mean(jpd)), "cases": len(test_idx)}
+    m = np.mean([quality.metrics(*quality.retarget(model, *templates[ds["template"][i]], ds["b_s"][i]),
+                                 np.asarray(ds["q_a"][i], np.float64), np.asarray(ds["q_b"][i], np.float64),
+                                 cfg["parents"], cfg["contact_pairs"]) for i in test_idx], axis=0)
+    return {"E_r_mm": float(m[0]), "E_b_mm": float(m[3]), "JPD_mm": float(m[4]), "cases": len(test_idx)}
