@@ -214,8 +214,8 @@ def cpu_name():
 
 
 BUDGET_MIN = {  # training minutes per split (one torch thread each)
-    "cmu25-small": {"random": 25, "cross-scale": 6, "cross": 5},
-    "cmu25-paper": {"random": 60, "cross-scale": 8, "cross": 6},
+    "cmu25-small": {"random": 45, "cross-scale": 6, "cross": 5},
+    "cmu25-paper": {"random": 160, "cross-scale": 8, "cross": 6},
 }
 
 
@@ -235,6 +235,17 @@ def budget_for(name, split, override):
         return 60 * override
     b = BUDGET_MIN[name]
     return 60 * b.get(split, b["cross"])
+
+
+#: what REPORT.md must say about a model's training beyond the table (sittings that ran an
+#: older recipe, for instance)
+TRAINING_NOTES = {
+    "cmu25-paper": ["The random-split model trained in two sittings: the first 60 minutes "
+                    "(21 epochs, schedule over 60 minutes) without the start-up and "
+                    "acceleration terms of `model.motion_loss` (W_START, W_ACC), the rest with "
+                    "them, the cosine schedule stretched to 160 minutes from there on. A run "
+                    "from scratch uses the current recipe throughout."],
+}
 
 
 def header_lines(cfg, ds, imesh_stats):
@@ -314,7 +325,8 @@ def main():
             if not args.no_report:
                 machine = f"{cpu_name()}, {infos['random']['machine']}"
                 summary = report.write(os.path.join(out, "REPORT.md"), cfg, ds, splits, models, infos,
-                                       pairs, header_lines(cfg, ds, imesh_stats), machine)
+                                       pairs, header_lines(cfg, ds, imesh_stats), machine,
+                                       TRAINING_NOTES.get(name, ()))
                 print(f"{name} summary: {json.dumps(summary)}", flush=True)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "traces.safetensors"))
         print(f"{name}: {n} trace cases written", flush=True)

@@ -373,14 +373,32 @@ def _l1_knee(e, knee):
     return (e.abs() + e.pow(2) / (2 * knee)).mean()
 
 
+#: Start-up terms (ours, not the paper's). Frame 0 is emitted after one cell step from
+#: H⁰ = z (zero at inference), where the graph term A·H·W_g is 0 and each joint sees only its
+#: own inputs; with every frame weighted 1/T the first frames were the worst of a clip (a leg
+#: 74 mm off its asked length at frame 0, ~15 mm later) and their jump into frame 2 was most of
+#: the excess joint acceleration (103 mm/frame² at frame 0 against the template's 6.6, the
+#: median equal to the template's). W_START weighs the position and bone terms of the first
+#: START_FRAMES frames once more as a whole; W_ACC is an L1 acceleration term over all frames.
+W_START, START_FRAMES, W_ACC = 0.5, 3, 0.5
+
+
+def _accel(q):
+    return q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]
+
+
 def motion_loss(pred, target, kl, parents):
     """Eq. 6/8: ω1·pos + ω2·L1(vel) + ω3·bone length + ω4·KL (means over elements and
-    frames; pos and bone length as `_l1_knee`). The bone term covers the zero-length
-    bones too (target 0)."""
+    frames; pos and bone length as `_l1_knee`), plus the start-up and acceleration terms
+    above. The bone terms cover the zero-length bones too (target 0)."""
+    e_bl = bone_len(pred, parents) - bone_len(target, parents)
     l_pos = _l1_knee(pred - target, POS_KNEE)
     l_vel = ((pred[:, 1:] - pred[:, :-1]) - (target[:, 1:] - target[:, :-1])).abs().mean()
-    l_bl = _l1_knee(bone_len(pred, parents) - bone_len(target, parents), BONE_KNEE)
-    return W1 * l_pos + W2 * l_vel + W3 * l_bl + W4 * kl
+    l_acc = (_accel(pred) - _accel(target)).abs().mean()
+    l_bl = _l1_knee(e_bl, BONE_KNEE)
+    k = START_FRAMES
+    l_start = W1 * _l1_knee(pred[:, :k] - target[:, :k], POS_KNEE) + W3 * _l1_knee(e_bl[:, :k], BONE_KNEE)
+    return W1 * l_pos + W2 * l_vel + W3 * l_bl + W4 * kl + W_START * l_start + W_ACC * l_acc
 
 
 def loss(out, b_s, qa, qb, parents):

@@ -144,15 +144,22 @@ def accel(q):
     return np.linalg.norm(q[2:] - 2 * q[1:-1] + q[:-2], axis=-1).mean()
 
 
+#: first frame of the "after start-up" smoothness columns (see model.START_FRAMES)
+SETTLED_FROM = 3
+
+
 def smoothness(model, cfg, templates, scales=(0.75, 1.0, 1.25)):
-    """Per template and scale: mean joint acceleration of A and B ÷ the template's."""
+    """Per template and scale: mean joint acceleration of A and B ÷ the template's, over the
+    whole clip and from frame SETTLED_FROM on (the start-up frames' share of the excess)."""
     parents = cfg["parents"]
+    k = SETTLED_FROM
     rows = []
     for tpl, (qa_h, qb_h) in templates.items():
+        qa_h64, qb_h64 = (np.asarray(x, np.float64) for x in (qa_h, qb_h))
         for s in scales:
             qa_p, qb_p = retarget(model, qa_h, qb_h, uniform_bs(qb_h, parents, s))
-            rows.append((tpl, s, accel(qa_p) / accel(np.asarray(qa_h, np.float64)),
-                         accel(qb_p) / accel(np.asarray(qb_h, np.float64))))
+            rows.append((tpl, s, accel(qa_p) / accel(qa_h64), accel(qb_p) / accel(qb_h64),
+                         accel(qa_p[k:]) / accel(qa_h64[k:]), accel(qb_p[k:]) / accel(qb_h64[k:])))
     return rows
 
 

@@ -26,14 +26,16 @@ def train_rows(splits, infos):
     return lines + [""]
 
 
-def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine):
-    """models: {split: trained model}; 'random' is the shipped one."""
+def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine, notes=()):
+    """models: {split: trained model}; 'random' is the shipped one; `notes`: lines on this
+    model's training history printed under the training table."""
     model = models["random"]
     parents = cfg["parents"]
     L = list(header_lines)
     L += ["## Training", ""] + train_rows(splits, infos)
     L += [f"Machine: {machine}. Budgets are training time (a cosine learning-rate schedule "
           "over the budget); a run resumes from its checkpoint in `reference/.cache/`.", ""]
+    L += [line for n in notes for line in (n, "")]
     L += ["## Quality (float path, zero latents, against the InteractionMesh targets)", "",
           "Methods: **network** = retargeting through the model (G-GRU1 → ST-GCN3 → G-GRU2); "
           "**template** = the unchanged template (doing nothing); **naive** = B's template "
@@ -119,12 +121,19 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
     L.append("")
 
     sm = Q.smoothness(model, cfg, templates)
-    worst = max(max(a, b) for _, _, a, b in sm)
+    worst = max(max(a, b) for _, _, a, b, _, _ in sm)
+    worst_late = max(max(a, b) for _, _, _, _, a, b in sm)
+    k = Q.SETTLED_FROM
     L += ["### Still smooth?", "",
-          "Mean joint acceleration of the output ÷ the template's (1.0 = as smooth). Target ≤ "
-          f"{ACCEL_MAX}.", "", "| template | scale | A | B |", "|---|---|---|---|"]
-    L += [f"| {t} | {s:.2f} | {a:.3f} | {b:.3f} |" for t, s, a, b in sm]
-    L += ["", f"Worst {worst:.3f}: {mark(worst <= ACCEL_MAX)}.", ""]
+          "Mean joint acceleration of the output ÷ the template's (1.0 = as smooth), over the "
+          f"whole clip (the target, ≤ {ACCEL_MAX}) and from frame {k} on (without the start-up "
+          "frames, where the first cell step from H⁰ = 0 lands off the motion and the next "
+          "steps pull it back).", "",
+          f"| template | scale | A | B | A from frame {k} | B from frame {k} |",
+          "|---|---|---|---|---|---|"]
+    L += [f"| {t} | {s:.2f} | {a:.3f} | {b:.3f} | {a2:.3f} | {b2:.3f} |" for t, s, a, b, a2, b2 in sm]
+    L += ["", f"Worst {worst:.3f}: {mark(worst <= ACCEL_MAX)}; from frame {k} on "
+          f"{worst_late:.3f}.", ""]
 
     gen = Q.generation(model, cfg, templates)
     train_spread = Q.training_spread(ds, splits["random"][0], nz)
@@ -141,5 +150,5 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
             "ratio_min_max": {str(s): [round(float(ratio_arr[:, i].min()), 3), round(float(ratio_arr[:, i].max()), 3)]
                               for i, s in enumerate(Q.RATIO_SCALES)},
             "bone_worst_mm": round(float(worst_len), 1), "zero_bone_worst_mm": round(float(worst_zero), 1),
-            "accel_worst": round(float(worst), 3),
+            "accel_worst": round(float(worst), 3), "accel_worst_settled": round(float(worst_late), 3),
             "generation": [round(float(x), 3) for x in (gen.mean(), gen.std(), gen.min(), gen.max())]}
