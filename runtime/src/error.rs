@@ -295,6 +295,21 @@ impl fmt::Display for Capacity {
     }
 }
 
+/// Bytes as `0x49, 0x41, …`.
+struct Hex<'a>(&'a [u8]);
+
+impl fmt::Display for Hex<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, b) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str(", ")?;
+            }
+            write!(f, "{b:#04x}")?;
+        }
+        Ok(())
+    }
+}
+
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
@@ -303,8 +318,9 @@ impl fmt::Display for Error {
             }
             Error::BadMagic { found } => write!(
                 f,
-                "not an interaug blob: magic {found:02x?}, expected {:02x?} (\"IAUG\")",
-                crate::format::MAGIC
+                "not an interaug blob: magic [{}], expected [{}] (\"IAUG\")",
+                Hex(&found),
+                Hex(&crate::format::MAGIC)
             ),
             Error::NewerVersion { found, supported } => write!(
                 f,
