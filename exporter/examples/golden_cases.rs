@@ -8,6 +8,7 @@ use std::path::Path;
 use std::process::ExitCode;
 
 use interaug_exporter::files::ModelDir;
+use interaug_exporter::safe_write::{check_paths, OutputSet};
 use interaug_exporter::{golden, host};
 
 fn main() -> ExitCode {
@@ -42,6 +43,9 @@ fn write(
     out: &Path,
     per_task: Option<usize>,
 ) -> interaug_exporter::Result<usize> {
+    let mut inputs = interaug_exporter::files::model_files(dir);
+    inputs.push(("the blob".to_owned(), blob.to_owned()));
+    check_paths(&inputs, &[("<out.cases>".to_owned(), out.to_owned())])?;
     let dir = ModelDir::load(dir)?;
     let traces = dir.traces()?;
     let bytes = host::read_blob(blob)?;
@@ -58,9 +62,8 @@ fn write(
         cases.push(golden::case(&model, &mut ws, tc)?);
     }
     let file = golden::encode(&cases, model.header().crc, model.sizes().joints)?;
-    std::fs::write(out, file).map_err(|source| interaug_exporter::Error::Write {
-        path: out.to_owned(),
-        detail: source.to_string(),
-    })?;
+    let mut files = OutputSet::new();
+    files.stage(out, &file)?;
+    files.commit()?;
     Ok(cases.len())
 }

@@ -24,7 +24,9 @@ use crate::host::{self, HostLatents, RunOutput, Worst};
 use crate::metrics;
 use crate::motion_io;
 use crate::progress::Progress;
+use crate::quant::{self, folded::Folded};
 use crate::render::{self, Pair, PlotPanel, Series, Skeleton};
+use crate::safe_write::{self, OutputSet};
 use crate::tensor::Clip;
 
 /// What the demo runs.
@@ -269,7 +271,33 @@ fn measure(md: &ModelDir, tpl: &Template, m: &Motions, dir: PathBuf) -> Result<C
     })
 }
 
+/// The animation of a case.
+const GIF_FILE: &str = "animation.gif";
+/// The contact sheet of a case.
+const SHEET_FILE: &str = "contact_sheet.png";
+/// A case's motion as CSV, in `fixed/` and `float/`.
+const CSV_FILE: &str = "motion.csv";
+/// A case's motion as C3D, in `fixed/` and `float/`.
+const C3D_FILE: &str = "motion.c3d";
+/// The table's numbers.
+const REPORT_FILE: &str = "report.json";
+/// The plot of the error over time.
+const PLOT_FILE: &str = "error_over_time.png";
+
+/// The files [`write_case_files`] writes for a case of `task` in `dir`.
+fn case_files(dir: &Path, task: Task) -> Vec<PathBuf> {
+    let mut v = vec![dir.join(GIF_FILE), dir.join(SHEET_FILE)];
+    for what in ["fixed", "float"] {
+        let sub = dir.join(what);
+        v.push(sub.join(CSV_FILE));
+        v.push(sub.join(C3D_FILE));
+        v.extend(motion_io::npy_dir_files(&sub, task != Task::Adapt));
+    }
+    v
+}
+
 fn write_case_files(
+    files: &mut OutputSet,
     md: &ModelDir,
     tpl: &Template,
     skel: &Skeleton,
@@ -281,9 +309,9 @@ fn write_case_files(
     let names = &md.config.joint_names;
     for (what, o) in [("fixed", &m.fixed), ("float", &m.float)] {
         let sub = dir.join(what);
-        motion_io::write_csv(&sub.join("motion.csv"), &o.q_a, &o.q_b, names, fps)?;
-        motion_io::write_c3d(&sub.join("motion.c3d"), &o.q_a, &o.q_b, names, fps)?;
-        motion_io::write_npy_dir(&sub, o)?;
+        motion_io::write_csv(files, &sub.join(CSV_FILE), &o.q_a, &o.q_b, names, fps)?;
+        motion_io::write_c3d(files, &sub.join(C3D_FILE), &o.q_a, &o.q_b, names, fps)?;
+        motion_io::write_npy_dir(files, &sub, o)?;
     }
     let template = Pair {
         a: &tpl.q_a,
@@ -298,7 +326,8 @@ fn write_case_files(
         b: &m.float.q_b,
     };
     render::write_gif(
-        &dir.join("animation.gif"),
+        files,
+        &dir.join(GIF_FILE),
         &render::Animation {
             skeleton: skel,
             main: fixed,
@@ -310,7 +339,8 @@ fn write_case_files(
         },
     )?;
     render::write_sheet(
-        &dir.join("contact_sheet.png"),
+        files,
+        &dir.join(SHEET_FILE),
         &render::Sheet {
             skeleton: skel,
             title: format!("{} · side view", m.title),
@@ -326,6 +356,7 @@ fn write_case_files(
 }
 
 fn error_plot(
+    files: &mut OutputSet,
     path: &Path,
     md: &ModelDir,
     tpl: &Template,
@@ -418,6 +449,7 @@ fn error_plot(
     let (top, bottom): (Vec<PlotPanel>, Vec<PlotPanel>) = panels.into_iter().unzip();
     let all: Vec<PlotPanel> = top.into_iter().chain(bottom).collect();
     render::write_plots(
+        files,
         path,
         &format!(
             "{} · {} · top: fixed point against float · bottom: contact distance {}",
@@ -441,24 +473,47 @@ fn contact_words(md: &ModelDir, [a, b]: [usize; 2]) -> String {
     format!("A {} – B {}", n(a), n(b))
 }
 
-fn check_scales(scales: &[f32]) -> Result<()> {
-    if let Some(s) = scales
-        .iter()
-        .find(|s| !(s.is_finite() && **s > 0.0 && **s <= 4.0))
-    {
-        return Err(Error::BadInput {
-            what: "--scales",
-            expected: "scales in (0, 4]".into(),
-            found: s.to_string(),
-        });
-    }
-    Ok(())
+/// One case to run: its task, B's scale and names.
+struct Todo {
+    task: Task,
+    scale: Option<f32>,
+    name: String,
+    title: String,
 }
 
-/// Runs the demo.
+/// The cases of a demo: generation, then retargeting and adaptation for
+/// each scale.
+fn todo(template: &str, scales: &[f32], seed: u64) -> Vec<Todo> {
+    let mut v = vec![Todo {
+        task: Task::Generate,
+        scale: None,
+        name: format!("{template}-generate-seed{seed}"),
+        title: format!("{template} · generate, seed {seed}"),
+    }];
+    for task in [Task::Retarget, Task::Adapt] {
+        for &s in scales {
+            v.push(Todo {
+                task,
+                scale: Some(s),
+                name: format!("{template}-{}-b{s:.2}", task.name()),
+                title: match task {
+                    Task::Adapt => format!("{template} · adapt to B ×{s:.2}"),
+                    _ => format!("{template} · retarget, B ×{s:.2}"),
+                },
+            });
+        }
+    }
+    v
+}
+
+/// Runs the demo. Every argument is checked before the export starts:
+/// the scales against the bone-scale range the blob will have, and no
+/// output path may be an input or another output (two scales that print
+/// alike, `0.901` and `0.899`, would name the same case folder). Nothing
+/// appears in the output folder unless the whole demo succeeds
+/// ([`OutputSet`]).
 pub fn run(o: &Options) -> Result<Report> {
     let started = std::time::Instant::now();
-    check_scales(&o.scales)?;
     if o.gif_step == 0 {
         return Err(Error::BadInput {
             what: "--gif-step",
@@ -475,12 +530,38 @@ pub fn run(o: &Options) -> Result<Report> {
     };
     let md = ModelDir::load(&o.model_dir)?;
     let tpl = md.templates.get(&o.template)?;
-    // Fail on an unwritable folder before the export, not after it.
-    std::fs::create_dir_all(&o.out_dir).map_err(|e| motion_io::write_error(&o.out_dir, e))?;
+    let calibration = md.calibration()?;
+    // The blob's B_s format follows from the calibration inputs alone.
+    let frac = quant::bone_scale_frac(&md, &Folded::new(&md.config, &md.weights), &calibration);
+    for &scale in &o.scales {
+        host::check_bone_scales(
+            &[scale],
+            host::FixedRange::bone_scales(frac),
+            "--scales",
+            "the exported blob's",
+        )?;
+    }
+    let todo = todo(&tpl.name, &o.scales, o.seed);
+    let blob_path = o.out_dir.join(format!("{}.postcard", md.config.name));
+    let report_path = o.out_dir.join(REPORT_FILE);
+    let plot = o.out_dir.join(PLOT_FILE);
+    let mut outputs: Vec<(String, PathBuf)> = vec![
+        ("the blob".to_owned(), blob_path.clone()),
+        (REPORT_FILE.to_owned(), report_path.clone()),
+        (PLOT_FILE.to_owned(), plot.clone()),
+    ];
+    for t in &todo {
+        for f in case_files(&o.out_dir.join(&t.name), t.task) {
+            outputs.push((format!("case {}", t.name), f));
+        }
+    }
+    safe_write::check_paths(&crate::files::model_files(&md.path), &outputs)?;
+    // Fail on an unwritable folder before the export, not after it (the
+    // folder goes again if the demo fails).
+    let mut files = OutputSet::new();
+    files.create_dir(&o.out_dir)?;
 
     // 1. Export.
-    let blob_path = o.out_dir.join(format!("{}.postcard", md.config.name));
-    let calibration = md.calibration()?;
     let exported = export::export(
         &md,
         &calibration,
@@ -489,7 +570,7 @@ pub fn run(o: &Options) -> Result<Report> {
         bar("calibrating", calibration.cases.len(), "cases"),
         |_| {},
     )?;
-    export::write_blob(&blob_path, &exported.blob)?;
+    export::write_blob(&mut files, &blob_path, &exported.blob)?;
     let model = host::load(&exported.blob, &blob_path)?;
 
     // 2. The golden traces.
@@ -511,31 +592,23 @@ pub fn run(o: &Options) -> Result<Report> {
     let zero = Latents::zero(&md.config);
     let skeleton = TemplateBones::of_template(tpl, &md.config)?;
     let mut cases = Vec::new();
-    let mut todo: Vec<(Task, Option<f32>)> = vec![(Task::Generate, None)];
-    todo.extend(o.scales.iter().map(|&s| (Task::Retarget, Some(s))));
-    todo.extend(o.scales.iter().map(|&s| (Task::Adapt, Some(s))));
     let mut p = bar("running", todo.len(), "cases");
     let mut ws = host::workspace();
-    for (task, scale) in todo {
-        let (name, title, fl, fx) = match (task, scale) {
+    for t in todo {
+        let (fl, fx) = match (t.task, t.scale) {
             (Task::Generate, _) => {
                 let lat = Latents::seeded(o.seed, &md.config);
                 let fl = float.generate(tpl, &lat, 0)?;
                 let fx = host::run(
                     &model,
                     &mut ws,
-                    task,
+                    t.task,
                     &tpl.name,
                     None,
                     None,
                     &HostLatents::Seeded(o.seed),
                 )?;
-                (
-                    format!("{}-generate-seed{}", tpl.name, o.seed),
-                    format!("{} · generate, seed {}", tpl.name, o.seed),
-                    fl,
-                    fx,
-                )
+                (fl, fx)
             }
             (Task::Retarget, Some(s)) => {
                 let b_s = skeleton.uniform(s);
@@ -543,22 +616,16 @@ pub fn run(o: &Options) -> Result<Report> {
                 let fx = host::run(
                     &model,
                     &mut ws,
-                    task,
+                    t.task,
                     &tpl.name,
                     Some(&b_s),
                     None,
                     &HostLatents::Zero,
                 )?;
-                (
-                    format!("{}-retarget-b{s:.2}", tpl.name),
-                    format!("{} · retarget, B ×{s:.2}", tpl.name),
-                    fl,
-                    fx,
-                )
+                (fl, fx)
             }
             (_, s) => {
-                let s = s.unwrap_or(1.0);
-                let q_b = scale_about_root(&tpl.q_b, s)?;
+                let q_b = scale_about_root(&tpl.q_b, s.unwrap_or(1.0))?;
                 let fl = float.adapt(tpl, &q_b, &zero, 0)?;
                 let fx = host::run(
                     &model,
@@ -569,19 +636,14 @@ pub fn run(o: &Options) -> Result<Report> {
                     Some(&q_b),
                     &HostLatents::Zero,
                 )?;
-                (
-                    format!("{}-adapt-b{s:.2}", tpl.name),
-                    format!("{} · adapt to B ×{s:.2}", tpl.name),
-                    fl,
-                    fx,
-                )
+                (fl, fx)
             }
         };
         cases.push(Motions {
-            name,
-            title,
-            task,
-            scale,
+            name: t.name,
+            title: t.title,
+            task: t.task,
+            scale: t.scale,
             float: float_output(fl),
             fixed: fx,
         });
@@ -602,12 +664,11 @@ pub fn run(o: &Options) -> Result<Report> {
     let mut p = bar("rendering", cases.len() + 1, "pictures");
     for m in &cases {
         let dir = o.out_dir.join(&m.name);
-        write_case_files(&md, tpl, &skel, m, &dir, o.gif_step)?;
+        write_case_files(&mut files, &md, tpl, &skel, m, &dir, o.gif_step)?;
         rows.push(measure(&md, tpl, m, dir)?);
         p.tick();
     }
-    let plot = o.out_dir.join("error_over_time.png");
-    error_plot(&plot, &md, tpl, contact, &cases)?;
+    error_plot(&mut files, &plot, &md, tpl, contact, &cases)?;
     p.tick();
     p.finish();
     let s = model.sizes();
@@ -630,7 +691,8 @@ pub fn run(o: &Options) -> Result<Report> {
         expected: "serializable".into(),
         found: e.to_string(),
     })?;
-    motion_io::write_file(&o.out_dir.join("report.json"), json.as_bytes())?;
+    files.stage(&report_path, json.as_bytes())?;
+    files.commit()?;
     Ok(report)
 }
 
@@ -701,9 +763,18 @@ mod tests {
     }
 
     #[test]
-    fn bad_scales_are_errors() {
-        assert!(check_scales(&[0.8, 1.2]).is_ok());
-        assert!(check_scales(&[0.0]).is_err());
-        assert!(check_scales(&[f32::NAN]).is_err());
+    fn case_names_and_files() {
+        let t = todo("pull", &[0.8], 2);
+        let names: Vec<&str> = t.iter().map(|t| t.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "pull-generate-seed2",
+                "pull-retarget-b0.80",
+                "pull-adapt-b0.80"
+            ]
+        );
+        assert_eq!(case_files(Path::new("d"), Task::Retarget).len(), 12);
+        assert_eq!(case_files(Path::new("d"), Task::Adapt).len(), 10);
     }
 }

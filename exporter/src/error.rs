@@ -31,6 +31,22 @@ pub enum Error {
         detail: String,
     },
 
+    /// An output path is one of the command's inputs, or two outputs are
+    /// the same file (compared canonicalized, [`crate::safe_write`]).
+    #[error(
+        "{output} would write {}, which is also {other}; refusing, nothing was written",
+        path.display()
+    )]
+    SamePath {
+        /// The output option (`--out`, `-o`).
+        output: String,
+        /// What else the path is: `the blob (an input)`, `--csv (another
+        /// output)`.
+        other: String,
+        /// The path, resolved.
+        path: PathBuf,
+    },
+
     /// A JSON file (or JSON inside a file) did not parse into what was
     /// expected: bad syntax, a missing field, a wrong type.
     #[error("{}: {what} is not valid: {source}", path.display())]
@@ -192,6 +208,48 @@ pub enum Error {
         /// The offending bones and their scales, e.g. `bone 10
         /// (Hips→LowerBack) = 1.2`.
         bones: String,
+    },
+
+    /// An input tensor has the wrong shape; `expected` writes an axis of
+    /// any positive length as `T ≥ 1`.
+    #[error(
+        "{}: tensor `{key}` has shape {}, expected {expected}",
+        path.display(),
+        Shape(found)
+    )]
+    InputShape {
+        /// The file.
+        path: PathBuf,
+        /// The tensor's key.
+        key: String,
+        /// The shape wanted, e.g. `[T ≥ 1, 25, 3]`.
+        expected: String,
+        /// The shape in the file.
+        found: Vec<usize>,
+    },
+
+    /// An input value lies outside what the blob's fixed-point format holds
+    /// (a bone scale that would quantize to 0 or saturate, a position out
+    /// of the position range).
+    #[error("{input}: {what} = {value} is outside {range}")]
+    OutOfRange {
+        /// Where the value came from (an option, a file).
+        input: String,
+        /// Which value: `B_s`, `q_B at frame 3, joint 7 (LeftHand), x`.
+        what: String,
+        /// The value, as text.
+        value: String,
+        /// The range, with its format: `the blob's bone-scale range
+        /// [0.000061, 1.999939] (Q14)`.
+        range: String,
+    },
+
+    /// `interaug verify`: the runtime missed an accuracy bound on the
+    /// traces.
+    #[error("accuracy bounds not met: {failed}")]
+    BoundsNotMet {
+        /// Each bound missed, with the worst value: `E_r 0.512 mm > 0.3 mm`.
+        failed: String,
     },
 
     /// A template name the model does not have.

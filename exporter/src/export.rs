@@ -10,6 +10,7 @@ use crate::files::{Calibration, ModelDir, Traces};
 use crate::host::Worst;
 use crate::progress::Progress;
 use crate::quant::{self, folded::Folded, Policy, Quantized};
+use crate::safe_write::OutputSet;
 
 /// Which layers keep 16-bit weights.
 #[derive(Clone, Debug)]
@@ -113,9 +114,9 @@ pub fn export(
     })
 }
 
-/// Writes `bytes` to `path` (its folder created if missing).
-pub fn write_blob(path: &Path, bytes: &[u8]) -> Result<()> {
-    crate::motion_io::write_file(path, bytes)
+/// Stages the blob `bytes` for `path` (its folder created if missing).
+pub fn write_blob(out: &mut OutputSet, path: &Path, bytes: &[u8]) -> Result<()> {
+    out.stage(path, bytes)
 }
 
 /// [`crate::host::verify`] case by case, counting on `progress`: the

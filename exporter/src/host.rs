@@ -13,6 +13,7 @@ use crate::error::{Error, Result};
 use crate::files::{ModelDir, Template, TraceCase, Traces};
 use crate::float::Task;
 use crate::metrics;
+use crate::safe_write::OutputSet;
 use crate::tensor::Clip;
 
 /// `i16` words of the host workspace (enough for `d_h = 1024`, `J = 25`).
@@ -55,6 +56,128 @@ pub fn to_fixed(x: f32, frac: u8) -> i16 {
     (f64::from(x) * f64::from(1u32 << frac) + 0.5)
         .floor()
         .clamp(-32768.0, 32767.0) as i16
+}
+
+/// The values an `i16` input with `frac` fraction bits takes: the steps
+/// `k · 2^−frac` from `lo` to `hi`. A value outside would saturate, or, for
+/// a bone scale, quantize to 0 or below.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FixedRange {
+    /// Fraction bits.
+    pub frac: u8,
+    /// The smallest value accepted.
+    pub lo: f64,
+    /// The largest value accepted.
+    pub hi: f64,
+    /// The unit, for messages (`""` or `" m"`).
+    pub unit: &'static str,
+}
+
+impl FixedRange {
+    /// Bone scales: positive, from one step to `32767 · 2^−frac`.
+    pub fn bone_scales(frac: u8) -> Self {
+        let step = 1.0 / f64::from(1u32 << frac);
+        Self {
+            frac,
+            lo: step,
+            hi: f64::from(i16::MAX) * step,
+            unit: "",
+        }
+    }
+
+    /// Positions in metres: `−32768 · 2^−frac` to `32767 · 2^−frac`.
+    pub fn positions(frac: u8) -> Self {
+        let step = 1.0 / f64::from(1u32 << frac);
+        Self {
+            frac,
+            lo: f64::from(i16::MIN) * step,
+            hi: f64::from(i16::MAX) * step,
+            unit: " m",
+        }
+    }
+
+    /// Whether `v` is finite and in `[lo, hi]`.
+    pub fn contains(&self, v: f32) -> bool {
+        v.is_finite() && (self.lo..=self.hi).contains(&f64::from(v))
+    }
+}
+
+impl std::fmt::Display for FixedRange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "[{:.6}, {:.6}]{} (Q{}, steps of 2^-{})",
+            self.lo, self.hi, self.unit, self.frac, self.frac
+        )
+    }
+}
+
+/// A number for a message: plain, or in exponent form when very small or
+/// large (`1e-30`, not thirty zeros).
+pub fn number(v: f32) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-3..1e6).contains(&a) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
+/// The blob's range of B's bone scales (G-GRU1's condition format).
+pub fn bone_scale_range(model: &HostModel<'_>) -> FixedRange {
+    FixedRange::bone_scales(model.tensors().ggru1.cond_frac)
+}
+
+/// The blob's position range.
+pub fn position_range(model: &HostModel<'_>) -> FixedRange {
+    FixedRange::positions(model.pos_frac())
+}
+
+/// Checks bone scales against `range` (`whose` it is, for the message:
+/// `the blob's`): the first outside is an [`Error::OutOfRange`] naming
+/// `input`, the bone (unless there is one value) and the range.
+pub fn check_bone_scales(b_s: &[f32], range: FixedRange, input: &str, whose: &str) -> Result<()> {
+    match b_s.iter().position(|&v| !range.contains(v)) {
+        None => Ok(()),
+        Some(k) => Err(Error::OutOfRange {
+            input: input.to_owned(),
+            what: if b_s.len() == 1 {
+                "bone scale (b_s)".to_owned()
+            } else {
+                format!("`b_s` of bone {k}")
+            },
+            value: number(b_s[k]),
+            range: format!("{whose} bone-scale range {range}"),
+        }),
+    }
+}
+
+/// Checks a motion's positions against the blob's position `range`: the
+/// first outside (frame, joint, axis, in order) is an
+/// [`Error::OutOfRange`] naming `input`, `key`, the frame, the joint
+/// (by name from `names` if given) and the range.
+pub fn check_positions(
+    clip: &Clip,
+    range: FixedRange,
+    input: &str,
+    key: &str,
+    names: &[String],
+) -> Result<()> {
+    let Some(i) = clip.data().iter().position(|&v| !range.contains(v)) else {
+        return Ok(());
+    };
+    let j3 = 3 * clip.joints().max(1);
+    let (t, joint, axis) = (i / j3, (i % j3) / 3, ["x", "y", "z"][i % 3]);
+    let name = names
+        .get(joint)
+        .map(|n| format!(" ({n})"))
+        .unwrap_or_default();
+    Err(Error::OutOfRange {
+        input: input.to_owned(),
+        what: format!("`{key}` at frame {t}, joint {joint}{name}, {axis}"),
+        value: number(clip.data()[i]),
+        range: format!("the blob's position range {range}"),
+    })
 }
 
 /// What a task produced, in `f32`.
@@ -223,17 +346,7 @@ pub fn run(
                 found: "none".into(),
             })?;
             let frac = model.tensors().ggru1.cond_frac;
-            let limit = f32::from(i16::MAX) / (1u32 << frac) as f32;
-            if let Some(v) = b_s
-                .iter()
-                .find(|v| !(v.is_finite() && **v > 0.0 && **v < limit))
-            {
-                return Err(Error::BadInput {
-                    what: "b_s",
-                    expected: format!("scales in (0, {limit:.3}) (the blob's Q{frac} format)"),
-                    found: v.to_string(),
-                });
-            }
+            check_bone_scales(b_s, bone_scale_range(model), "b_s", "the blob's")?;
             let q: Vec<i16> = b_s.iter().map(|&v| to_fixed(v, frac)).collect();
             model
                 .retarget(ws, index, &q, frac, lat, &mut sink)
@@ -245,6 +358,8 @@ pub fn run(
                 expected: "a B motion for adapt".into(),
                 found: "none".into(),
             })?;
+            // Saturating it would move B silently.
+            check_positions(clip, position_range(model), "B's motion", "q_B", &[])?;
             let mut src = ClipSource {
                 clip,
                 frac: pos_frac,
@@ -589,7 +704,8 @@ pub fn inspect(model: &HostModel<'_>) -> InspectReport {
 
 /// Reads `f32` tensors of the given shapes from a safetensors file
 /// (`--latents`, `--scales`, `--motion-b` of `interaug run`). A shape entry
-/// of 0 takes any size on that axis.
+/// of 0 takes any positive size on that axis (frames: `T ≥ 1` in the
+/// message).
 pub fn read_f32_tensors(
     path: &Path,
     wanted: &[(&str, &[usize])],
@@ -618,10 +734,17 @@ pub fn read_f32_tensors(
             && found.iter().zip(shape).all(|(&f, &s)| s == 0 || f == s)
             && found.iter().all(|&f| f > 0);
         if !ok {
-            return Err(Error::WrongShape {
+            let dims: Vec<String> = shape
+                .iter()
+                .map(|&d| match d {
+                    0 => "T ≥ 1".to_owned(),
+                    d => d.to_string(),
+                })
+                .collect();
+            return Err(Error::InputShape {
                 path: path.to_owned(),
                 key: key.to_owned(),
-                expected: shape.to_vec(),
+                expected: format!("[{}]", dims.join(", ")),
                 found,
             });
         }
@@ -631,9 +754,9 @@ pub fn read_f32_tensors(
     Ok(out)
 }
 
-/// Writes `q_A`, `q_B` (`[T, J, 3]`) and, when present, `b_s` (`[J − 1]`)
-/// as an `f32` safetensors file.
-pub fn write_output(path: &Path, out: &RunOutput) -> Result<()> {
+/// Stages `q_A`, `q_B` (`[T, J, 3]`) and, when present, `b_s` (`[J − 1]`)
+/// as an `f32` safetensors file for `path`.
+pub fn write_output(set: &mut OutputSet, path: &Path, out: &RunOutput) -> Result<()> {
     let le = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     let q_a = le(out.q_a.data());
     let q_b = le(out.q_b.data());
@@ -670,8 +793,5 @@ pub fn write_output(path: &Path, out: &RunOutput) -> Result<()> {
         ));
     }
     let data = safetensors::serialize(views, None).map_err(bad)?;
-    std::fs::write(path, data).map_err(|source| Error::Write {
-        path: path.to_owned(),
-        detail: source.to_string(),
-    })
+    set.stage(path, &data)
 }

@@ -25,7 +25,9 @@
 //!   verification with progress; [`progress`]: the progress lines on stderr.
 //! - [`demo`]: `interaug demo`; [`render`]: GIF animations, contact sheets
 //!   and plots; [`motion_io`]: CSV and `.npy` motion files
-//!   (`docs/MOTION_FORMATS.md`).
+//!   (`docs/MOTION_FORMATS.md`); [`safe_write`]: every output file through
+//!   a temporary and a rename, all of a command's or none, and the check
+//!   that no output is an input.
 //!
 //! The binary `interaug` is a thin command line over this library.
 #![deny(missing_docs)]
@@ -43,6 +45,7 @@ pub mod motion_io;
 pub mod progress;
 pub mod quant;
 pub mod render;
+pub mod safe_write;
 pub mod tensor;
 
 pub use error::{Error, Result};

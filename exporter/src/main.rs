@@ -29,6 +29,7 @@ use interaug_exporter::bone_scales::TemplateBones;
 use interaug_exporter::files::ModelDir;
 use interaug_exporter::float::{FloatModel, Latents, Output};
 use interaug_exporter::progress::Progress;
+use interaug_exporter::safe_write::{self, OutputSet};
 use interaug_exporter::tensor::Clip;
 use interaug_exporter::{metrics, Error};
 
@@ -67,8 +68,14 @@ enum Command {
         /// The template to run.
         #[arg(long, default_value = "handshake")]
         template: String,
-        /// B's uniform scales for retargeting and adaptation.
-        #[arg(long, value_delimiter = ',', default_value = "0.8,1.2")]
+        /// B's uniform scales for retargeting and adaptation, within the
+        /// exported blob's bone-scale range.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "0.8,1.2",
+            allow_hyphen_values = true
+        )]
         scales: Vec<f32>,
         /// The sampler seed of the generation case.
         #[arg(long, default_value_t = 1)]
@@ -97,8 +104,9 @@ enum Command {
         /// length (zero-length bones, where a joint sits on its parent, stay at
         /// 1 as in training), or for `adapt` the factor by which B's template
         /// is scaled about its root each frame (a stand-in for a keyframed
-        /// motion). Default 1.
-        #[arg(long)]
+        /// motion). Default 1; within the bone-scale range of the blob this
+        /// model folder exports to (from its calibration.safetensors).
+        #[arg(long, allow_negative_numbers = true)]
         scale: Option<f32>,
     },
     /// Calibrate, fold and quantize a model folder into a blob.
@@ -145,13 +153,15 @@ enum Command {
         latents: Option<PathBuf>,
         /// Uniform bone scale for retarget: every bone with length gets it;
         /// zero-length bones (a joint on its parent) stay at 1 as in training.
-        #[arg(long, conflicts_with = "scales")]
+        /// Within the blob's bone-scale range (`inspect`; an error names it).
+        #[arg(long, conflicts_with = "scales", allow_negative_numbers = true)]
         scale: Option<f32>,
         /// Safetensors with `b_s` (J − 1 values, f32) for retarget; its
         /// zero-length bones must be 1 (an error names any that is not).
         #[arg(long)]
         scales: Option<PathBuf>,
-        /// Safetensors with `q_B` (T × J × 3, f32 metres) for adapt.
+        /// Safetensors with `q_B` (T × J × 3, T ≥ 1, f32 metres) for adapt,
+        /// within the blob's position range.
         #[arg(long)]
         motion_b: Option<PathBuf>,
         /// Output safetensors: `q_A`, `q_B` (T × J × 3), `b_s` (J − 1).
@@ -183,9 +193,11 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Run the fixed-point runtime on every trace case and compare.
+    /// Run the fixed-point runtime on every trace case, compare with the
+    /// float traces and check the accuracy bounds (exit status 1 if one is
+    /// missed).
     #[command(
-        after_help = "Example:\n  interaug verify target/cmu25-small.postcard --traces fixtures/cmu25-small/traces.safetensors"
+        after_help = "Examples:\n  interaug verify target/cmu25-small.postcard --traces fixtures/cmu25-small/traces.safetensors\n  interaug verify target/cmu25-small.postcard --traces fixtures/cmu25-small/traces.safetensors --max-e-r 0.2 --json\n\nThe bounds are checked on the worst case; defaults are those of docs/QUANT.md."
     )]
     Verify {
         /// The blob.
@@ -196,6 +208,21 @@ enum Command {
         /// JSON output.
         #[arg(long)]
         json: bool,
+        /// Bound on the mean joint error E_r, mm.
+        #[arg(long, default_value_t = interaug_exporter::quant::BOUNDS.e_r_mm)]
+        max_e_r: f64,
+        /// Bound on the largest joint error, mm.
+        #[arg(long, default_value_t = interaug_exporter::quant::BOUNDS.max_err_mm)]
+        max_err: f64,
+        /// Bound on |ΔE_b|, mm.
+        #[arg(long, default_value_t = interaug_exporter::quant::BOUNDS.delta_e_b_mm)]
+        max_delta_e_b: f64,
+        /// Bound on |ΔJPD|, mm.
+        #[arg(long, default_value_t = interaug_exporter::quant::BOUNDS.delta_jpd_mm)]
+        max_delta_jpd: f64,
+        /// Bound on the largest B_s difference (absolute).
+        #[arg(long, default_value_t = interaug_exporter::quant::BOUNDS.b_s_max_abs)]
+        max_b_s: f64,
     },
 }
 
@@ -282,7 +309,27 @@ fn run(cli: Cli) -> Result<(), Error> {
             c3d,
             config,
         }),
-        Command::Verify { blob, traces, json } => verify(&blob, &traces, json),
+        Command::Verify {
+            blob,
+            traces,
+            json,
+            max_e_r,
+            max_err,
+            max_delta_e_b,
+            max_delta_jpd,
+            max_b_s,
+        } => verify(
+            &blob,
+            &traces,
+            json,
+            interaug_exporter::quant::Bounds {
+                e_r_mm: max_e_r,
+                max_err_mm: max_err,
+                delta_e_b_mm: max_delta_e_b,
+                delta_jpd_mm: max_delta_jpd,
+                b_s_max_abs: max_b_s,
+            },
+        ),
     }
 }
 
@@ -402,8 +449,11 @@ fn export(dir: &Path, out: &Path, traces: Option<&Path>, int16: &[String]) -> Re
     use interaug_exporter::export::{self, Int16};
     use interaug_exporter::files::{Calibration, CALIBRATION_FILE};
     use interaug_exporter::quant;
-    let model = ModelDir::load(dir)?;
     let traces_path = traces.map_or_else(|| dir.join(CALIBRATION_FILE), |p| p.to_owned());
+    let mut inputs = interaug_exporter::files::model_files(dir);
+    inputs.push(("--traces".to_owned(), traces_path.clone()));
+    safe_write::check_paths(&inputs, &[("-o".to_owned(), out.to_owned())])?;
+    let model = ModelDir::load(dir)?;
     let traces = Calibration::load(&traces_path, &model.config, &model.templates)?;
     let policy = Int16::from_args(int16);
     let e = export::export(
@@ -430,7 +480,9 @@ fn export(dir: &Path, out: &Path, traces: Option<&Path>, int16: &[String]) -> Re
         );
     }
     print!("{}", e.quantized.table());
-    export::write_blob(out, &e.blob)?;
+    let mut files = OutputSet::new();
+    export::write_blob(&mut files, out, &e.blob)?;
+    files.commit()?;
     let s = e.quantized.sizes();
     println!(
         "wrote {} ({} bytes flash); workspace {} bytes RAM ({} i16 + {} i32 words)",
@@ -470,6 +522,31 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
             found: "none".into(),
         });
     }
+    let task = a.task.task();
+    // Nothing is read or written before no output is an input or another
+    // output.
+    let inputs: Vec<(String, PathBuf)> = [
+        ("the blob", Some(&a.blob)),
+        ("--latents", a.latents.as_ref()),
+        ("--scales", a.scales.as_ref()),
+        ("--motion-b", a.motion_b.as_ref()),
+        ("--config", a.config.as_ref()),
+    ]
+    .into_iter()
+    .filter_map(|(w, p)| p.map(|p| (w.to_owned(), p.clone())))
+    .collect();
+    let mut outputs: Vec<(String, PathBuf)> =
+        [("--out", &a.out), ("--csv", &a.csv), ("--c3d", &a.c3d)]
+            .into_iter()
+            .filter_map(|(w, p)| p.as_ref().map(|p| (w.to_owned(), p.clone())))
+            .collect();
+    if let Some(dir) = &a.npy {
+        for f in motion_io::npy_dir_files(dir, task != Task::Adapt) {
+            outputs.push((format!("--npy ({})", file_name(&f)), f));
+        }
+    }
+    safe_write::check_paths(&inputs, &outputs)?;
+
     let names = match &a.config {
         Some(path) => interaug_exporter::files::Config::load(path)?.joint_names,
         None => Vec::new(),
@@ -485,7 +562,6 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
             found: format!("{} joint names", names.len()),
         });
     }
-    let task = a.task.task();
     let latents = match (&a.latents, a.seed) {
         (Some(path), _) => {
             let mut t = host::read_f32_tensors(
@@ -507,16 +583,23 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
     // B's bones in the template: a uniform scale leaves the zero-length ones
     // at 1, and a --scales file must too.
     let bones = host::template_bones(&model, &a.template, &names)?;
+    let range = host::bone_scale_range(&model);
     let b_s = match (task, a.scale, &a.scales) {
         (Task::Retarget, _, Some(path)) => {
             let b_s = host::read_f32_tensors(path, &[("b_s", &[j - 1])])?
                 .pop()
                 .map(|(_, v)| v)
                 .unwrap_or_default();
-            bones.check(&b_s, &path.display().to_string())?;
+            let input = path.display().to_string();
+            host::check_bone_scales(&b_s, range, &input, "the blob's")?;
+            bones.check(&b_s, &input)?;
             Some(b_s)
         }
-        (Task::Retarget, scale, None) => Some(bones.uniform(scale.unwrap_or(1.0))),
+        (Task::Retarget, scale, None) => {
+            let scale = scale.unwrap_or(1.0);
+            host::check_bone_scales(&[scale], range, "--scale", "the blob's")?;
+            Some(bones.uniform(scale))
+        }
         (_, None, None) => None,
         _ => {
             return Err(Error::BadInput {
@@ -531,7 +614,15 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
             let (shape, v) = host::read_f32_tensors(path, &[("q_B", &[0, j, 3])])?
                 .pop()
                 .unwrap_or_default();
-            Some(Clip::from_vec(shape.first().copied().unwrap_or(0), j, v)?)
+            let clip = Clip::from_vec(shape.first().copied().unwrap_or(0), j, v)?;
+            host::check_positions(
+                &clip,
+                host::position_range(&model),
+                &path.display().to_string(),
+                "q_B",
+                &names,
+            )?;
+            Some(clip)
         }
         (Task::Adapt, None) => {
             return Err(Error::BadInput {
@@ -562,28 +653,48 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
         q_b.as_ref(),
         &latents,
     )?;
-    let shapes = format!(
-        "q_A [{}, {j}, 3], q_B [{}, {j}, 3]{}",
-        out.q_a.frames(),
-        out.q_b.frames(),
-        if out.b_s.is_some() { ", b_s" } else { "" }
-    );
+    // Every file to a temporary first; renamed into place only when all
+    // were written.
+    let (t_a, t_b) = (out.q_a.frames(), out.q_b.frames());
+    let fps = model.config().fps;
+    let mut files = OutputSet::new();
+    let mut wrote = Vec::new();
     if let Some(path) = &a.out {
-        host::write_output(path, &out)?;
-        println!("wrote {}: {shapes}", path.display());
+        host::write_output(&mut files, path, &out)?;
+        let b_s = out
+            .b_s
+            .as_ref()
+            .map_or(String::new(), |v| format!(", b_s [{}]", v.len()));
+        wrote.push(format!(
+            "wrote {}: q_A [{t_a}, {j}, 3], q_B [{t_b}, {j}, 3]{b_s}",
+            path.display()
+        ));
     }
     if let Some(path) = &a.csv {
-        motion_io::write_csv(path, &out.q_a, &out.q_b, &names, model.config().fps)?;
-        println!("wrote {}: {shapes}", path.display());
+        motion_io::write_csv(&mut files, path, &out.q_a, &out.q_b, &names, fps)?;
+        wrote.push(format!(
+            "wrote {}: {} rows (A {t_a} frames, B {t_b} frames) of {j} joints × 3",
+            path.display(),
+            t_a + t_b
+        ));
     }
     if let Some(path) = &a.c3d {
-        motion_io::write_c3d(path, &out.q_a, &out.q_b, &names, model.config().fps)?;
-        println!("wrote {}: {} points", path.display(), 2 * j);
+        motion_io::write_c3d(&mut files, path, &out.q_a, &out.q_b, &names, fps)?;
+        wrote.push(format!(
+            "wrote {}: {} points, {} frames",
+            path.display(),
+            2 * j,
+            t_a.max(t_b)
+        ));
     }
     if let Some(dir) = &a.npy {
-        let files = motion_io::write_npy_dir(dir, &out)?;
-        let list: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
-        println!("wrote {}", list.join(", "));
+        let npy = motion_io::write_npy_dir(&mut files, dir, &out)?;
+        let list: Vec<String> = npy.iter().map(|f| f.display().to_string()).collect();
+        wrote.push(format!("wrote {}", list.join(", ")));
+    }
+    files.commit()?;
+    for line in wrote {
+        println!("{line}");
     }
     Ok(())
 }
@@ -673,12 +784,58 @@ fn inspect(path: &std::path::Path, json: bool) -> Result<(), Error> {
     Ok(())
 }
 
-fn verify(path: &std::path::Path, traces: &std::path::Path, json: bool) -> Result<(), Error> {
-    use interaug_exporter::files::Traces;
+/// `verify --json`: the report, the bounds checked and whether they hold.
+#[derive(serde::Serialize)]
+struct VerifyJson<'a> {
+    #[serde(flatten)]
+    report: &'a interaug_exporter::host::VerifyReport,
+    bounds: interaug_exporter::quant::Bounds,
+    pass: bool,
+    failed: Vec<String>,
+}
+
+fn verify(
+    path: &Path,
+    traces: &Path,
+    json: bool,
+    bounds: interaug_exporter::quant::Bounds,
+) -> Result<(), Error> {
+    use interaug_exporter::files::{Traces, CONFIG_FILE};
     use interaug_exporter::host;
+    let given = [
+        ("--max-e-r", bounds.e_r_mm),
+        ("--max-err", bounds.max_err_mm),
+        ("--max-delta-e-b", bounds.delta_e_b_mm),
+        ("--max-delta-jpd", bounds.delta_jpd_mm),
+        ("--max-b-s", bounds.b_s_max_abs),
+    ];
+    if let Some((what, v)) = given.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        return Err(Error::BadInput {
+            what,
+            expected: "a bound ≥ 0".into(),
+            found: v.to_string(),
+        });
+    }
+    // The traces are read with the model folder they sit in.
+    let dir = traces
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let config = dir.join(CONFIG_FILE);
+    if !config.is_file() {
+        return Err(Error::BadInput {
+            what: "--traces",
+            expected: format!(
+                "a traces file in a model folder, with {CONFIG_FILE} (and the weights and templates) beside it"
+            ),
+            found: format!(
+                "no {}",
+                std::path::absolute(&config).unwrap_or(config).display()
+            ),
+        });
+    }
     let bytes = host::read_blob(path)?;
     let model = host::load(&bytes, path)?;
-    let dir = traces.parent().unwrap_or(std::path::Path::new("."));
     let md = ModelDir::load(dir)?;
     let tr = Traces::load(traces, &md.config, &md.templates)?;
     let r = interaug_exporter::export::verify_traces(
@@ -687,26 +844,62 @@ fn verify(path: &std::path::Path, traces: &std::path::Path, json: bool) -> Resul
         &tr,
         Progress::new("verifying", tr.cases.len(), "cases"),
     )?;
+    let failed = bounds.missed(&r.worst);
     if json {
-        println!("{}", json_string(&r)?);
-        return Ok(());
-    }
-    println!(
-        "{:<44} {:>8} {:>8} {:>10} {:>12} {:>12} {:>11}",
-        "case", "task", "e_r_mm", "max_err_mm", "delta_e_b_mm", "delta_jpd_mm", "b_s_max_abs"
-    );
-    for c in &r.cases {
+        println!(
+            "{}",
+            json_string(&VerifyJson {
+                report: &r,
+                bounds,
+                pass: failed.is_empty(),
+                failed: failed.clone(),
+            })?
+        );
+    } else {
+        println!(
+            "{:<44} {:>8} {:>8} {:>10} {:>12} {:>12} {:>11}",
+            "case", "task", "e_r_mm", "max_err_mm", "delta_e_b_mm", "delta_jpd_mm", "b_s_max_abs"
+        );
+        for c in &r.cases {
+            println!(
+                "{:<44} {:>8} {:>8.4} {:>10.4} {:>12.4} {:>12.4} {:>11.2e}",
+                c.name,
+                c.task,
+                c.e_r_mm,
+                c.max_err_mm,
+                c.delta_e_b_mm,
+                c.delta_jpd_mm,
+                c.b_s_max_abs
+            );
+        }
+        let w = &r.worst;
         println!(
             "{:<44} {:>8} {:>8.4} {:>10.4} {:>12.4} {:>12.4} {:>11.2e}",
-            c.name, c.task, c.e_r_mm, c.max_err_mm, c.delta_e_b_mm, c.delta_jpd_mm, c.b_s_max_abs
+            "worst", "", w.e_r_mm, w.max_err_mm, w.delta_e_b_mm, w.delta_jpd_mm, w.b_s_max_abs
         );
+        println!(
+            "{:<44} {:>8} {:>8} {:>10} {:>12} {:>12} {:>11}",
+            "bound",
+            "",
+            bounds.e_r_mm,
+            bounds.max_err_mm,
+            bounds.delta_e_b_mm,
+            bounds.delta_jpd_mm,
+            bounds.b_s_max_abs
+        );
+        if failed.is_empty() {
+            println!("PASS: every bound met on all {} cases", r.cases.len());
+        } else {
+            println!("FAIL: {}", failed.join("; "));
+        }
     }
-    let w = &r.worst;
-    println!(
-        "{:<44} {:>8} {:>8.4} {:>10.4} {:>12.4} {:>12.4} {:>11.2e}",
-        "worst", "", w.e_r_mm, w.max_err_mm, w.delta_e_b_mm, w.delta_jpd_mm, w.b_s_max_abs
-    );
-    Ok(())
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::BoundsNotMet {
+            failed: failed.join("; "),
+        })
+    }
 }
 
 fn float(
@@ -724,20 +917,13 @@ fn float(
         });
     }
     let scale = scale.unwrap_or(1.0);
-    if !(scale.is_finite() && scale > 0.0) {
-        return Err(Error::BadInput {
-            what: "--scale",
-            expected: "a positive number".into(),
-            found: scale.to_string(),
-        });
-    }
-
     let loaded = Instant::now();
     let model = ModelDir::load(dir)?;
     let config = &model.config;
     let tpl = model.templates.get(template)?;
     let float_model = FloatModel::new(config, &model.weights);
     let load_s = loaded.elapsed().as_secs_f64();
+    check_float_scale(&model, scale)?;
 
     let latents = match seed {
         Some(seed) => Latents::seeded(seed, config),
@@ -770,6 +956,33 @@ fn float(
     );
     println!("ran in {run_s:.3} s");
     summarize(&model, tpl, &out)
+}
+
+/// The float path accepts the bone scales the runtime does: those in the
+/// bone-scale range of the blob `export` makes from this folder (from its
+/// calibration inputs, [`interaug_exporter::quant::bone_scale_frac`]);
+/// without a calibration file, any positive one.
+fn check_float_scale(model: &ModelDir, scale: f32) -> Result<(), Error> {
+    use interaug_exporter::files::CALIBRATION_FILE;
+    use interaug_exporter::host::{check_bone_scales, FixedRange};
+    if model.path.join(CALIBRATION_FILE).is_file() {
+        let folded = interaug_exporter::quant::folded::Folded::new(&model.config, &model.weights);
+        let frac = interaug_exporter::quant::bone_scale_frac(model, &folded, &model.calibration()?);
+        check_bone_scales(
+            &[scale],
+            FixedRange::bone_scales(frac),
+            "--scale",
+            "the exported blob's",
+        )
+    } else if scale.is_finite() && scale > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::BadInput {
+            what: "--scale",
+            expected: "a positive number".into(),
+            found: scale.to_string(),
+        })
+    }
 }
 
 fn summarize(

@@ -1,6 +1,10 @@
 //! Motion files other tools can load: CSV and NumPy `.npy`
 //! (`docs/MOTION_FORMATS.md` has the layouts).
 //!
+//! The `write_*` functions stage their file in an [`OutputSet`]
+//! ([`crate::safe_write`]): it appears at its path when the set is
+//! committed.
+//!
 //! Positions are `f32` metres, y up, one row (CSV) or one `[J, 3]` slab
 //! (`.npy`) per frame at the model's frame rate. BVH is not written: the
 //! network produces joint positions, not joint rotations.
@@ -21,23 +25,8 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::host::RunOutput;
+use crate::safe_write::OutputSet;
 use crate::tensor::Clip;
-
-/// An error for a file that could not be written.
-pub(crate) fn write_error(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Write {
-        path: path.to_owned(),
-        detail: e.to_string(),
-    }
-}
-
-/// Writes `bytes` to `path`, creating its folder.
-pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
-    }
-    std::fs::write(path, bytes).map_err(|e| write_error(path, e))
-}
 
 /// The column names of one joint: `<name>.x`, `<name>.y`, `<name>.z`, or
 /// `j<index>.x` … where no name is known.
@@ -97,9 +86,16 @@ pub fn csv(q_a: &Clip, q_b: &Clip, names: &[String], fps: f32) -> Result<String>
     Ok(s)
 }
 
-/// Writes [`csv`] to `path`.
-pub fn write_csv(path: &Path, q_a: &Clip, q_b: &Clip, names: &[String], fps: f32) -> Result<()> {
-    write_file(path, csv(q_a, q_b, names, fps)?.as_bytes())
+/// Stages [`csv`] for `path`.
+pub fn write_csv(
+    out: &mut OutputSet,
+    path: &Path,
+    q_a: &Clip,
+    q_b: &Clip,
+    names: &[String],
+    fps: f32,
+) -> Result<()> {
+    out.stage(path, csv(q_a, q_b, names, fps)?.as_bytes())
 }
 
 /// The bytes of a `.npy` file (format 1.0) holding `data` as a
@@ -145,27 +141,37 @@ pub fn npy(shape: &[usize], data: &[f32]) -> Result<Vec<u8>> {
     Ok(out)
 }
 
-/// Writes [`npy`] to `path`.
-pub fn write_npy(path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
-    write_file(path, &npy(shape, data)?)
+/// Stages [`npy`] for `path`.
+pub fn write_npy(out: &mut OutputSet, path: &Path, shape: &[usize], data: &[f32]) -> Result<()> {
+    out.stage(path, &npy(shape, data)?)
 }
 
-/// Writes a run's `q_A.npy`, `q_B.npy` (`[T, J, 3]`) and, when present,
-/// `b_s.npy` (`[J − 1]`) into `dir` (created if missing). Returns the paths
-/// written.
-pub fn write_npy_dir(dir: &Path, out: &RunOutput) -> Result<Vec<PathBuf>> {
-    let mut written = Vec::new();
-    for (name, clip) in [("q_A", &out.q_a), ("q_B", &out.q_b)] {
-        let path = dir.join(format!("{name}.npy"));
-        write_npy(&path, &clip.shape(), clip.data())?;
-        written.push(path);
+/// The files [`write_npy_dir`] writes into `dir`: `q_A.npy`, `q_B.npy` and,
+/// with bone scales, `b_s.npy`.
+pub fn npy_dir_files(dir: &Path, with_b_s: bool) -> Vec<PathBuf> {
+    let mut v = vec![dir.join("q_A.npy"), dir.join("q_B.npy")];
+    if with_b_s {
+        v.push(dir.join("b_s.npy"));
     }
-    if let Some(b_s) = &out.b_s {
-        let path = dir.join("b_s.npy");
-        write_npy(&path, &[b_s.len()], b_s)?;
-        written.push(path);
+    v
+}
+
+/// Stages a run's `q_A.npy`, `q_B.npy` (`[T, J, 3]`) and, when present,
+/// `b_s.npy` (`[J − 1]`) in `dir` (created if missing). Returns their
+/// paths ([`npy_dir_files`]).
+pub fn write_npy_dir(out: &mut OutputSet, dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>> {
+    let files = npy_dir_files(dir, run.b_s.is_some());
+    let mut arrays = vec![
+        (run.q_a.shape().to_vec(), run.q_a.data()),
+        (run.q_b.shape().to_vec(), run.q_b.data()),
+    ];
+    if let Some(b_s) = &run.b_s {
+        arrays.push((vec![b_s.len()], b_s));
     }
-    Ok(written)
+    for (path, (shape, data)) in files.iter().zip(arrays) {
+        write_npy(out, path, &shape, data)?;
+    }
+    Ok(files)
 }
 
 /// C3D's 512-byte block.
@@ -373,9 +379,16 @@ pub fn c3d(q_a: &Clip, q_b: &Clip, names: &[String], fps: f32) -> Result<Vec<u8>
     Ok(out)
 }
 
-/// Writes [`c3d`] to `path`.
-pub fn write_c3d(path: &Path, q_a: &Clip, q_b: &Clip, names: &[String], fps: f32) -> Result<()> {
-    write_file(path, &c3d(q_a, q_b, names, fps)?)
+/// Stages [`c3d`] for `path`.
+pub fn write_c3d(
+    out: &mut OutputSet,
+    path: &Path,
+    q_a: &Clip,
+    q_b: &Clip,
+    names: &[String],
+    fps: f32,
+) -> Result<()> {
+    out.stage(path, &c3d(q_a, q_b, names, fps)?)
 }
 
 #[cfg(test)]

@@ -94,6 +94,54 @@ fn export_inspect_verify_run() {
     let mut want = fields.to_vec();
     want.sort_unstable();
     assert_eq!(worst, want);
+    // The default export meets the default bounds of docs/QUANT.md.
+    assert_eq!(v["pass"], true, "{v}");
+    assert_eq!(v["failed"].as_array().unwrap().len(), 0);
+    assert_eq!(v["bounds"]["e_r_mm"], 0.3);
+    assert_eq!(v["bounds"]["max_err_mm"], 2.0);
+    assert_eq!(v["bounds"]["b_s_max_abs"], 0.001);
+
+    // Against another model's traces the bounds fail: exit 1, pass false,
+    // every bound missed named, in JSON and in text.
+    let paper = dir.join("../cmu25-paper/traces.safetensors");
+    let p = paper.to_str().unwrap();
+    let bad = interaug(&["verify", b, "--traces", p, "--json"]);
+    assert_eq!(bad.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&bad.stdout).unwrap();
+    assert_eq!(v["pass"], false, "{v}");
+    let failed = v["failed"].as_array().unwrap();
+    assert!(
+        failed
+            .iter()
+            .any(|f| f.as_str().unwrap().starts_with("E_r ")),
+        "{v}"
+    );
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("accuracy bounds not met: E_r"), "{err}");
+    let bad = interaug(&["verify", b, "--traces", p]);
+    assert_eq!(bad.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&bad.stdout);
+    assert!(
+        text.contains("FAIL: E_r") && text.contains("> 0.3 mm"),
+        "{text}"
+    );
+    // A bound given on the command line is the one checked.
+    let strict = interaug(&[
+        "verify",
+        b,
+        "--traces",
+        traces.to_str().unwrap(),
+        "--max-e-r",
+        "0.0001",
+        "--json",
+    ]);
+    assert_eq!(strict.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&strict.stdout).unwrap();
+    assert_eq!(
+        (v["pass"].as_bool(), v["bounds"]["e_r_mm"].as_f64()),
+        (Some(false), Some(0.0001))
+    );
+    assert_eq!(v["failed"].as_array().unwrap().len(), 1, "{v}");
 
     let out = tmp.join("out.safetensors");
     let o = out.to_str().unwrap();
@@ -515,13 +563,24 @@ fn export_and_verify_show_progress() {
         .map(|c| c.cases.len())
         .unwrap_or_else(|e| panic!("{e}"));
     assert!(err.contains(&format!("{n}/{n} cases")), "{err}");
+    // The all-int8 blob misses the default bounds; loose ones pass.
     let v = interaug(&[
         "verify",
         blob.to_str().unwrap(),
         "--traces",
         dir.join("traces.safetensors").to_str().unwrap(),
+        "--max-e-r",
+        "100",
+        "--max-err",
+        "100",
+        "--max-delta-e-b",
+        "100",
+        "--max-delta-jpd",
+        "100",
+        "--max-b-s",
+        "1",
     ]);
-    ok(&v);
+    assert!(ok(&v).contains("PASS"));
     let err = String::from_utf8_lossy(&v.stderr);
     assert!(
         err.contains("verifying [") && err.contains("44/44 cases"),
@@ -672,5 +731,449 @@ fn demo_writes_what_it_names_and_its_numbers_match_its_files() {
             }
         }
     }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// The all-int8 blob of the small fixture, exported once for the tests
+/// below (in this process's temporary folder).
+fn int8_blob() -> &'static Path {
+    static BLOB: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BLOB.get_or_init(|| {
+        let dir = fixture().expect("fixtures/cmu25-small is needed");
+        let tmp = tmp_dir("int8-blob");
+        let blob = tmp.join("int8.postcard");
+        ok(&interaug(&[
+            "export",
+            dir.to_str().unwrap(),
+            "-o",
+            blob.to_str().unwrap(),
+            "--int16",
+            "none",
+        ]));
+        blob
+    })
+}
+
+/// The fraction bits of [`int8_blob`]'s bone scales and positions.
+fn blob_fracs() -> (u8, u8) {
+    let bytes = std::fs::read(int8_blob()).unwrap();
+    let model = interaug_exporter::host::load(&bytes, int8_blob()).unwrap();
+    (model.tensors().ggru1.cond_frac, model.pos_frac())
+}
+
+fn err(out: &Output) -> String {
+    assert!(
+        !out.status.success(),
+        "exit 0: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Every file in `dir` and below, relative, sorted.
+fn tree(dir: &Path) -> Vec<String> {
+    let mut v = Vec::new();
+    let mut todo = vec![dir.to_owned()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            v.push(p.strip_prefix(dir).unwrap().display().to_string());
+            if p.is_dir() {
+                todo.push(p);
+            }
+        }
+    }
+    v.sort();
+    v
+}
+
+fn write_f32(path: &Path, key: &str, shape: &[usize], data: &[f32]) {
+    let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let view =
+        safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.to_vec(), &bytes)
+            .unwrap();
+    std::fs::write(path, safetensors::serialize([(key, view)], None).unwrap()).unwrap();
+}
+
+#[test]
+fn outputs_that_are_inputs_or_each_other_are_refused() {
+    let dir = fixture().expect("fixtures/cmu25-small is needed");
+    let tmp = tmp_dir("same-path");
+    let blob = tmp.join("in.postcard");
+    std::fs::copy(int8_blob(), &blob).unwrap();
+    let before = std::fs::read(&blob).unwrap();
+    let b = blob.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["run", b, "--task", "generate", "--template", "pull"];
+        args.extend_from_slice(extra);
+        interaug(&args)
+    };
+    // --out over the blob, also spelled another way.
+    let dotted = tmp.join("sub/../in.postcard");
+    for out in [b, dotted.to_str().unwrap()] {
+        let e = err(&run(&["--out", out]));
+        assert!(
+            e.contains("the blob (an input)") && e.contains("nothing was written"),
+            "{e}"
+        );
+    }
+    assert_eq!(
+        std::fs::read(&blob).unwrap(),
+        before,
+        "the blob was changed"
+    );
+    // Over --config and --latents.
+    let config = tmp.join("config.json");
+    std::fs::copy(dir.join("config.json"), &config).unwrap();
+    let c = config.to_str().unwrap();
+    let e = err(&run(&["--config", c, "--csv", c]));
+    assert!(
+        e.contains("--csv would write") && e.contains("--config (an input)"),
+        "{e}"
+    );
+    let e = err(&run(&["--latents", c, "--c3d", c]));
+    assert!(e.contains("--latents (an input)"), "{e}");
+    // Two outputs on one file, one of them not existing yet (nor its
+    // folder): nothing written, no folder made.
+    let (x, y) = (tmp.join("m.out"), tmp.join("new/../m.out"));
+    let e = err(&run(&[
+        "--out",
+        x.to_str().unwrap(),
+        "--csv",
+        y.to_str().unwrap(),
+    ]));
+    assert!(e.contains("--out (another output)"), "{e}");
+    // --npy's files count as outputs too.
+    let q_a = tmp.join("q_A.npy");
+    let e = err(&run(&[
+        "--c3d",
+        q_a.to_str().unwrap(),
+        "--npy",
+        tmp.to_str().unwrap(),
+    ]));
+    assert!(e.contains("--npy (q_A.npy)"), "{e}");
+    // An output that is a folder.
+    let e = err(&run(&["--out", tmp.to_str().unwrap()]));
+    assert!(e.contains("is a folder"), "{e}");
+    assert_eq!(tree(&tmp), ["config.json", "in.postcard"]);
+
+    // export -o over a file of the model folder, or over --traces.
+    let model = tmp.join("model");
+    std::fs::create_dir_all(&model).unwrap();
+    for f in [
+        "config.json",
+        "weights.safetensors",
+        "templates.safetensors",
+        "calibration.safetensors",
+    ] {
+        std::fs::copy(dir.join(f), model.join(f)).unwrap();
+    }
+    let weights = model.join("weights.safetensors");
+    let w_before = std::fs::read(&weights).unwrap();
+    let m = model.to_str().unwrap();
+    let e = err(&interaug(&["export", m, "-o", weights.to_str().unwrap()]));
+    assert!(
+        e.contains("the model folder's weights.safetensors (an input)"),
+        "{e}"
+    );
+    let cal = model.join("calibration.safetensors");
+    let other = tmp.join("cal.safetensors");
+    std::fs::copy(&cal, &other).unwrap();
+    let o = other.to_str().unwrap();
+    let e = err(&interaug(&["export", m, "--traces", o, "-o", o]));
+    assert!(e.contains("--traces (an input)"), "{e}");
+    assert_eq!(std::fs::read(&weights).unwrap(), w_before);
+
+    // demo: two scales that name the same case folder.
+    let out = tmp.join("demo");
+    let e = err(&interaug(&[
+        "demo",
+        "--model",
+        m,
+        "--out",
+        out.to_str().unwrap(),
+        "--scales",
+        "0.901,0.899",
+    ]));
+    assert!(
+        e.contains("retarget-b0.90") && e.contains("another output"),
+        "{e}"
+    );
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn a_failed_run_leaves_no_output_and_no_temporary() {
+    let tmp = tmp_dir("atomic");
+    let b = int8_blob().to_str().unwrap();
+    let good = tmp.join("motion.safetensors");
+    std::fs::write(&good, b"the user's file").unwrap();
+    // The second output cannot be written: its folder is a regular file.
+    let blocker = tmp.join("blocker");
+    std::fs::write(&blocker, b"x").unwrap();
+    let bad = blocker.join("m.csv");
+    let e = err(&interaug(&[
+        "run",
+        b,
+        "--task",
+        "generate",
+        "--template",
+        "pull",
+        "--out",
+        good.to_str().unwrap(),
+        "--csv",
+        bad.to_str().unwrap(),
+        "--npy",
+        tmp.join("npy").to_str().unwrap(),
+    ]));
+    assert!(e.contains("m.csv") && e.contains("blocker"), "{e}");
+    assert_eq!(std::fs::read(&good).unwrap(), b"the user's file");
+    assert_eq!(tree(&tmp), ["blocker", "motion.safetensors"]);
+
+    // The same outputs where they can be written: all of them, and
+    // nothing else.
+    let csv = tmp.join("ok/m.csv");
+    ok(&interaug(&[
+        "run",
+        b,
+        "--task",
+        "generate",
+        "--template",
+        "pull",
+        "--out",
+        good.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]));
+    assert_ne!(std::fs::read(&good).unwrap(), b"the user's file");
+    assert_eq!(
+        tree(&tmp),
+        ["blocker", "motion.safetensors", "ok", "ok/m.csv"]
+    );
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn scales_outside_the_fixed_point_range_are_refused() {
+    let dir = fixture().expect("fixtures/cmu25-small is needed");
+    let d = dir.to_str().unwrap();
+    let tmp = tmp_dir("scale-range");
+    let b = int8_blob().to_str().unwrap();
+    let out = tmp.join("m.safetensors");
+    let o = out.to_str().unwrap();
+    // The blob's B_s format, from the blob.
+    let frac = blob_fracs().0;
+    let hi = f64::from(i16::MAX) / f64::from(1u32 << frac);
+    let range = format!("[{:.6}, {hi:.6}]", 1.0 / f64::from(1u32 << frac));
+    let retarget = |scale: &str| {
+        interaug(&[
+            "run",
+            b,
+            "--task",
+            "retarget",
+            "--template",
+            "pull",
+            "--scale",
+            scale,
+            "--out",
+            o,
+        ])
+    };
+    // 1e-30 would quantize to 0, -1 parses as a number (no `=`), 5 saturates.
+    for scale in ["1e-30", "-1", "5"] {
+        let e = err(&retarget(scale));
+        assert!(
+            e.contains("--scale: bone scale (b_s)")
+                && e.contains(&range)
+                && e.contains(&format!("Q{frac}")),
+            "{scale}: {e}"
+        );
+    }
+    let e = err(&retarget("1e-30"));
+    assert!(e.contains("= 1e-30 is outside"), "{e}");
+    ok(&retarget(&format!("{:.4}", hi - 0.01)));
+    std::fs::remove_file(&out).unwrap();
+    // A --scales file: the first bone outside is named.
+    let mut b_s = vec![1.0f32; 24];
+    b_s[3] = 1e-30;
+    let f = tmp.join("s.safetensors");
+    write_b_s(&f, &b_s);
+    let e = err(&interaug(&[
+        "run",
+        b,
+        "--task",
+        "retarget",
+        "--template",
+        "pull",
+        "--scales",
+        f.to_str().unwrap(),
+        "--out",
+        o,
+    ]));
+    assert!(
+        e.contains("`b_s` of bone 3 = 1e-30") && e.contains(&range),
+        "{e}"
+    );
+    // The float path accepts what the runtime does.
+    for scale in ["-1", "1e-30", "2.5"] {
+        let e = err(&interaug(&[
+            "float",
+            d,
+            "--task",
+            "retarget",
+            "--template",
+            "pull",
+            "--scale",
+            scale,
+        ]));
+        assert!(
+            e.contains("bone-scale range") && e.contains(&range),
+            "{scale}: {e}"
+        );
+    }
+    let e = err(&interaug(&[
+        "float",
+        d,
+        "--task",
+        "adapt",
+        "--template",
+        "pull",
+        "--scale",
+        "-1",
+    ]));
+    assert!(e.contains("bone-scale range"), "{e}");
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn demo_checks_its_arguments_before_exporting() {
+    let dir = fixture().expect("fixtures/cmu25-small is needed");
+    let tmp = tmp_dir("demo-args");
+    let out = tmp.join("demo");
+    for scales in ["3", "-1", "0.8,1e-30"] {
+        let o = interaug(&[
+            "demo",
+            "--model",
+            dir.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--scales",
+            scales,
+        ]);
+        let e = err(&o);
+        assert!(
+            e.contains("--scales: bone scale (b_s)") && e.contains("bone-scale range"),
+            "{e}"
+        );
+        assert!(!e.contains("calibrating"), "exported before failing: {e}");
+        assert!(!out.exists(), "{scales}: left {:?}", tree(&out));
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn motion_b_with_no_frames_a_wrong_shape_or_far_positions_is_refused() {
+    let tmp = tmp_dir("motion-b");
+    let b = int8_blob().to_str().unwrap();
+    let out = tmp.join("m.safetensors");
+    let config = fixture().unwrap().join("config.json");
+    let adapt = |f: &Path| {
+        interaug(&[
+            "run",
+            b,
+            "--task",
+            "adapt",
+            "--template",
+            "pull",
+            "--motion-b",
+            f.to_str().unwrap(),
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let f = tmp.join("q.safetensors");
+    for shape in [[0, 25, 3], [4, 24, 3]] {
+        write_f32(&f, "q_B", &shape, &vec![0.0; shape.iter().product()]);
+        let e = err(&adapt(&f));
+        assert!(e.contains("expected [T ≥ 1, 25, 3]"), "{shape:?}: {e}");
+        assert!(!e.contains("[0, 25, 3], expected") || shape[0] == 0, "{e}");
+    }
+    // 100 m away at frame 2, joint 7: refused, not clamped.
+    let mut q = vec![0.5f32; 4 * 25 * 3];
+    q[(2 * 25 + 7) * 3 + 1] = 100.0;
+    write_f32(&f, "q_B", &[4, 25, 3], &q);
+    let pos_frac = blob_fracs().1;
+    let hi = f64::from(i16::MAX) / f64::from(1u32 << pos_frac);
+    let e = err(&adapt(&f));
+    assert!(
+        e.contains(
+            "`q_B` at frame 2, joint 7 (RightUpLeg), y = 100 is outside the blob's position range"
+        ) && e.contains(&format!("{hi:.6}] m (Q{pos_frac}")),
+        "{e}"
+    );
+    q[(2 * 25 + 7) * 3 + 1] = 0.5;
+    write_f32(&f, "q_B", &[4, 25, 3], &q);
+    ok(&adapt(&f));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn messages_name_what_they_are_about() {
+    let tmp = tmp_dir("messages");
+    let b = int8_blob().to_str().unwrap();
+    // verify: traces without config.json beside them.
+    let traces = tmp.join("traces.safetensors");
+    std::fs::copy(fixture().unwrap().join("traces.safetensors"), &traces).unwrap();
+    let e = err(&interaug(&[
+        "verify",
+        b,
+        "--traces",
+        traces.to_str().unwrap(),
+    ]));
+    let looked = tmp.canonicalize().unwrap().join("config.json");
+    assert!(e.contains(&format!("no {}", looked.display())), "{e}");
+
+    // run: each file's line says what that file holds.
+    let csv = tmp.join("m.csv");
+    let st = tmp.join("m.safetensors");
+    let printed = ok(&interaug(&[
+        "run",
+        b,
+        "--task",
+        "retarget",
+        "--template",
+        "pull",
+        "--scale",
+        "1.1",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--out",
+        st.to_str().unwrap(),
+    ]));
+    let line = |p: &Path| {
+        printed
+            .lines()
+            .find(|l| l.starts_with(&format!("wrote {}:", p.display())))
+            .unwrap_or_else(|| panic!("no line for {}: {printed}", p.display()))
+            .to_owned()
+    };
+    assert!(!line(&csv).contains("b_s"), "{printed}");
+    assert!(line(&csv).contains("rows"), "{printed}");
+    assert!(line(&st).contains("b_s [24]"), "{printed}");
+
+    // A blob with a bad magic: its bytes in hex with 0x.
+    let mut bad = std::fs::read(int8_blob()).unwrap();
+    bad[..4].copy_from_slice(b"XAUG");
+    let nb = tmp.join("bad.postcard");
+    std::fs::write(&nb, bad).unwrap();
+    let e = err(&interaug(&["inspect", nb.to_str().unwrap()]));
+    assert!(
+        e.contains("0x58, 0x41, 0x55, 0x47") && e.contains("0x49"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&tmp);
 }

@@ -41,6 +41,22 @@ pub const TRACES_FILE: &str = "traces.safetensors";
 /// calibration never saw.
 pub const CALIBRATION_FILE: &str = "calibration.safetensors";
 
+/// The files of a model folder in `dir` that a command may read, each
+/// labelled `the model folder's <file>` (for
+/// [`check_paths`](crate::safe_write::check_paths)).
+pub fn model_files(dir: &Path) -> Vec<(String, PathBuf)> {
+    [
+        CONFIG_FILE,
+        WEIGHTS_FILE,
+        TEMPLATES_FILE,
+        CALIBRATION_FILE,
+        TRACES_FILE,
+    ]
+    .iter()
+    .map(|f| (format!("the model folder's {f}"), dir.join(f)))
+    .collect()
+}
+
 /// A loaded, checked model folder.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModelDir {

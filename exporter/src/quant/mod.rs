@@ -401,16 +401,7 @@ pub fn calibrate(
         let q_b = match case.info.task {
             Task::Adapt => case.q_b_in.as_ref().map(|q| f64s(q.data())),
             Task::Generate | Task::Retarget => {
-                let b_s = if case.info.task == Task::Generate {
-                    let z_s = case.z_s.as_deref().map(f64s).unwrap_or_default();
-                    folded.mlp2(&z_s, &mut r)
-                } else {
-                    case.b_s_in.as_deref().map(f64s).unwrap_or_default()
-                };
-                let mut s = vec![1.0; j];
-                for (k, &v) in b_s.iter().enumerate().take(j - 1) {
-                    s[k + 1] = v;
-                }
+                let s = case_condition(folded, case, j, &mut r);
                 let z_b = case
                     .z_b
                     .as_ref()
@@ -434,6 +425,53 @@ pub fn calibrate(
         progress(i + 1, n);
     }
     r
+}
+
+/// G-GRU1's condition column of a generate or retarget case: `s₀ = 1`,
+/// then `B_s` (the case's, or MLP2's from its `z_s`, seen in `r`).
+fn case_condition(
+    folded: &Folded,
+    case: &crate::files::CaseInputs,
+    j: usize,
+    r: &mut Ranges,
+) -> Vec<f64> {
+    let b_s = if case.info.task == Task::Generate {
+        let z_s = case.z_s.as_deref().map(f64s).unwrap_or_default();
+        folded.mlp2(&z_s, r)
+    } else {
+        case.b_s_in.as_deref().map(f64s).unwrap_or_default()
+    };
+    let mut s = vec![1.0; j];
+    for (k, &v) in b_s.iter().enumerate().take(j - 1) {
+        s[k + 1] = v;
+    }
+    s
+}
+
+/// The fraction bits of G-GRU1's condition for a largest `|s|` of `max`
+/// (at least 1: `s₀ = 1`).
+fn cond_frac_for(max: f64) -> u8 {
+    frac_for(max.max(1.0))
+}
+
+/// The fraction bits of B's bone scales (G-GRU1's condition, the blob's
+/// `ggru1.cond_frac`) that [`calibrate`] and [`quantize`] choose for this
+/// model on the inputs of `traces`, without the rollouts: only MLP2 runs,
+/// for the generation cases. Lets a command check bone scales against the
+/// blob's range before it spends the calibration on an export.
+pub fn bone_scale_frac(model: &ModelDir, folded: &Folded, traces: &Calibration) -> u8 {
+    let j = model.config.joints;
+    let mut r = Ranges::default();
+    let mut max = 0.0f64;
+    for case in &traces.cases {
+        // The cases calibrate skips, skipped.
+        if model.templates.get(&case.info.template).is_err() || case.info.task == Task::Adapt {
+            continue;
+        }
+        let s = case_condition(folded, case, j, &mut r);
+        max = s.iter().fold(max, |m, v| m.max(v.abs()));
+    }
+    cond_frac_for(max)
 }
 
 /// Quantizes a calibrated, folded model.
@@ -504,7 +542,7 @@ pub fn quantize(
         let rg = &ranges.ggru[k];
         let prefix = format!("ggru{}", k + 1);
         let cond_frac = if k == 0 {
-            frac_for(rg.cond.0.max(1.0))
+            cond_frac_for(rg.cond.0)
         } else {
             c_b_frac
         };
@@ -852,7 +890,7 @@ impl Quantized {
 
 /// The accuracy bounds of the issue (fixed point against the float
 /// traces, every case).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Bounds {
     /// Mean joint error (mm).
     pub e_r_mm: f64,
@@ -892,6 +930,23 @@ impl Bounds {
             && w.delta_e_b_mm <= share * self.delta_e_b_mm
             && w.delta_jpd_mm <= share * self.delta_jpd_mm
             && w.b_s_max_abs <= share * self.b_s_max_abs
+    }
+
+    /// Each bound the worst case `w` misses, as `E_r 0.5120 mm > 0.3 mm`
+    /// (empty: all met). A NaN misses.
+    pub fn missed(&self, w: &crate::host::Worst) -> Vec<String> {
+        let checks = [
+            ("E_r", w.e_r_mm, self.e_r_mm, " mm"),
+            ("max joint error", w.max_err_mm, self.max_err_mm, " mm"),
+            ("|ΔE_b|", w.delta_e_b_mm, self.delta_e_b_mm, " mm"),
+            ("|ΔJPD|", w.delta_jpd_mm, self.delta_jpd_mm, " mm"),
+            ("B_s max abs", w.b_s_max_abs, self.b_s_max_abs, ""),
+        ];
+        checks
+            .iter()
+            .filter(|(_, got, bound, _)| got.is_nan() || got > bound)
+            .map(|(name, got, bound, unit)| format!("{name} {got:.4}{unit} > {bound}{unit}"))
+            .collect()
     }
 }
 

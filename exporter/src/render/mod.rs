@@ -22,7 +22,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::error::{Error, Result};
-use crate::motion_io::write_error;
+use crate::safe_write::{write_error, OutputSet};
 use crate::tensor::Clip;
 
 mod crisp;
@@ -553,8 +553,18 @@ fn delay_cs(i: usize, step: usize, fps: f32) -> u16 {
     (at(i + 1) - at(i)).clamp(2, 65535) as u16
 }
 
-/// Writes the animation as a GIF at `path`; returns the number of frames.
-pub fn write_gif(path: &Path, a: &Animation<'_>) -> Result<usize> {
+/// Stages the animation as a GIF for `path`; returns the number of frames.
+pub fn write_gif(out: &mut OutputSet, path: &Path, a: &Animation<'_>) -> Result<usize> {
+    let mut frames = 0;
+    out.stage_with(path, |file| {
+        frames = encode_gif(path, file, a)?;
+        Ok(())
+    })?;
+    Ok(frames)
+}
+
+/// [`write_gif`] into `file`; errors name `path`.
+fn encode_gif(path: &Path, file: &Path, a: &Animation<'_>) -> Result<usize> {
     fonts()?;
     if a.step == 0 || !(a.fps.is_finite() && a.fps > 0.0) || a.size.0 < 200 || a.size.1 < 120 {
         return Err(render_error(
@@ -578,10 +588,7 @@ pub fn write_gif(path: &Path, a: &Animation<'_>) -> Result<usize> {
         View::fit(Kind::Side, basis, &pairs, panel),
         View::fit(Kind::Top, basis, &pairs, panel),
     ];
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
-    }
-    let file = std::fs::File::create(path).map_err(|e| write_error(path, e))?;
+    let file = std::fs::File::create(file).map_err(|e| write_error(path, e))?;
     let mut indexer = Indexer::new();
     let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), w16, h16, &indexer.flat())
         .map_err(|e| write_error(path, e))?;
@@ -634,6 +641,11 @@ pub fn write_gif(path: &Path, a: &Animation<'_>) -> Result<usize> {
         prev = Some(indices.clone());
         count += 1;
     }
+    // The trailer and the buffer's last bytes, with their errors.
+    enc.into_inner()
+        .map_err(|e| write_error(path, e))?
+        .into_inner()
+        .map_err(|e| write_error(path, e.error()))?;
     Ok(count)
 }
 
@@ -666,15 +678,17 @@ pub fn spread(frames: usize, n: usize) -> Vec<usize> {
     }
 }
 
-/// Writes the contact sheet as a PNG at `path`.
-pub fn write_sheet(path: &Path, s: &Sheet<'_>) -> Result<()> {
+/// Stages the contact sheet as a PNG for `path`.
+pub fn write_sheet(out: &mut OutputSet, path: &Path, s: &Sheet<'_>) -> Result<()> {
+    out.stage_with(path, |file| draw_sheet(path, file, s))
+}
+
+/// [`write_sheet`] into `file` (a `.png` name); errors name `path`.
+fn draw_sheet(path: &Path, file: &Path, s: &Sheet<'_>) -> Result<()> {
     fonts()?;
     let (cell_w, cell_h, label_w, title_h) = (230u32, 214u32, 110u32, 64u32);
     let (cols, rows) = (s.frames.len().max(1) as u32, s.rows.len().max(1) as u32);
     let size = (label_w + cols * cell_w, title_h + rows * cell_h);
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
-    }
     let pairs: Vec<Pair<'_>> = s.rows.iter().map(|r| r.1).collect();
     let Some(first) = pairs.first() else {
         return Err(render_error(path, "a contact sheet needs at least one row"));
@@ -682,7 +696,7 @@ pub fn write_sheet(path: &Path, s: &Sheet<'_>) -> Result<()> {
     let basis = Basis::new(*first);
     let view = View::fit(Kind::Side, basis, &pairs, (cell_w, cell_h - 24));
     let draw = || -> DrawResult {
-        let root = Crisp::new(BitMapBackend::new(path, size)).into_drawing_area();
+        let root = Crisp::new(BitMapBackend::new(file, size)).into_drawing_area();
         root.fill(&WHITE).map_err(e2s)?;
         let (title, body) = root.split_vertically(title_h);
         title
@@ -759,9 +773,21 @@ pub struct PlotPanel {
     pub series: Vec<Series>,
 }
 
-/// Writes panels in a `rows × cols` grid as a PNG at `path`.
+/// Stages panels in a `rows × cols` grid as a PNG for `path`.
 pub fn write_plots(
+    out: &mut OutputSet,
     path: &Path,
+    title: &str,
+    panels: &[PlotPanel],
+    grid: (usize, usize),
+) -> Result<()> {
+    out.stage_with(path, |file| draw_plots(path, file, title, panels, grid))
+}
+
+/// [`write_plots`] into `file` (a `.png` name); errors name `path`.
+fn draw_plots(
+    path: &Path,
+    file: &Path,
     title: &str,
     panels: &[PlotPanel],
     (rows, cols): (usize, usize),
@@ -774,11 +800,8 @@ pub fn write_plots(
         ));
     }
     let size = (cols as u32 * 460, 40 + rows as u32 * 330);
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| write_error(dir, e))?;
-    }
     let draw = || -> DrawResult {
-        let root = Crisp::new(BitMapBackend::new(path, size)).into_drawing_area();
+        let root = Crisp::new(BitMapBackend::new(file, size)).into_drawing_area();
         root.fill(&WHITE).map_err(e2s)?;
         let (head, body) = root.split_vertically(40);
         head.draw(&Text::new(title.to_owned(), (10, 10), font(18)))
