@@ -296,7 +296,63 @@ pub struct Sizes {
     pub blocks: usize,
 }
 
+/// `max(a, b)` in a `const fn`.
+const fn max(a: usize, b: usize) -> usize {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
 impl Sizes {
+    /// `cmu25-small` (`fixtures/cmu25-small`): `J = 25`, `d_h = d_z = 64`,
+    /// `d_c = 16`, `k_t = 5`, five blocks. `tests/tests/playback.rs` checks
+    /// these against the exported blob.
+    pub const CMU25_SMALL: Sizes = Sizes::new(25, 64, 64, 16, 5, 5);
+
+    /// `cmu25-paper` (`fixtures/cmu25-paper`): `J = 25`, `d_h = d_z = 256`,
+    /// `d_c = 16`, `k_t = 5`, five blocks.
+    pub const CMU25_PAPER: Sizes = Sizes::new(25, 256, 256, 16, 5, 5);
+
+    /// The sizes of a model with `J = joints`, `d_h = hidden`, `d_z =
+    /// skeleton_latent`, `d_c = condition`, `k_t = kernel` and `blocks`
+    /// encoder blocks (`config.json`'s `joints`, `hidden`,
+    /// `skeleton_latent`, `condition`, `temporal_kernel` and the length of
+    /// `strides`). A `const fn`, so a firmware sizes its workspace at
+    /// compile time:
+    ///
+    /// ```
+    /// use interaug_runtime::format::Sizes;
+    /// use interaug_runtime::Workspace;
+    ///
+    /// const SIZES: Sizes = Sizes::new(25, 256, 256, 16, 5, 5); // cmu25-paper
+    /// // Whole-clip tasks and `Playback` alike (`playback_i16 ≥ workspace_i16`):
+    /// static WS: Workspace<{ SIZES.playback_i16() }, { SIZES.playback_i32() }> =
+    ///     Workspace::new();
+    /// assert_eq!(SIZES.workspace_i16(), 30_942);
+    /// ```
+    ///
+    /// A blob whose sizes need more than the workspace is still refused at
+    /// load time ([`crate::Model::from_blob`], `Error::Capacity`).
+    pub const fn new(
+        joints: usize,
+        hidden: usize,
+        skeleton_latent: usize,
+        condition: usize,
+        kernel: usize,
+        blocks: usize,
+    ) -> Self {
+        Self {
+            joints,
+            hidden,
+            skeleton_latent,
+            condition,
+            kernel,
+            blocks,
+        }
+    }
+
     /// The sizes of a config record (unchecked).
     pub fn of(config: &ConfigRecord<'_>) -> Self {
         Self {
@@ -310,7 +366,7 @@ impl Sizes {
     }
 
     /// `d_in` of G-GRU `k` (1: 10, 2: `d_c + 9`).
-    pub fn ggru_input(&self, k: u8) -> usize {
+    pub const fn ggru_input(&self, k: u8) -> usize {
         if k == 1 {
             10
         } else {
@@ -319,12 +375,12 @@ impl Sizes {
     }
 
     /// The widest `X` of either G-GRU.
-    pub fn x_width(&self) -> usize {
-        self.ggru_input(1).max(self.ggru_input(2))
+    pub const fn x_width(&self) -> usize {
+        max(self.ggru_input(1), self.ggru_input(2))
     }
 
     /// Input channels of encoder block `i` (3, then `d_c`).
-    pub fn block_input(&self, i: usize) -> usize {
+    pub const fn block_input(&self, i: usize) -> usize {
         if i == 0 {
             3
         } else {
@@ -333,19 +389,19 @@ impl Sizes {
     }
 
     /// The widest encoder block input.
-    fn block_input_max(&self) -> usize {
-        3usize.max(self.condition)
+    const fn block_input_max(&self) -> usize {
+        max(3, self.condition)
     }
 
     /// The widest input of any linear layer: the kernel scratch holds one
     /// widened weight row of it.
-    pub fn widest_input(&self) -> usize {
+    pub const fn widest_input(&self) -> usize {
         let (h, c, k) = (self.hidden, self.condition, self.kernel);
-        let mlp2 = self.skeleton_latent.max(usize::from(MLP2_WIDTHS[0]));
-        h.max(mlp2)
-            .max(self.x_width())
-            .max(2 * self.block_input_max())
-            .max(k * c)
+        let mlp2 = max(self.skeleton_latent, MLP2_WIDTHS[0] as usize);
+        max(
+            max(max(h, mlp2), self.x_width()),
+            max(2 * self.block_input_max(), k * c),
+        )
     }
 
     /// `i16` words of the kernel scratch: two widened weight rows of the
@@ -354,10 +410,10 @@ impl Sizes {
     /// the G-GRUs' input layers when they have at most
     /// [`crate::kernels::SMALL_INPUTS`] inputs (`crate::layers`). The same
     /// on every target, so a blob declares one workspace size.
-    pub fn kernel_scratch(&self) -> usize {
+    pub const fn kernel_scratch(&self) -> usize {
         let x = self.x_width();
         let block = if x <= SMALL_INPUTS { OUT_BLOCK * x } else { 0 };
-        (2 * self.widest_input()).max(block)
+        max(2 * self.widest_input(), block)
     }
 
     /// The `i16` workspace regions, in arena order (`runtime/FORMAT.md`,
@@ -368,7 +424,7 @@ impl Sizes {
     /// [`crate::Workspace`] `H`, `A·H`, the tiles and the kernel scratch start
     /// 4-byte aligned, as the Cortex-M4/M7 `LDRD` kernels need (they fall back
     /// to the portable code otherwise). The odd-sized regions come after.
-    pub fn regions_i16(&self) -> [usize; REGIONS] {
+    pub const fn regions_i16(&self) -> [usize; REGIONS] {
         let (j, h, c, k) = (self.joints, self.hidden, self.condition, self.kernel);
         let ci = self.block_input_max();
         [
@@ -384,27 +440,133 @@ impl Sizes {
             self.skeleton_latent + 128 + 64 + 32, // 9 mlp2 activations
             j,                                    // 10 s / B_s (per joint)
             self.blocks * k * j * c,              // 11 encoder rings
-            j * ci.max(c),                        // 12 encoder frame in/out
+            j * max(ci, c),                       // 12 encoder frame in/out
             j * 2 * ci,                           // 13 [A_n X | X]
-            j * (k * c).max(ci),                  // 14 tconv window, A_n·X
+            j * max(k * c, ci),                   // 14 tconv window, A_n·X
             j * j,                                // 15 A_n (decoded)
         ]
     }
 
     /// `i16` words of the workspace.
-    pub fn workspace_i16(&self) -> usize {
-        self.regions_i16().iter().sum()
+    pub const fn workspace_i16(&self) -> usize {
+        let r = self.regions_i16();
+        let mut sum = 0;
+        let mut i = 0;
+        while i < REGIONS {
+            sum += r[i];
+            i += 1;
+        }
+        sum
     }
 
     /// `i32` words of the workspace (the running sum of the encoder's mean).
-    pub fn workspace_i32(&self) -> usize {
+    pub const fn workspace_i32(&self) -> usize {
         self.joints * self.condition
     }
 
     /// Bytes of RAM the workspace needs: `2 · i16 words + 4 · i32 words`.
-    pub fn workspace_bytes(&self) -> usize {
+    pub const fn workspace_bytes(&self) -> usize {
         2 * self.workspace_i16() + 4 * self.workspace_i32()
     }
+
+    /// Where the encoder's regions begin (the sum of regions 0 ..
+    /// [`ENCODER_REGION`]): the [`crate::playback::Playback`] regions of
+    /// [`Sizes::regions_playback_i16`] start here once the encoder is done.
+    pub const fn encoder_offset(&self) -> usize {
+        let r = self.regions_i16();
+        let mut sum = 0;
+        let mut i = 0;
+        while i < ENCODER_REGION {
+            sum += r[i];
+            i += 1;
+        }
+        sum
+    }
+
+    /// The `i16` regions [`crate::playback::Playback`] adds for A's rollout,
+    /// which runs interleaved with B's second G-GRU1 pass: a padding word
+    /// (1 when [`Sizes::encoder_offset`] is odd, so A's `H` starts 4-byte
+    /// aligned), A's `H` (`J · d_h`), A's `X` (`J · D`), A's emitted frame
+    /// (`3J`) and `c_B` (`J · d_c`). They overlay the encoder's regions
+    /// (11–15), which are free once `c_B` is known: see
+    /// [`Sizes::playback_i16`].
+    pub const fn regions_playback_i16(&self) -> [usize; PLAYBACK_REGIONS] {
+        let j = self.joints;
+        [
+            self.encoder_offset() % 2,
+            j * self.hidden,
+            j * self.x_width(),
+            j * 3,
+            j * self.condition,
+        ]
+    }
+
+    /// `i16` words [`crate::playback::Playback`] needs: the whole-clip
+    /// workspace, or more when its regions
+    /// ([`Sizes::regions_playback_i16`]) do not fit in the encoder's. Both
+    /// shipped models need no more than the whole-clip tasks.
+    pub const fn playback_i16(&self) -> usize {
+        let r = self.regions_playback_i16();
+        let mut sum = self.encoder_offset();
+        let mut i = 0;
+        while i < PLAYBACK_REGIONS {
+            sum += r[i];
+            i += 1;
+        }
+        max(sum, self.workspace_i16())
+    }
+
+    /// `i32` words [`crate::playback::Playback`] needs (the same as the
+    /// whole-clip tasks).
+    pub const fn playback_i32(&self) -> usize {
+        self.workspace_i32()
+    }
+}
+
+/// The first encoder region of [`Sizes::regions_i16`] (the rings): it and
+/// every region after it are free once the encoder has produced `c_B`.
+pub const ENCODER_REGION: usize = 11;
+
+/// Number of regions of [`Sizes::regions_playback_i16`].
+pub const PLAYBACK_REGIONS: usize = 5;
+
+/// `i16` words of the workspace the whole-clip tasks
+/// ([`crate::Model::generate`], `retarget`, `adapt`) need for a model of
+/// these sizes: [`Sizes::workspace_i16`] as a free `const fn`.
+pub const fn workspace_i16(
+    joints: usize,
+    hidden: usize,
+    skeleton_latent: usize,
+    condition: usize,
+    kernel: usize,
+    blocks: usize,
+) -> usize {
+    Sizes::new(joints, hidden, skeleton_latent, condition, kernel, blocks).workspace_i16()
+}
+
+/// `i32` words of the workspace the whole-clip tasks need
+/// ([`Sizes::workspace_i32`]: `J · d_c`).
+pub const fn workspace_i32(joints: usize, condition: usize) -> usize {
+    joints * condition
+}
+
+/// `i16` words of the workspace [`crate::playback::Playback`] (and the
+/// whole-clip tasks) need: [`Sizes::playback_i16`] as a free `const fn`.
+pub const fn playback_i16(
+    joints: usize,
+    hidden: usize,
+    skeleton_latent: usize,
+    condition: usize,
+    kernel: usize,
+    blocks: usize,
+) -> usize {
+    Sizes::new(joints, hidden, skeleton_latent, condition, kernel, blocks).playback_i16()
+}
+
+/// `i32` words of the workspace [`crate::playback::Playback`] needs
+/// ([`Sizes::playback_i32`]).
+pub const fn playback_i32(joints: usize, condition: usize) -> usize {
+    workspace_i32(joints, condition)
 }
 
 /// CRC-32/ISO-HDLC (the zlib / PNG CRC): reflected polynomial `0xEDB88320`,

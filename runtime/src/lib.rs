@@ -51,6 +51,7 @@ pub mod kernels;
 pub mod layers;
 pub mod model;
 pub mod pacing;
+pub mod playback;
 pub mod sampler;
 pub mod tasks;
 #[cfg(test)]
@@ -58,4 +59,5 @@ mod test_rng;
 
 pub use error::Error;
 pub use model::{Model, Workspace};
-pub use tasks::{Character, FrameSink, FrameSource, Latents, TaskError};
+pub use playback::{Frame, Playback};
+pub use tasks::{Character, Discard, FrameSink, FrameSource, Latents, TaskError};

@@ -100,6 +100,25 @@ pub trait FrameSource {
     fn read(&mut self, t: u32, out: &mut [i16]);
 }
 
+impl<S: FrameSource + ?Sized> FrameSource for &mut S {
+    fn frames(&self) -> u32 {
+        (**self).frames()
+    }
+    fn read(&mut self, t: u32, out: &mut [i16]) {
+        (**self).read(t, out)
+    }
+}
+
+/// A [`FrameSink`] that drops everything (for a
+/// [`crate::playback::Playback::start`] whose caller only wants the frames
+/// of `next`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Discard;
+
+impl FrameSink for Discard {
+    fn frame(&mut self, _who: Character, _t: u32, _frame: &[i16]) {}
+}
+
 /// The latents of a task.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Latents<'l> {
@@ -141,6 +160,25 @@ pub enum TaskError {
     },
     /// The adaptation input has no frames.
     NoFrames,
+    /// The workspace is too small for a [`crate::playback::Playback`]
+    /// (`Sizes::playback_i16`/`playback_i32`; the whole-clip tasks' need
+    /// was checked at load time).
+    Workspace {
+        /// Which part of the workspace.
+        what: crate::error::Capacity,
+        /// Words needed.
+        needed: u32,
+        /// Words the `Workspace` type has.
+        capacity: u32,
+    },
+    /// [`crate::playback::Playback::next`] before the start-up work was
+    /// done ([`crate::playback::Playback::start`]).
+    NotStarted,
+    /// [`crate::playback::Playback::next`] after the last frame.
+    Finished {
+        /// Frames the playback had.
+        frames: u32,
+    },
 }
 
 impl core::fmt::Display for TaskError {
@@ -153,6 +191,23 @@ impl core::fmt::Display for TaskError {
                 write!(f, "B_s has {got} values, the model needs {expected}")
             }
             TaskError::NoFrames => write!(f, "the B motion has no frames"),
+            TaskError::Workspace {
+                what,
+                needed,
+                capacity,
+            } => write!(
+                f,
+                "the playback needs {needed} {what}, the workspace has {capacity}"
+            ),
+            TaskError::NotStarted => {
+                write!(
+                    f,
+                    "the playback's start-up work is not done: call start first"
+                )
+            }
+            TaskError::Finished { frames } => {
+                write!(f, "the playback is over: all {frames} frames were returned")
+            }
         }
     }
 }
@@ -160,27 +215,40 @@ impl core::fmt::Display for TaskError {
 impl core::error::Error for TaskError {}
 
 /// The workspace cut into its regions (FORMAT.md, "Workspace").
-struct Regions<'w> {
-    h: &'w mut [i16],
-    g: &'w mut [i16],
-    tiles: &'w mut [i16],
-    x: &'w mut [i16],
-    delta: &'w mut [i16],
-    delta_acc: &'w mut [i16],
-    adj: &'w mut [i16],
-    scratch: &'w mut [i16],
-    frame: &'w mut [i16],
-    mlp: &'w mut [i16],
-    s: &'w mut [i16],
-    rings: &'w mut [i16],
-    enc_frame: &'w mut [i16],
-    cat: &'w mut [i16],
-    window: &'w mut [i16],
-    adj_n: &'w mut [i16],
-    sum: &'w mut [i32],
+///
+/// In a [`crate::playback::Playback`] after its start-up, the encoder's
+/// regions are replaced by A's `H`, `X`, frame and `c_B`
+/// ([`Sizes::regions_playback_i16`]; empty otherwise), and
+/// [`Regions::swap_a`] puts A's in the place of B's for G-GRU2's steps.
+pub(crate) struct Regions<'w> {
+    pub(crate) h: &'w mut [i16],
+    pub(crate) g: &'w mut [i16],
+    pub(crate) tiles: &'w mut [i16],
+    pub(crate) x: &'w mut [i16],
+    pub(crate) delta: &'w mut [i16],
+    pub(crate) delta_acc: &'w mut [i16],
+    pub(crate) adj: &'w mut [i16],
+    pub(crate) scratch: &'w mut [i16],
+    pub(crate) frame: &'w mut [i16],
+    pub(crate) mlp: &'w mut [i16],
+    pub(crate) s: &'w mut [i16],
+    pub(crate) rings: &'w mut [i16],
+    pub(crate) enc_frame: &'w mut [i16],
+    pub(crate) cat: &'w mut [i16],
+    pub(crate) window: &'w mut [i16],
+    pub(crate) adj_n: &'w mut [i16],
+    pub(crate) sum: &'w mut [i32],
+    /// A's `H` (playback only).
+    pub(crate) h2: &'w mut [i16],
+    /// A's `X` (playback only).
+    pub(crate) x2: &'w mut [i16],
+    /// A's emitted frame (playback only).
+    pub(crate) frame2: &'w mut [i16],
+    /// `c_B`, `[J, d_c]` (playback only).
+    pub(crate) cond: &'w mut [i16],
 }
 
-fn take<'w, T>(rest: &mut &'w mut [T], n: usize) -> &'w mut [T] {
+pub(crate) fn take<'w, T>(rest: &mut &'w mut [T], n: usize) -> &'w mut [T] {
     let (head, tail) = split(core::mem::take(rest), n);
     *rest = tail;
     head
@@ -188,7 +256,7 @@ fn take<'w, T>(rest: &mut &'w mut [T], n: usize) -> &'w mut [T] {
 
 /// `s` split after `n` elements (all of `s` if it is shorter), with no
 /// panic path.
-fn split<T>(s: &mut [T], n: usize) -> (&mut [T], &mut [T]) {
+pub(crate) fn split<T>(s: &mut [T], n: usize) -> (&mut [T], &mut [T]) {
     let n = n.min(s.len());
     s.split_at_mut_checked(n).unwrap_or_default()
 }
@@ -207,14 +275,56 @@ fn position_columns(dst: &mut [i16], q: &[u8], frames: usize, joints: usize, joi
 }
 
 impl<'w> Regions<'w> {
-    fn new(w16: &'w mut [i16], w32: &'w mut [i32], s: &Sizes) -> Self {
+    /// The whole-clip regions (also a playback's during its start-up).
+    pub(crate) fn new(w16: &'w mut [i16], w32: &'w mut [i32], s: &Sizes) -> Self {
+        Self::cut(w16, w32, s, false)
+    }
+
+    /// A playback's regions after its start-up: the encoder's regions
+    /// give way to [`Sizes::regions_playback_i16`].
+    pub(crate) fn playback(w16: &'w mut [i16], w32: &'w mut [i32], s: &Sizes) -> Self {
+        Self::cut(w16, w32, s, true)
+    }
+
+    fn cut(w16: &'w mut [i16], w32: &'w mut [i32], s: &Sizes, play: bool) -> Self {
         let r: [usize; REGIONS] = s.regions_i16();
+        let p = s.regions_playback_i16();
         let mut rest = w16;
         let mut t = |i: usize| take(&mut rest, r[i]);
         let (h, g, tiles, scratch, x, delta, delta_acc, adj) =
             (t(0), t(1), t(2), t(3), t(4), t(5), t(6), t(7));
-        let (frame, mlp, sv, rings, enc_frame, cat, window, adj_n) =
-            (t(8), t(9), t(10), t(11), t(12), t(13), t(14), t(15));
+        let (frame, mlp, sv) = (t(8), t(9), t(10));
+        let none = |_: usize| -> &'w mut [i16] { &mut [] };
+        let (rings, enc_frame, cat, window, adj_n, h2, x2, frame2, cond) = if play {
+            let mut t = |n: usize| take(&mut rest, n);
+            let _pad = t(p[0]);
+            let (h2, x2, frame2, cond) = (t(p[1]), t(p[2]), t(p[3]), t(p[4]));
+            (
+                none(0),
+                none(0),
+                none(0),
+                none(0),
+                none(0),
+                h2,
+                x2,
+                frame2,
+                cond,
+            )
+        } else {
+            let mut t = |i: usize| take(&mut rest, r[i]);
+            let (rings, enc_frame, cat, window, adj_n) = (t(11), t(12), t(13), t(14), t(15));
+            (
+                rings,
+                enc_frame,
+                cat,
+                window,
+                adj_n,
+                none(0),
+                none(0),
+                none(0),
+                none(0),
+            )
+        };
         let n32 = s.workspace_i32().min(w32.len());
         let sum = w32.get_mut(..n32).unwrap_or(&mut []);
         Self {
@@ -235,17 +345,44 @@ impl<'w> Regions<'w> {
             window,
             adj_n,
             sum,
+            h2,
+            x2,
+            frame2,
+            cond,
         }
+    }
+
+    /// A's `H`, `X` and frame in the place of B's (and back).
+    pub(crate) fn swap_a(&mut self) {
+        core::mem::swap(&mut self.h, &mut self.h2);
+        core::mem::swap(&mut self.x, &mut self.x2);
+        core::mem::swap(&mut self.frame, &mut self.frame2);
     }
 }
 
 /// Fills `h` (`[J, d_h]`, Q3.12) with latent `which` (1: z_B, 2: z_A).
 fn fill_latent(h: &mut [i16], latents: &Latents<'_>, layout: &LatentLayout, which: u8) {
+    fill_latent_rows(h, latents, layout, which, 0, layout.joints as usize);
+}
+
+/// Joints `j0 .. j1` of [`fill_latent`] (the rest of `h` untouched).
+pub(crate) fn fill_latent_rows(
+    h: &mut [i16],
+    latents: &Latents<'_>,
+    layout: &LatentLayout,
+    which: u8,
+    j0: usize,
+    j1: usize,
+) {
     let d = layout.hidden as usize;
+    let (lo, hi) = (j0.saturating_mul(d), j1.saturating_mul(d).min(h.len()));
+    let Some(h) = h.get_mut(lo..hi) else {
+        return;
+    };
     match *latents {
         Latents::Zero => h.iter_mut().for_each(|v| *v = 0),
         Latents::Seeded(seed) => {
-            for (i, v) in h.iter_mut().enumerate() {
+            for (i, v) in (lo..).zip(h.iter_mut()) {
                 let (j, c) = ((i / d.max(1)) as u32, (i % d.max(1)) as u32);
                 let q16 = if which == 1 {
                     layout.z_b_q16(seed, j, c)
@@ -257,15 +394,36 @@ fn fill_latent(h: &mut [i16], latents: &Latents<'_>, layout: &LatentLayout, whic
         }
         Latents::Given { z_b, z_a, .. } => {
             let src = if which == 1 { z_b } else { z_a };
-            for (i, v) in h.iter_mut().enumerate() {
+            for (i, v) in (lo..).zip(h.iter_mut()) {
                 *v = src.get(i).copied().unwrap_or(0);
             }
         }
     }
 }
 
+/// The parts of one G-GRU step, in order ([`Rollout::step`] runs them
+/// all; [`crate::playback::Playback`] one or more per call).
+///
+/// With `n_c = ⌈d_h / LINEAR_CHUNK⌉` chunks: `A·H`; the gates and the
+/// state update of chunk `c` (channels `16c .. 16c + 16` of every joint);
+/// the head's first layer on chunk `c` of its outputs; its second layer on
+/// chunk `c` with that chunk's contribution to `L_o`; `Δ`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum StepPart {
+    /// `G = A · H`.
+    Adjacency,
+    /// `r`, `u`, `c` and `H'` of one chunk of channels.
+    Gates(u16),
+    /// `L_1`'s outputs of one chunk (into `G`'s buffer).
+    Head1(u16),
+    /// `L_2`'s outputs of one chunk and their `L_o` partial sums.
+    Head2(u16),
+    /// `Δ = L_o(·)` from the partial sums.
+    Output,
+}
+
 /// One G-GRU, bound to the workspace for a rollout.
-struct Rollout<'m, 'a> {
+pub(crate) struct Rollout<'m, 'a> {
     g: &'m GGru<'a>,
     j: usize,
     d: usize,
@@ -275,9 +433,54 @@ struct Rollout<'m, 'a> {
 }
 
 impl Rollout<'_, '_> {
+    /// Chunks of [`LINEAR_CHUNK`] channels in `d_h`.
+    pub(crate) fn chunks(&self) -> u16 {
+        u16::try_from(self.d.div_ceil(LINEAR_CHUNK)).unwrap_or(u16::MAX)
+    }
+
+    /// The part after `p`, `None` after [`StepPart::Output`].
+    pub(crate) fn after(&self, p: StepPart) -> Option<StepPart> {
+        let last = self.chunks().saturating_sub(1);
+        Some(match p {
+            StepPart::Adjacency => StepPart::Gates(0),
+            StepPart::Gates(c) if c < last => StepPart::Gates(c + 1),
+            StepPart::Gates(_) => StepPart::Head1(0),
+            StepPart::Head1(c) if c < last => StepPart::Head1(c + 1),
+            StepPart::Head1(_) => StepPart::Head2(0),
+            StepPart::Head2(c) if c < last => StepPart::Head2(c + 1),
+            StepPart::Head2(_) => StepPart::Output,
+            StepPart::Output => return None,
+        })
+    }
+
+    /// The output channels `o0 .. o0 + n` of chunk `c` (`n = 0` past `d_h`).
+    fn chunk(&self, c: u16) -> (usize, usize) {
+        let o0 = usize::from(c) * LINEAR_CHUNK;
+        (o0, LINEAR_CHUNK.min(self.d.saturating_sub(o0)))
+    }
+
+    /// Work units of a part ([`crate::playback`]'s cost model: one per
+    /// multiply-accumulate, [`crate::playback::UNITS_PER_ELEMENT`] per
+    /// activation or state update).
+    pub(crate) fn cost(&self, p: StepPart) -> u32 {
+        let (j, d, d_in) = (self.j, self.d, self.d_in);
+        let e = crate::playback::UNITS_PER_ELEMENT as usize;
+        let units = match p {
+            StepPart::Adjacency => j * j * d + j * j,
+            StepPart::Gates(c) => {
+                let n = self.chunk(c).1;
+                j * n * (3 * d_in + 3 * d) + 4 * e * j * n
+            }
+            StepPart::Head1(c) => j * self.chunk(c).1 * d,
+            StepPart::Head2(c) => j * self.chunk(c).1 * (d + 3),
+            StepPart::Output => 3 * j * (e + 1),
+        };
+        u32::try_from(units).unwrap_or(u32::MAX)
+    }
+
     /// `X` for step 0: condition (already in `x`'s first columns is not
     /// assumed: `cond` is copied in), `q̂⁰`, `q̂^{T−1}`, `Δ = 0`.
-    fn init_x(&self, r: &mut Regions<'_>, cond: &[i16], q: &[u8], frames: usize) {
+    pub(crate) fn init_x(&self, r: &mut Regions<'_>, cond: &[i16], q: &[u8], frames: usize) {
         let (j, d_in, c) = (self.j, self.d_in, self.cond);
         for jj in 0..j {
             let Some(row) = r.x.get_mut(jj * d_in..(jj + 1) * d_in) else {
@@ -291,28 +494,74 @@ impl Rollout<'_, '_> {
         }
     }
 
-    /// One step: `H ← cell(X, H)`, `Δ ← head(H)`.
+    /// One step: `H ← cell(X, H)`, `Δ ← head(H)`: every [`StepPart`] in
+    /// order.
     ///
     /// `G = A·H` is computed once; then, for [`LINEAR_CHUNK`] output
     /// channels of all joints at a time, the gates `r`, `u`, `c` of those
     /// channels go into four `[J, LINEAR_CHUNK]` tiles and `H` is updated
     /// in place (the update reads `H` only elementwise, and `G` already
     /// holds what the gates need of the old `H`). The head's first layer
-    /// writes `G`'s buffer; its second runs by channel chunks too, each
-    /// chunk's contribution to `Δ = L_o(·)` summed exactly in `i64`.
+    /// writes `G`'s buffer, by channel chunks (each output is its own exact
+    /// sum, so the chunks give the bits of one call); its second runs by
+    /// channel chunks too, each chunk's contribution to `Δ = L_o(·)` summed
+    /// exactly in `i64`.
     fn step(&self, r: &mut Regions<'_>) {
+        let mut p = Some(StepPart::Adjacency);
+        while let Some(part) = p {
+            self.part(r, part);
+            p = self.after(part);
+        }
+    }
+
+    /// One part of a step (see [`StepPart`]); the parts of one step must
+    /// run in order, on the same regions.
+    pub(crate) fn part(&self, r: &mut Regions<'_>, part: StepPart) {
         let g = self.g;
         let (j, d) = (self.j, self.d);
-        let shift = u32::from(g.adjacency.frac) + u32::from(H_FRAC) - u32::from(g.g_frac);
-        // G = A · H, once per step.
-        matmul_adjacency(r.adj, j, r.h, shift, r.g);
+        let tile = j * LINEAR_CHUNK;
+        match part {
+            StepPart::Adjacency => {
+                let shift = u32::from(g.adjacency.frac) + u32::from(H_FRAC) - u32::from(g.g_frac);
+                // G = A · H, once per step.
+                matmul_adjacency(r.adj, j, r.h, shift, r.g);
+            }
+            StepPart::Gates(c) => self.gates(r, c),
+            StepPart::Head1(c) => {
+                // L_1's outputs o0 .. o0 + n of every joint, into G's buffer.
+                let (o0, n) = self.chunk(c);
+                if n > 0 {
+                    let out = r.g.get_mut(o0..).unwrap_or(&mut []);
+                    linear_range(&g.head[0], r.h, j, o0, n, true, out, d, r.scratch);
+                }
+            }
+            StepPart::Head2(c) => {
+                // L_2 by chunks into t0, each chunk's L_o partial sums
+                // accumulated.
+                if c == 0 {
+                    r.delta_acc.iter_mut().for_each(|v| *v = 0);
+                }
+                let (o0, n) = self.chunk(c);
+                if n > 0 {
+                    let (t0, _) = split(r.tiles, tile);
+                    linear_range(&g.head[1], r.g, j, o0, n, true, t0, n, r.scratch);
+                    accumulate(&g.head[2], t0, j, o0, n, r.delta_acc, r.scratch);
+                }
+            }
+            StepPart::Output => finish(&g.head[2], r.delta_acc, j, false, r.delta),
+        }
+    }
+
+    /// The gates and the state update of chunk `c`.
+    fn gates(&self, r: &mut Regions<'_>, c: u16) {
+        let g = self.g;
+        let (j, d) = (self.j, self.d);
         let tile = j * LINEAR_CHUNK;
         let (t0, rest) = split(r.tiles, tile);
         let (t1, rest) = split(rest, tile);
         let (t2, t3) = split(rest, tile);
-        let mut o0 = 0;
-        while o0 < d {
-            let n = LINEAR_CHUNK.min(d - o0);
+        let (o0, n) = self.chunk(c);
+        if n > 0 {
             let jn = j * n;
             let lin = |l: &Linear<'_>, x: &[i16], out: &mut [i16], scratch: &mut [i16]| {
                 linear_range(l, x, j, o0, n, false, out, n, scratch);
@@ -336,25 +585,12 @@ impl Rollout<'_, '_> {
                 };
                 gru_update(h_row, u_row, c_row);
             }
-            o0 += n;
         }
-        // Δ = L_o(relu(L_2(relu(L_1(H'))))): L_1 into G's buffer, then L_2
-        // by chunks into t0, each chunk's L_o partial sums accumulated.
-        linear(&g.head[0], r.h, j, true, r.g, r.scratch);
-        r.delta_acc.iter_mut().for_each(|v| *v = 0);
-        let mut o0 = 0;
-        while o0 < d {
-            let n = LINEAR_CHUNK.min(d - o0);
-            linear_range(&g.head[1], r.g, j, o0, n, true, t0, n, r.scratch);
-            accumulate(&g.head[2], t0, j, o0, n, r.delta_acc, r.scratch);
-            o0 += n;
-        }
-        finish(&g.head[2], r.delta_acc, j, false, r.delta);
     }
 
     /// After a step: the emitted frame `q̂ᵗ + Δ` into `frame`, and `Δ` into
     /// `X`.
-    fn emit(&self, r: &mut Regions<'_>, q: &[u8], t: usize) {
+    pub(crate) fn emit(&self, r: &mut Regions<'_>, q: &[u8], t: usize) {
         let (j, d_in, c) = (self.j, self.d_in, self.cond);
         for i in 0..3 * j {
             let dq = r.delta.get(i).copied().unwrap_or(0);
@@ -369,29 +605,77 @@ impl Rollout<'_, '_> {
     }
 }
 
+/// Frame `t` of a B motion into `r.frame`, zeroed first: a source that
+/// leaves words unwritten gives zeros there, never values from an earlier
+/// frame or task.
+pub(crate) fn read_frame(r: &mut Regions<'_>, q_b: &mut impl FrameSource, t: u32) {
+    r.frame.iter_mut().for_each(|v| *v = 0);
+    q_b.read(t, r.frame);
+}
+
+/// The first `j3` words of `r.frame` (B's frame) into the encoder's input.
+pub(crate) fn to_encoder(r: &mut Regions<'_>, j3: usize) {
+    for (d, &s) in r.enc_frame.iter_mut().zip(r.frame.iter()).take(j3) {
+        *d = s;
+    }
+}
+
 /// Per-block counters of the streaming encoder.
-#[derive(Clone, Copy, Default)]
+#[derive(Clone, Copy, Debug, Default)]
 struct BlockState {
     n_in: usize,
     n_out: usize,
 }
 
 /// The streaming ST-GCN3 over the workspace.
-struct Encoder<'m, 'a, const N16: usize, const N32: usize> {
+#[derive(Debug)]
+pub(crate) struct Encoder<'m, 'a, const N16: usize, const N32: usize> {
     m: &'m Model<'a, N16, N32>,
     state: [BlockState; MAX_BLOCKS],
     count: u32,
+    /// The first block [`Encoder::flush_one`] may still find work in.
+    flushing: usize,
 }
 
 impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
     fn new(m: &'m Model<'a, N16, N32>, r: &mut Regions<'_>) -> Self {
-        decode_i16(m.tensors.stgcn3.adjacency.values, r.adj_n);
-        r.sum.iter_mut().for_each(|v| *v = 0);
+        let mut e = Self::idle(m);
+        e.begin(r);
+        e
+    }
+
+    /// An encoder that has not begun ([`Encoder::begin`]).
+    pub(crate) fn idle(m: &'m Model<'a, N16, N32>) -> Self {
         Self {
             m,
             state: [BlockState::default(); MAX_BLOCKS],
             count: 0,
+            flushing: 0,
         }
+    }
+
+    /// Decodes `A_n`, zeroes the running sum and the counters.
+    pub(crate) fn begin(&mut self, r: &mut Regions<'_>) {
+        decode_i16(self.m.tensors.stgcn3.adjacency.values, r.adj_n);
+        r.sum.iter_mut().for_each(|v| *v = 0);
+        self.state = [BlockState::default(); MAX_BLOCKS];
+        self.count = 0;
+        self.flushing = 0;
+    }
+
+    /// Work units of the most a [`Encoder::push`] or a
+    /// [`Encoder::flush_one`] can do (every block's input and output).
+    pub(crate) fn cost_max(&self) -> u32 {
+        let sz = self.m.sizes;
+        let (j, k, c) = (sz.joints, sz.kernel, sz.condition);
+        let e = crate::playback::UNITS_PER_ELEMENT as usize;
+        let mut units = 3 * j + j * c;
+        for b in 0..sz.blocks {
+            let c_in = sz.block_input(b);
+            // A_n·X, [A_n X | X] → c, BN1, the window, TConv.
+            units += j * j * c_in + j * 2 * c_in * c + e * j * c + j * k * c + j * k * c * c;
+        }
+        u32::try_from(units).unwrap_or(u32::MAX)
     }
 
     fn stride(&self, b: usize) -> usize {
@@ -399,7 +683,7 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
     }
 
     /// B's frame at `pos_frac` in `enc_frame` enters block 0.
-    fn push(&mut self, r: &mut Regions<'_>) {
+    pub(crate) fn push(&mut self, r: &mut Regions<'_>) {
         self.feed(r, 0);
     }
 
@@ -531,18 +815,47 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
     /// Flushes every block (zero padding at the end) and writes
     /// `c_B = round(sum / n)` (`[J, d_c]`) into the start of `r.x`.
     fn finish(&mut self, r: &mut Regions<'_>) {
+        while self.flush_one(r) {}
+        self.mean(r);
+    }
+
+    /// One output of the end-of-clip flush (zero padding at the end) of
+    /// the first block that has one left, fed through the blocks after it;
+    /// `false` when none is left. Repeated until `false`, this is the loop
+    /// over the blocks in order: a flush only feeds later blocks.
+    pub(crate) fn flush_one(&mut self, r: &mut Regions<'_>) -> bool {
         let blocks = self.m.sizes.blocks;
-        for b in 0..blocks {
+        while self.flushing < blocks {
+            let b = self.flushing;
             let st = self.stride(b);
-            while self
+            if self
                 .state
                 .get(b)
                 .is_some_and(|s| s.n_out < s.n_in.div_ceil(st))
             {
                 self.output(r, b);
                 self.feed(r, b + 1);
+                return true;
             }
+            self.flushing += 1;
         }
+        false
+    }
+
+    /// Whether [`Encoder::flush_one`] has work left.
+    pub(crate) fn pending(&self) -> bool {
+        let blocks = self.m.sizes.blocks;
+        (self.flushing..blocks).any(|b| {
+            let st = self.stride(b);
+            self.state
+                .get(b)
+                .is_some_and(|s| s.n_out < s.n_in.div_ceil(st))
+        })
+    }
+
+    /// `c_B = round(sum / n)` (`[J, d_c]`) into the start of `r.x`, after
+    /// the flush.
+    pub(crate) fn mean(&self, r: &mut Regions<'_>) {
         let n = i64::from(self.count.max(1));
         for (o, &s) in r.x.iter_mut().zip(r.sum.iter()) {
             // floor((2s + n) / 2n) = round half up of s / n.
@@ -552,7 +865,7 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
 }
 
 impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
-    fn template_checked(&self, index: usize) -> Result<&Template<'a>, TaskError> {
+    pub(crate) fn template_checked(&self, index: usize) -> Result<&Template<'a>, TaskError> {
         self.tensors
             .templates
             .get(index)
@@ -562,7 +875,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
             })
     }
 
-    fn layout(&self) -> LatentLayout {
+    pub(crate) fn layout(&self) -> LatentLayout {
         LatentLayout::new(
             self.sizes.joints as u32,
             self.sizes.hidden as u32,
@@ -580,12 +893,22 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
     ) -> Result<(), TaskError> {
         let tpl = *self.template_checked(template)?;
         let mut r = Regions::new(&mut ws.w16, &mut ws.w32, &self.sizes);
+        let b_frac = self.mlp2(&mut r, &latents);
+        let bones = self.sizes.joints - 1;
+        sink.bone_scales(r.s.get(1..1 + bones).unwrap_or(&[]), b_frac);
+        self.scales_to_cond(&mut r, b_frac);
+        self.run_b_then_a(&mut r, &tpl, latents, sink);
+        Ok(())
+    }
+
+    /// MLP2: `B_s` into `s[1..J]` with the returned fraction bits.
+    pub(crate) fn mlp2(&self, r: &mut Regions<'_>, latents: &Latents<'_>) -> u8 {
         let sz = self.sizes;
         let m = &self.tensors.mlp2;
         let (z, rest) = split(r.mlp, sz.skeleton_latent);
         let layout = self.layout();
         for (i, v) in z.iter_mut().enumerate() {
-            *v = match latents {
+            *v = match *latents {
                 Latents::Zero => 0,
                 Latents::Seeded(seed) => convert(layout.z_s_q16(seed, i as u32), 16, m.in_frac),
                 Latents::Given { z_s, .. } => z_s.get(i).copied().unwrap_or(0),
@@ -597,19 +920,19 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         linear(&m.layers[1], l0, 1, true, l1, r.scratch);
         linear(&m.layers[2], l1, 1, true, l2, r.scratch);
         // B_s into s[1..J].
-        let bones = sz.joints - 1;
         {
             let (_, tail) = split(r.s, 1);
             linear(&m.layers[3], l2, 1, false, tail, r.scratch);
         }
-        let b_frac = m.layers[3].out_frac;
-        sink.bone_scales(r.s.get(1..1 + bones).unwrap_or(&[]), b_frac);
+        m.layers[3].out_frac
+    }
+
+    /// `s[1..J]` from `b_frac` fraction bits into G-GRU1's `cond_frac`.
+    pub(crate) fn scales_to_cond(&self, r: &mut Regions<'_>, b_frac: u8) {
         let cf = self.tensors.ggru1.cond_frac;
         for v in r.s.iter_mut().skip(1) {
             *v = convert(i32::from(*v), b_frac, cf);
         }
-        self.run_b_then_a(&mut r, &tpl, latents, sink);
-        Ok(())
     }
 
     /// Retargeting with bone scales `b_s` (`J − 1` values with `frac`
@@ -624,6 +947,16 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         sink: &mut impl FrameSink,
     ) -> Result<(), TaskError> {
         let tpl = *self.template_checked(template)?;
+        self.bones_checked(b_s)?;
+        let mut r = Regions::new(&mut ws.w16, &mut ws.w32, &self.sizes);
+        sink.bone_scales(b_s, frac);
+        self.set_scales(&mut r, b_s, frac);
+        self.run_b_then_a(&mut r, &tpl, latents, sink);
+        Ok(())
+    }
+
+    /// `b_s` has `J − 1` values.
+    pub(crate) fn bones_checked(&self, b_s: &[i16]) -> Result<(), TaskError> {
         let bones = self.sizes.joints - 1;
         if b_s.len() != bones {
             return Err(TaskError::BoneScales {
@@ -631,14 +964,15 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
                 got: b_s.len() as u32,
             });
         }
-        let mut r = Regions::new(&mut ws.w16, &mut ws.w32, &self.sizes);
-        sink.bone_scales(b_s, frac);
+        Ok(())
+    }
+
+    /// `s[1..J]` from `b_s` (`frac` fraction bits) in G-GRU1's `cond_frac`.
+    pub(crate) fn set_scales(&self, r: &mut Regions<'_>, b_s: &[i16], frac: u8) {
         let cf = self.tensors.ggru1.cond_frac;
         for (v, &b) in r.s.iter_mut().skip(1).zip(b_s) {
             *v = convert(i32::from(b), frac, cf);
         }
-        self.run_b_then_a(&mut r, &tpl, latents, sink);
-        Ok(())
     }
 
     /// Adaptation: ST-GCN3 on the keyframed B motion `q_b`, then G-GRU2.
@@ -659,15 +993,9 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         let mut enc = Encoder::new(self, &mut r);
         let j3 = 3 * self.sizes.joints;
         for t in 0..frames {
-            // Zeroed first: a source that leaves words unwritten gives
-            // zeros there, never values from an earlier frame or task.
-            r.frame.iter_mut().for_each(|v| *v = 0);
-            q_b.read(t, r.frame);
+            read_frame(&mut r, q_b, t);
             sink.frame(Character::B, t, r.frame.get(..j3).unwrap_or(&[]));
-            let (src, dst) = (&r.frame[..], &mut r.enc_frame[..]);
-            for (d, &s) in dst.iter_mut().zip(src.iter()).take(j3) {
-                *d = s;
-            }
+            to_encoder(&mut r, j3);
             enc.push(&mut r);
             sink.encoded(t);
         }
@@ -684,36 +1012,62 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         latents: Latents<'_>,
         sink: &mut impl FrameSink,
     ) {
-        let cf = self.tensors.ggru1.cond_frac;
-        if let Some(s0) = r.s.first_mut() {
-            *s0 = convert(1, 0, cf);
-        }
         let mut enc = Encoder::new(self, r);
         let g = &self.tensors.ggru1;
         let ro = self.rollout(g, 1);
         decode_i16(g.adjacency.values, r.adj);
         fill_latent(r.h, &latents, &self.layout(), 1);
+        self.init_b_x(r, tpl);
         let frames = tpl.frames as usize;
-        {
-            // X's condition column is s (one channel per joint).
-            let mut s_copy = [0i16; crate::format::MAX_JOINTS];
-            for (d, &v) in s_copy.iter_mut().zip(r.s.iter()) {
-                *d = v;
-            }
-            ro.init_x(r, &s_copy, tpl.q_b, frames);
-        }
         let j3 = 3 * self.sizes.joints;
         for t in 0..frames {
             ro.step(r);
             ro.emit(r, tpl.q_b, t);
             sink.frame(Character::B, t as u32, r.frame.get(..j3).unwrap_or(&[]));
-            for (d, &s) in r.enc_frame.iter_mut().zip(r.frame.iter()).take(j3) {
-                *d = s;
-            }
+            to_encoder(r, j3);
             enc.push(r);
             sink.encoded(t as u32);
         }
         self.run_a(r, &mut enc, tpl, latents, sink);
+    }
+
+    /// G-GRU1's `X` for step 0 with `s` in `r.s` (`s₀` set here).
+    pub(crate) fn init_b_x(&self, r: &mut Regions<'_>, tpl: &Template<'a>) {
+        let cf = self.tensors.ggru1.cond_frac;
+        if let Some(s0) = r.s.first_mut() {
+            *s0 = convert(1, 0, cf);
+        }
+        // X's condition column is s (one channel per joint).
+        let mut s_copy = [0i16; crate::format::MAX_JOINTS];
+        for (d, &v) in s_copy.iter_mut().zip(r.s.iter()) {
+            *d = v;
+        }
+        let ro = self.rollout(&self.tensors.ggru1, 1);
+        ro.init_x(r, &s_copy, tpl.q_b, tpl.frames as usize);
+    }
+
+    /// G-GRU2's `X` for step 0 from `c_B` in the first `J · d_c` words of
+    /// `r.x`: `c_B` spread into `X`'s rows in place, `q̂⁰`, `q̂^{T−1}`, `Δ = 0`.
+    pub(crate) fn init_a_x(&self, r: &mut Regions<'_>, tpl: &Template<'a>) {
+        let sz = self.sizes;
+        let jc = sz.joints * sz.condition;
+        let ro = self.rollout(&self.tensors.ggru2, 2);
+        // Spread c_B into X's rows in place, last element first (each
+        // element moves to a higher or equal index).
+        let (j, d_in, c) = (ro.j, ro.d_in, ro.cond.max(1));
+        for i in (0..jc).rev() {
+            let (jj, k) = (i / c, i % c);
+            let v = r.x.get(i).copied().unwrap_or(0);
+            if let Some(x) = r.x.get_mut(jj * d_in + k) {
+                *x = v;
+            }
+        }
+        let frames = tpl.frames as usize;
+        for jj in 0..j {
+            if let Some(row) = r.x.get_mut(jj * d_in + c..jj * d_in + c + 9) {
+                position_columns(row, tpl.q_a, frames, j, jj);
+            }
+        }
     }
 
     /// Finishes the encoder into `c_B` and rolls out A.
@@ -734,22 +1088,8 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         sink.condition(r.x.get(..jc).unwrap_or(&[]), g.cond_frac);
         let ro = self.rollout(g, 2);
         decode_i16(g.adjacency.values, r.adj);
-        // Spread c_B into X's rows in place, last element first (each
-        // element moves to a higher or equal index).
-        let (j, d_in, c) = (ro.j, ro.d_in, ro.cond.max(1));
-        for i in (0..jc).rev() {
-            let (jj, k) = (i / c, i % c);
-            let v = r.x.get(i).copied().unwrap_or(0);
-            if let Some(x) = r.x.get_mut(jj * d_in + k) {
-                *x = v;
-            }
-        }
+        self.init_a_x(r, tpl);
         let frames = tpl.frames as usize;
-        for jj in 0..j {
-            if let Some(row) = r.x.get_mut(jj * d_in + c..jj * d_in + c + 9) {
-                position_columns(row, tpl.q_a, frames, j, jj);
-            }
-        }
         fill_latent(r.h, &latents, &self.layout(), 2);
         let j3 = 3 * sz.joints;
         for t in 0..frames {
@@ -759,7 +1099,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         }
     }
 
-    fn rollout<'m>(&self, g: &'m GGru<'a>, k: u8) -> Rollout<'m, 'a> {
+    pub(crate) fn rollout<'m>(&self, g: &'m GGru<'a>, k: u8) -> Rollout<'m, 'a> {
         let d_in = self.sizes.ggru_input(k);
         Rollout {
             g,
@@ -775,7 +1115,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
 const _: () = assert!(GATE_FRAC == 11 && H_FRAC == 12);
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     extern crate std;
     use super::*;
     use crate::format::{
@@ -859,6 +1199,11 @@ mod tests {
     /// A tiny blob whose only non-zero parameters are `head.2`'s biases
     /// (`Δ = 5 LSB` of Q15 everywhere) and MLP2's last bias (`B_s = 1`).
     fn blob() -> Vec<u8> {
+        blob_with(H)
+    }
+
+    /// [`blob`] with `d_h = h`.
+    pub(crate) fn blob_with(h: usize) -> Vec<u8> {
         let mlp = [
             layer(128, Z, 12, 0),
             layer(64, 128, 12, 0),
@@ -868,15 +1213,15 @@ mod tests {
         let g = |d_in: usize| {
             (
                 [
-                    layer(H, d_in, 11, 0),
-                    layer(H, d_in, 11, 0),
-                    layer(H, d_in, 11, 0),
+                    layer(h, d_in, 11, 0),
+                    layer(h, d_in, 11, 0),
+                    layer(h, d_in, 11, 0),
                 ],
-                [layer(H, H, 11, 0), layer(H, H, 11, 0), layer(H, H, 11, 0)],
+                [layer(h, h, 11, 0), layer(h, h, 11, 0), layer(h, h, 11, 0)],
                 [
-                    layer(H, H, 12, 0),
-                    layer(H, H, 12, 0),
-                    layer(3, H, 15, DELTA_BIAS),
+                    layer(h, h, 12, 0),
+                    layer(h, h, 12, 0),
+                    layer(3, h, 15, DELTA_BIAS),
                 ],
             )
         };
@@ -933,7 +1278,7 @@ mod tests {
         };
         let sizes = Sizes {
             joints: J,
-            hidden: H,
+            hidden: h,
             skeleton_latent: Z,
             condition: C,
             kernel: K,
@@ -941,7 +1286,7 @@ mod tests {
         };
         let config = ConfigRecord {
             joints: J as u16,
-            hidden: H as u16,
+            hidden: h as u16,
             skeleton_latent: Z as u16,
             condition: C as u16,
             temporal_kernel: K as u8,
@@ -953,7 +1298,7 @@ mod tests {
             templates: 1,
             workspace_bytes: sizes.workspace_bytes() as u32,
         };
-        let mut out = vec![0u8; 1 << 16];
+        let mut out = vec![0u8; 1 << 18];
         let n = format::write(&config, &tensors, &mut out).unwrap();
         out.truncate(n);
         out
