@@ -215,7 +215,7 @@ def cpu_name():
 
 BUDGET_MIN = {  # training minutes per split (one torch thread each)
     "cmu25-small": {"random": 45, "cross-scale": 6, "cross": 5},
-    "cmu25-paper": {"random": 160, "cross-scale": 8, "cross": 6},
+    "cmu25-paper": {"random": 130, "cross-scale": 8, "cross": 6},
 }
 
 
@@ -240,11 +240,15 @@ def budget_for(name, split, override):
 #: what REPORT.md must say about a model's training beyond the table (sittings that ran an
 #: older recipe, for instance)
 TRAINING_NOTES = {
-    "cmu25-paper": ["The random-split model trained in two sittings: the first 60 minutes "
-                    "(21 epochs, schedule over 60 minutes) without the start-up and "
-                    "acceleration terms of `model.motion_loss` (W_START, W_ACC), the rest with "
-                    "them, the cosine schedule stretched to 160 minutes from there on. A run "
-                    "from scratch uses the current recipe throughout."],
+    "cmu25-paper": ["The random-split model trained in three sittings: 60.0 minutes of wall-clock "
+                    "time (21 epochs, a 60-minute schedule) without the start-up and acceleration "
+                    "terms of `model.motion_loss` (W_START, W_ACC); 19.0 minutes of wall-clock "
+                    "time with them (a 160-minute schedule then); from 79.0 minutes on, CPU time "
+                    "of the training process up to the 130-minute budget. A run from scratch uses "
+                    "the current recipe throughout and counts CPU time."],
+    "cmu25-small": ["The random-split model trained in two sittings: 20.3 minutes of wall-clock "
+                    "time (on a machine shared with other jobs, so fewer steps than 20.3 CPU "
+                    "minutes), then CPU time of the training process up to the budget."],
 }
 
 

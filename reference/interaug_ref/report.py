@@ -33,7 +33,7 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
     parents = cfg["parents"]
     L = list(header_lines)
     L += ["## Training", ""] + train_rows(splits, infos)
-    L += [f"Machine: {machine}. Budgets are training time (a cosine learning-rate schedule "
+    L += [f"Machine: {machine}. Budgets are training time, the CPU time of the training process (a cosine learning-rate schedule "
           "over the budget); a run resumes from its checkpoint in `reference/.cache/`.", ""]
     L += [line for n in notes for line in (n, "")]
     L += ["## Quality (float path, zero latents, against the InteractionMesh targets)", "",

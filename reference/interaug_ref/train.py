@@ -112,6 +112,12 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
           checkpoint_every_s=120.0, lr=LR):
     """Train for `budget_s` seconds of training time (warm-up included), resumable.
 
+    Training time is the CPU time of this process (`time.process_time`, all its threads),
+    not the wall clock: on a machine shared with other work a budget stretches in wall time
+    and stays the same schedule (the same number of steps for the same threads). The
+    checkpoints of sittings before this rule counted wall-clock seconds (REPORT.md says
+    which).
+
     The learning rate follows a cosine over the budget, so a budget is a schedule, not
     only a stop. With `checkpoint` (a path), the model, optimiser, RNG states and the
     training time used so far are saved every `checkpoint_every_s` and at the end; an
@@ -141,11 +147,11 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
         log(f"[{cfg['name']}] resumed {checkpoint}: {used:.0f} s of {budget_s:.0f} s used, "
             f"epoch {epoch}")
 
-    t0 = time.time()
-    last_ck = t0
+    t0 = time.process_time()
+    last_ck = time.time()
 
     def elapsed():
-        return used + time.time() - t0
+        return used + time.process_time() - t0
 
     def save():
         if checkpoint is None:
