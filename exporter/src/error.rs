@@ -272,6 +272,26 @@ pub enum Error {
         found: String,
     },
 
+    /// An `interaug augment` spec is not valid (bad syntax, an unknown
+    /// field, an empty axis, a bad range or shard).
+    #[error("{input}: {reason}")]
+    Spec {
+        /// Where the spec came from (the file, an option).
+        input: String,
+        /// What is wrong.
+        reason: String,
+    },
+
+    /// An `interaug augment` output folder cannot be used or merged: it
+    /// holds another run, is not complete, or a file in it changed.
+    #[error("{}: {reason}", dir.display())]
+    Augment {
+        /// The folder.
+        dir: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+
     /// Quantization of a layer failed (a bias or scale out of range).
     #[error("cannot quantize {layer}: {reason}")]
     Quantize {

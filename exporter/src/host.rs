@@ -757,6 +757,12 @@ pub fn read_f32_tensors(
 /// Stages `q_A`, `q_B` (`[T, J, 3]`) and, when present, `b_s` (`[J − 1]`)
 /// as an `f32` safetensors file for `path`.
 pub fn write_output(set: &mut OutputSet, path: &Path, out: &RunOutput) -> Result<()> {
+    let data = output_bytes(path, out)?;
+    set.stage(path, &data)
+}
+
+/// The bytes of [`write_output`]'s file (`path` only names it in errors).
+pub fn output_bytes(path: &Path, out: &RunOutput) -> Result<Vec<u8>> {
     let le = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     let q_a = le(out.q_a.data());
     let q_b = le(out.q_b.data());
@@ -792,6 +798,5 @@ pub fn write_output(set: &mut OutputSet, path: &Path, out: &RunOutput) -> Result
                 .map_err(bad)?,
         ));
     }
-    let data = safetensors::serialize(views, None).map_err(bad)?;
-    set.stage(path, &data)
+    safetensors::serialize(views, None).map_err(bad)
 }

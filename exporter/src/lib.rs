@@ -29,9 +29,13 @@
 //!   a temporary and a rename, all of a command's or none, and the check
 //!   that no output is an input.
 //!
+//! - [`augment`]: `interaug augment`, many motions from a spec on every
+//!   core, sharded over machines, resumable, with a manifest.
+//!
 //! The binary `interaug` is a thin command line over this library.
 #![deny(missing_docs)]
 
+pub mod augment;
 pub mod bone_scales;
 pub mod demo;
 pub mod error;

@@ -7,6 +7,8 @@
 //! interaug inspect <blob> [--json]
 //! interaug run <blob> --task T --template NAME [--seed N | --latents F] [--scale X | --scales F] [--motion-b F] [--out F] [--csv F] [--npy DIR] [--c3d F]
 //! interaug verify <blob> --traces <traces.safetensors> [--json]
+//! interaug augment <blob> --spec spec.toml --out DIR [--format F,...] [--float DIR] [--jobs N] [--shard K/N]
+//! interaug augment merge DIR... --out DIR
 //! ```
 //!
 //! `demo` exports the shipped model, runs all three tasks on the float path
@@ -15,7 +17,8 @@
 //! prints a short summary; `export` calibrates, folds and quantizes a model
 //! folder into a blob; `inspect` describes a blob; `run` runs one task of
 //! the runtime and writes the motion; `verify` runs the runtime on every
-//! trace case and reports the accuracy against the float traces.
+//! trace case and reports the accuracy against the float traces; `augment`
+//! runs many variations from a spec on every core (docs/AUGMENT.md).
 //!
 //! Each command's body is one function below; `main` only dispatches.
 
@@ -193,6 +196,13 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run many variations of the templates from a spec (templates × scales
+    /// × single-bone changes × seeds) on every core, write each motion and a
+    /// manifest.json; resumable, shardable over machines (docs/AUGMENT.md).
+    #[command(
+        after_help = "Examples:\n  interaug augment target/small.postcard --templates all --scale-range 0.75:1.25:0.05 --seeds 1..4 --out aug\n  interaug augment target/small.postcard --spec spec.toml --config fixtures/cmu25-small/config.json --format npy,csv --out aug\n  interaug augment target/small.postcard --spec spec.toml --shard 2/8 --out aug/shard-2\n  interaug augment merge aug/shard-0 aug/shard-1 --out aug/all\n\nRerunning the same command resumes: finished motions are skipped. docs/AUGMENT.md has the spec format and the manifest."
+    )]
+    Augment(AugmentArgs),
     /// Run the fixed-point runtime on every trace case, compare with the
     /// float traces and check the accuracy bounds (exit status 1 if one is
     /// missed).
@@ -223,6 +233,91 @@ enum Command {
         /// Bound on the largest B_s difference (absolute).
         #[arg(long, default_value_t = interaug_exporter::quant::BOUNDS.b_s_max_abs)]
         max_b_s: f64,
+    },
+}
+
+/// `interaug augment`'s options (docs/AUGMENT.md).
+#[derive(clap::Args, Debug)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct AugmentArgs {
+    #[command(subcommand)]
+    merge: Option<AugmentCommand>,
+    /// The blob (`interaug export`).
+    #[arg(required = true)]
+    blob: Option<PathBuf>,
+    /// The spec, TOML or JSON (docs/AUGMENT.md); the flags below replace
+    /// its fields, or make a spec without it.
+    #[arg(long)]
+    spec: Option<PathBuf>,
+    /// The output folder: new, empty, or this command's earlier output
+    /// (resumed).
+    #[arg(long, required_unless_present = "list")]
+    out: Option<PathBuf>,
+    /// Motion file formats, comma-separated: safetensors, npy, csv, c3d.
+    #[arg(long, value_delimiter = ',', default_value = "safetensors")]
+    format: Vec<String>,
+    /// Run the f32 float path of this model folder instead of the
+    /// fixed-point runtime (the blob still sets the ranges and the templates'
+    /// names).
+    #[arg(long)]
+    float: Option<PathBuf>,
+    /// A model's config.json: joint names for bones by name and the CSV/C3D
+    /// labels (with --float, that folder's).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Worker threads [default: every core].
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only shard K of N (0-based K): the motions whose index % N == K.
+    #[arg(long, conflicts_with = "shard_from_env")]
+    shard: Option<String>,
+    /// Run shard K of N, K from JOB_COMPLETION_INDEX (Kubernetes Indexed
+    /// Job) or SLURM_ARRAY_TASK_ID (Slurm job array).
+    #[arg(long, value_name = "N")]
+    shard_from_env: Option<usize>,
+    /// Print the shard's motions (index, name, spec line) and exit.
+    #[arg(long)]
+    list: bool,
+    /// The task: retarget (default) or generate.
+    #[arg(long)]
+    task: Option<String>,
+    /// Templates, comma-separated, or `all`.
+    #[arg(long, value_delimiter = ',')]
+    templates: Vec<String>,
+    /// B's uniform scales, comma-separated.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    scales: Vec<String>,
+    /// A range of uniform scales, lo:hi:step (hi included when on the grid);
+    /// repeatable, added to --scales.
+    #[arg(long, allow_hyphen_values = true)]
+    scale_range: Vec<String>,
+    /// A single-bone change, NAME=F1,F2 (or lo:hi:step): the bone ending at
+    /// joint NAME (or bone index) × each factor on top of the uniform scale;
+    /// repeatable.
+    #[arg(long, allow_hyphen_values = true)]
+    bone: Vec<String>,
+    /// With --bone: leave out the motions with no bone changed.
+    #[arg(long)]
+    no_unchanged: bool,
+    /// Sampler seeds, comma-separated: N, A..B (both included), zero [default: zero latents].
+    #[arg(long, value_delimiter = ',')]
+    seeds: Vec<String>,
+}
+
+#[derive(Subcommand, Debug)]
+enum AugmentCommand {
+    /// Join the output folders of all shards of one run into one folder
+    /// (refuses duplicates, gaps, or shards of different runs).
+    #[command(
+        after_help = "Example:\n  interaug augment merge aug/shard-0 aug/shard-1 aug/shard-2 --out aug/all"
+    )]
+    Merge {
+        /// The shards' output folders, in any order.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// The merged folder (new or empty).
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -309,6 +404,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             c3d,
             config,
         }),
+        Command::Augment(a) => augment(a),
         Command::Verify {
             blob,
             traces,
@@ -331,6 +427,147 @@ fn run(cli: Cli) -> Result<(), Error> {
             },
         ),
     }
+}
+
+fn augment(a: AugmentArgs) -> Result<(), Error> {
+    use interaug_exporter::augment::{self, spec, Format, Shard, SpecInput};
+    if let Some(AugmentCommand::Merge { dirs, out }) = a.merge {
+        let s = augment::merge(&dirs, &out)?;
+        println!(
+            "merged {} shards: {} motions, {} files into {}",
+            s.shards,
+            s.motions,
+            s.files,
+            out.display()
+        );
+        println!("wrote {}", s.manifest.display());
+        return Ok(());
+    }
+    let Some(blob) = a.blob else {
+        return Err(Error::Spec {
+            input: "augment".into(),
+            reason: "a blob is needed".into(),
+        });
+    };
+    // `--list` writes nothing.
+    let out = a.out.unwrap_or_default();
+    let mut spec = match &a.spec {
+        Some(path) => SpecInput::load(path)?,
+        None => SpecInput::default(),
+    };
+    let flags = !a.templates.is_empty()
+        || !a.scales.is_empty()
+        || !a.scale_range.is_empty()
+        || !a.bone.is_empty()
+        || !a.seeds.is_empty()
+        || a.task.is_some()
+        || a.no_unchanged;
+    if let Some(t) = &a.task {
+        spec.task = Some(spec::task(t, "--task")?);
+    }
+    if !a.templates.is_empty() {
+        spec.templates = Some(a.templates.clone());
+    }
+    if !a.scales.is_empty() || !a.scale_range.is_empty() {
+        let text = |v: &[String]| {
+            v.iter()
+                .map(|s| spec::Item::Text(s.clone()))
+                .collect::<Vec<_>>()
+        };
+        let mut items = text(&a.scales);
+        items.extend(text(&a.scale_range));
+        spec.scales = Some(items);
+    }
+    if !a.bone.is_empty() {
+        spec.bones = Some(
+            a.bone
+                .iter()
+                .map(|b| spec::bone_shorthand(b))
+                .collect::<Result<_, _>>()?,
+        );
+    }
+    if a.no_unchanged {
+        spec.unchanged = Some(false);
+    }
+    if !a.seeds.is_empty() {
+        spec.seeds = Some(
+            a.seeds
+                .iter()
+                .map(|s| spec::Item::Text(s.clone()))
+                .collect(),
+        );
+    }
+    let spec_input = match (&a.spec, flags) {
+        (Some(p), false) => p.display().to_string(),
+        (Some(p), true) => format!("{} with the command line's flags", p.display()),
+        (None, _) => "the command line".to_owned(),
+    };
+    let shard = match (&a.shard, a.shard_from_env) {
+        (Some(s), _) => Shard::parse(s)?,
+        (None, Some(n)) => Shard::from_env(n, |v| std::env::var(v).ok())?,
+        (None, None) => Shard::ALL,
+    };
+    let jobs = match a.jobs {
+        Some(0) => {
+            return Err(Error::BadInput {
+                what: "--jobs",
+                expected: "at least 1".into(),
+                found: "0".into(),
+            })
+        }
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, usize::from),
+    };
+    let formats = a
+        .format
+        .iter()
+        .map(|f| Format::parse(f))
+        .collect::<Result<Vec<_>, _>>()?;
+    let o = augment::Options {
+        blob,
+        spec,
+        spec_input,
+        spec_file: a.spec.clone(),
+        out,
+        formats,
+        float: a.float,
+        config: a.config,
+        jobs,
+        shard,
+        progress: true,
+    };
+    if a.list {
+        let plan = augment::plan(&o)?;
+        for m in &plan.motions {
+            println!("{}\t{}\t{}", m.index, m.name, m.line);
+        }
+        println!(
+            "{} motions in shard {shard} of the spec's {}",
+            plan.motions.len(),
+            plan.spec.count()
+        );
+        return Ok(());
+    }
+    let s = augment::run(&o)?;
+    println!(
+        "augment: {} motions in the spec, {} in shard {shard}; {} already done, {} run on {} {}",
+        s.total,
+        s.in_shard,
+        s.skipped,
+        s.ran,
+        s.jobs,
+        if s.jobs == 1 { "thread" } else { "threads" }
+    );
+    if s.ran > 0 {
+        println!(
+            "{} motions in {:.2} s: {:.2} motions/s",
+            s.ran,
+            s.seconds,
+            s.ran as f64 / s.seconds.max(1e-9)
+        );
+    }
+    println!("wrote {}", s.manifest.display());
+    Ok(())
 }
 
 /// `--model`, or the shipped default from the current folder or, failing
