@@ -305,6 +305,11 @@ fn previous_records(out: &Path, old: Option<&Manifest>) -> Vec<Option<Record>> {
             .flatten()
             .map(|e| e.path())
             .filter(|p| p.extension().is_some_and(|e| e == "json"))
+            // Not a temporary (`.<name>.tmp-…`).
+            .filter(|p| {
+                p.file_name()
+                    .is_some_and(|n| !n.to_string_lossy().starts_with('.'))
+            })
             .collect();
         paths.sort();
         for p in paths {
@@ -667,7 +672,7 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
                 return Err(Error::Augment {
                     dir: o.out.clone(),
                     reason: format!(
-                        "holds an augment run with another {d}; use another --out, or remove the folder to start over"
+                        "holds an augment run that differs in {d}; use another --out, or remove the folder to start over"
                     ),
                 });
             }
