@@ -215,7 +215,7 @@ def cpu_name():
 
 BUDGET_MIN = {  # training minutes per split (one torch thread each)
     "cmu25-small": {"random": 45, "cross-scale": 6, "cross": 5},
-    "cmu25-paper": {"random": 130, "cross-scale": 8, "cross": 6},
+    "cmu25-paper": {"random": 120, "cross-scale": 8, "cross": 6},
 }
 
 
@@ -244,7 +244,7 @@ TRAINING_NOTES = {
                     "time (21 epochs, a 60-minute schedule) without the start-up and acceleration "
                     "terms of `model.motion_loss` (W_START, W_ACC); 19.0 minutes of wall-clock "
                     "time with them (a 160-minute schedule then); from 79.0 minutes on, CPU time "
-                    "of the training process up to the 130-minute budget. A run from scratch uses "
+                    "of the training process up to the 120-minute budget. A run from scratch uses "
                     "the current recipe throughout and counts CPU time."],
     "cmu25-small": ["The random-split model trained in two sittings: 20.3 minutes of wall-clock "
                     "time (on a machine shared with other jobs, so fewer steps than 20.3 CPU "
