@@ -240,12 +240,13 @@ def budget_for(name, split, override):
 #: what REPORT.md must say about a model's training beyond the table (sittings that ran an
 #: older recipe, for instance)
 TRAINING_NOTES = {
-    "cmu25-paper": ["The random-split model trained in three sittings: 60.0 minutes of wall-clock "
+    "cmu25-paper": ["The random-split model trained in four sittings: 60.0 minutes of wall-clock "
                     "time (21 epochs, a 60-minute schedule) without the start-up and acceleration "
-                    "terms of `model.motion_loss` (W_START, W_ACC); 19.0 minutes of wall-clock "
-                    "time with them (a 160-minute schedule then); from 79.0 minutes on, CPU time "
-                    "of the training process up to the 120-minute budget. A run from scratch uses "
-                    "the current recipe throughout and counts CPU time."],
+                    "terms of `model.motion_loss` (W_START, W_ACC), then with them: 19.0 minutes "
+                    "of wall-clock time on a 160-minute schedule, 11.1 CPU minutes on a "
+                    "130-minute one, and CPU time up to the final 120-minute budget (the budget "
+                    "was cut to fit the session). A run from scratch uses the current recipe "
+                    "throughout and counts CPU time."],
     "cmu25-small": ["The random-split model trained in two sittings: 20.3 minutes of wall-clock "
                     "time (on a machine shared with other jobs, so fewer steps than 20.3 CPU "
                     "minutes), then CPU time of the training process up to the budget."],
