@@ -5,8 +5,9 @@
 //!
 //! - Integer only, no allocation, no float; no `unsafe` except the
 //!   Cortex-M4/M7 assembly of `cortex_m` and `cortex_m_gates`, the
-//!   Cortex-M55 MVE assembly of `mve`, the AVX2 intrinsics of `avx2` and
-//!   the AVX-512 VNNI loads of `x86` (private modules, same integers).
+//!   Cortex-M55 MVE assembly of `mve`, the AVX2 intrinsics of `avx2`, the
+//!   AVX-512 VNNI loads of `x86` and the CPU detection of `cpu` (private
+//!   modules, same integers).
 //! - **Lengths are validated once by the caller** (the model loader). The
 //!   kernels derive their dimensions from the slices as documented on each
 //!   function and stay safe if the lengths disagree anyway: they then process
@@ -47,6 +48,151 @@
 use crate::activation::{sigmoid_q11, tanh_q11};
 use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64};
 
+/// One set of kernels: the portable Rust of this module, or the target
+/// code that its entry points call instead (the same integers, see the
+/// module docs). [`active`] names the set that runs.
+///
+/// # How a set is chosen
+///
+/// - **x86-64, at run time**: every x86-64 build holds the portable
+///   kernels, the AVX2 kernels (`kernels/avx2.rs`) and the AVX-512 VNNI
+///   kernel (`kernels/x86.rs`), the latter two compiled with
+///   `#[target_feature(enable = ...)]` whatever the build's own target
+///   features. A build without AVX2 (the default `x86-64` target, SSE2)
+///   asks the CPU once, on the first kernel call (CPUID and `XGETBV`, in
+///   `no_std`; `kernels/cpu.rs`), and runs the best set it has; a build
+///   whose target features already enable a set (`-C target-cpu=native`)
+///   runs that one without asking. The entry points call the target code
+///   only while its set is in force.
+/// - **Arm, at compile time**: the Cortex-M4/M7 DSP assembly where the
+///   target has the DSP extension and no MVE, the MVE assembly on
+///   Cortex-M55, chosen by `cfg` as before (an MCU build is for one core).
+/// - Anything else runs [`KernelSet::Portable`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum KernelSet {
+    /// The portable Rust loops (vectorised by LLVM for the build's
+    /// target features only).
+    Portable,
+    /// x86-64 AVX2 (`VPMADDWD`): the `i8` layers four rows at a time, the
+    /// split-byte `i16` blocks, the gates, the requantization of the
+    /// `i8` layers.
+    Avx2,
+    /// x86-64 AVX-512 VNNI (`VPDPWSSD`) for the `i8` dot products and the
+    /// widening of `i8` rows, AVX2 for the rest.
+    Avx512Vnni,
+    /// The Cortex-M4/M7 `SMLAD`/`SXTB16` assembly (Arm with the DSP
+    /// extension, no MVE; chosen at compile time).
+    CortexMDsp,
+    /// The Cortex-M55 MVE (Helium) assembly (chosen at compile time).
+    CortexMMve,
+}
+
+impl KernelSet {
+    /// The sets an x86-64 build holds, each running on every CPU that
+    /// runs the next.
+    pub const X86_64: [KernelSet; 3] = [Self::Portable, Self::Avx2, Self::Avx512Vnni];
+
+    /// A short name: `portable`, `avx2`, `avx512-vnni`, `cortex-m-dsp`,
+    /// `cortex-m-mve`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Portable => "portable",
+            Self::Avx2 => "avx2",
+            Self::Avx512Vnni => "avx512-vnni",
+            Self::CortexMDsp => "cortex-m-dsp",
+            Self::CortexMMve => "cortex-m-mve",
+        }
+    }
+}
+
+impl core::fmt::Display for KernelSet {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The kernel set that runs now: on x86-64 the one chosen at run time
+/// (chosen by this call if no kernel has run yet), elsewhere the build's.
+#[inline]
+pub fn active() -> KernelSet {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::in_force()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        BUILD_SET
+    }
+}
+
+/// Whether this build chooses its kernel set at run time, from the CPU
+/// (x86-64 builds whose target features do not enable AVX2, the default
+/// target among them); otherwise the build's target features chose it.
+pub const CHOSEN_AT_RUN_TIME: bool =
+    cfg!(all(target_arch = "x86_64", not(target_feature = "avx2")));
+
+/// Whether this build can run `set` on this CPU: on x86-64
+/// [`KernelSet::Portable`] always, and the AVX2 and AVX-512 VNNI sets
+/// where the CPU has them (a build whose target features enable a set
+/// takes that set as the best the CPU has); elsewhere only the build's
+/// set.
+pub fn supported(set: KernelSet) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::runs(set)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        set == BUILD_SET
+    }
+}
+
+/// **For tests and benchmarks only** (hidden from the docs, not a stable
+/// API): puts `set` in force for the whole process, if [`supported`], so
+/// that a test on an AVX2 machine can run the portable kernels too; `None`
+/// goes back to the set chosen by default. Returns whether `set` is now
+/// in force. The setting is global (an atomic, not per thread) and takes
+/// effect at the next kernel call: a test that compares sets must be the
+/// only one of its process that forces one (`tests/tests/kernel_sets.rs`
+/// is a test binary of its own). Every set gives the same integers, so
+/// this changes the speed of other threads, never their outputs. On
+/// targets without run-time selection only the build's set is accepted.
+#[doc(hidden)]
+pub fn force(set: Option<KernelSet>) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::force(set)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        set.is_none_or(|s| s == BUILD_SET)
+    }
+}
+
+/// The set of a build without run-time selection (its `cfg`).
+#[cfg(not(target_arch = "x86_64"))]
+const BUILD_SET: KernelSet = if cfg!(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon")
+)) {
+    KernelSet::CortexMDsp
+} else if cfg!(all(
+    target_arch = "arm",
+    target_feature = "mclass",
+    target_feature = "neon"
+)) {
+    KernelSet::CortexMMve
+} else {
+    KernelSet::Portable
+};
+
+/// Which x86-64 set runs (detection, cache, [`force`]) and the proofs the
+/// target kernels take.
+#[cfg(target_arch = "x86_64")]
+mod cpu;
+
 /// The `SMLAD`/`SXTB16` kernels of Cortex-M4/M7 (DSP extension, no MVE):
 /// the same integers as the portable code below, which every other target
 /// runs (and these fall back to when a precondition fails).
@@ -78,22 +224,18 @@ mod cortex_m_gates;
 ))]
 mod mve;
 
-/// The AVX-512 VNNI kernel of x86-64 builds that enable it (e.g. `-C
-/// target-cpu=native` on such a machine): the same integers as the
+/// The AVX-512 VNNI kernel, in every x86-64 build, run where
+/// [`KernelSet::Avx512Vnni`] is in force: the same integers as the
 /// portable code.
-#[cfg(all(
-    target_arch = "x86_64",
-    target_feature = "avx512f",
-    target_feature = "avx512bw",
-    target_feature = "avx512vnni"
-))]
+#[cfg(target_arch = "x86_64")]
 mod x86;
 
-/// The AVX2 kernels of x86-64 builds that enable AVX2 (e.g. `-C
-/// target-cpu=native` on an AMD Zen 3): the same integers as the portable
-/// code. Builds with AVX-512 VNNI keep `x86`'s one-row `i8` kernel
-/// ([`QUAD_ROWS`] is off there) and use these for the rest.
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+/// The AVX2 kernels, in every x86-64 build, run where
+/// [`KernelSet::Avx2`] or [`KernelSet::Avx512Vnni`] is in force: the same
+/// integers as the portable code. With AVX-512 VNNI the `i8` layers keep
+/// `x86`'s one-row kernel ([`quad_rows`] is off there) and these do the
+/// rest.
+#[cfg(target_arch = "x86_64")]
 mod avx2;
 
 /// Products summed in one `i32` partial sum by [`dot_w8`] before widening
@@ -189,18 +331,16 @@ pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
     };
     // With AVX-512 the whole 32-weight blocks are widened with VPMOVSXBW +
     // VPERMW (a multiple of four, so the groups stay aligned).
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx512f",
-        target_feature = "avx512bw",
-        target_feature = "avx512vnni"
-    ))]
-    let (packed, out) = {
-        let done = x86::unpack_i8_row(packed, out);
-        (
-            packed.get(done..).unwrap_or(&[]),
-            out.get_mut(done..).unwrap_or(&mut []),
-        )
+    #[cfg(target_arch = "x86_64")]
+    let (packed, out) = match cpu::vnni() {
+        Some(t) => {
+            let done = x86::unpack_i8_row(t, packed, out);
+            (
+                packed.get(done..).unwrap_or(&[]),
+                out.get_mut(done..).unwrap_or(&mut []),
+            )
+        }
+        None => (packed, out),
     };
     let (groups, tail) = packed.as_chunks::<PACK_GROUP>();
     let (out_groups, out_tail) = out.as_chunks_mut::<PACK_GROUP>();
@@ -306,14 +446,11 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     if mve::dot_rows_w8(w, x, sums) {
         return true;
     }
-    #[cfg(all(
-        target_arch = "x86_64",
-        target_feature = "avx512f",
-        target_feature = "avx512bw",
-        target_feature = "avx512vnni"
-    ))]
-    if x86::dot_rows_w8(w, x, sums) {
-        return true;
+    #[cfg(target_arch = "x86_64")]
+    if let Some(t) = cpu::vnni() {
+        if x86::dot_rows_w8(t, w, x, sums) {
+            return true;
+        }
     }
     if d == 0 {
         sums.iter_mut().for_each(|s| *s = 0);
@@ -473,15 +610,21 @@ pub const QUAD: usize = 4;
 
 /// Whether linear layers with `i8` weights take [`QUAD`] output rows per
 /// pass straight from the packed blob rows ([`dot4_packed_rows_w8_i32`]):
-/// on x86-64 builds with AVX2 but without AVX-512 VNNI (whose builds keep
-/// the one-row `VPDPWSSD` kernel of `x86`), where the kernel widens the
-/// four rows once and shares every activation load between them. The same
-/// integers either way.
-pub const QUAD_ROWS: bool = cfg!(all(
-    target_arch = "x86_64",
-    target_feature = "avx2",
-    not(target_feature = "avx512vnni")
-));
+/// on x86-64 while [`KernelSet::Avx2`] is in force (not with AVX-512 VNNI,
+/// which keeps the one-row `VPDPWSSD` kernel of `x86`), where the kernel
+/// widens the four rows once and shares every activation load between
+/// them. The same integers either way.
+#[inline]
+pub fn quad_rows() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::in_force() == KernelSet::Avx2
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
 
 /// Four output rows of an `i8` layer at once, read packed (the blob
 /// layout, `d` bytes each) from `rows`: `sums[4 · r + i]` is the exact
@@ -504,9 +647,11 @@ pub fn dot4_packed_rows_w8_i32(
     let Some(x) = x.get(..m * d) else {
         return false;
     };
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-    if avx2::dot4_packed_rows(rows, x, d, sums, wide) {
-        return true;
+    #[cfg(target_arch = "x86_64")]
+    if let Some(t) = cpu::avx2() {
+        if avx2::dot4_packed_rows(t, rows, x, d, sums, wide) {
+            return true;
+        }
     }
     let w = &mut wide[..d];
     for (i, row) in rows.iter().enumerate() {
@@ -1208,7 +1353,7 @@ pub struct QuadRequant {
 /// Requantizes the sums of [`dot4_packed_rows_w8_i32`] (`sums[r]`: joint
 /// `r`'s four rows) into `out[start + r · stride .. + 4]`, joint by joint
 /// from the first, and returns how many joints it did; the caller does
-/// the rest (on builds without a vector form, all of them). A joint is
+/// the rest (without the AVX2 kernels in force, all of them). A joint is
 /// left to the caller, and the kernel stops, where a biased sum leaves
 /// `i32` or its four outputs do not fit `out`.
 pub fn requant_quads(
@@ -1218,11 +1363,11 @@ pub fn requant_quads(
     start: usize,
     stride: usize,
 ) -> usize {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    #[cfg(target_arch = "x86_64")]
     {
-        avx2::requant_quads(sums, q, out, start, stride)
+        cpu::avx2().map_or(0, |t| avx2::requant_quads(t, sums, q, out, start, stride))
     }
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    #[cfg(not(target_arch = "x86_64"))]
     {
         let _ = (sums, q, out, start, stride);
         0
@@ -1231,7 +1376,8 @@ pub fn requant_quads(
 
 /// The gate kernels of this target that do a prefix of a gate and
 /// return its length (the portable loops below finish the rest): the
-/// Cortex-M4/M7 assembly, the AVX2 kernels, or none.
+/// Cortex-M4/M7 assembly, the AVX2 kernels (while they are in force), or
+/// none.
 #[cfg(all(
     target_arch = "arm",
     target_feature = "dsp",
@@ -1239,8 +1385,22 @@ pub fn requant_quads(
 ))]
 use cortex_m_gates as gate_prefix;
 
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-use avx2 as gate_prefix;
+#[cfg(target_arch = "x86_64")]
+mod gate_prefix {
+    use super::{avx2, cpu};
+    #[inline]
+    pub(super) fn gate_sigmoid(a: &mut [i16], b: &[i16]) -> usize {
+        cpu::avx2().map_or(0, |t| avx2::gate_sigmoid(t, a, b))
+    }
+    #[inline]
+    pub(super) fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
+        cpu::avx2().map_or(0, |t| avx2::gate_tanh(t, c, x, r))
+    }
+    #[inline]
+    pub(super) fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
+        cpu::avx2().map_or(0, |t| avx2::gru_update(t, h, u, c))
+    }
+}
 
 #[cfg(not(any(
     all(
@@ -1248,7 +1408,7 @@ use avx2 as gate_prefix;
         target_feature = "dsp",
         not(target_feature = "neon")
     ),
-    all(target_arch = "x86_64", target_feature = "avx2")
+    target_arch = "x86_64"
 )))]
 mod gate_prefix {
     pub(super) fn gate_sigmoid(_: &mut [i16], _: &[i16]) -> usize {
@@ -1336,9 +1496,19 @@ pub fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) {
 const SPLIT_PAIRS: usize = SMALL_INPUTS / 2;
 
 /// Whether the output-blocked `i16` layers run through [`SplitBlock`]
-/// (x86-64 builds with AVX2, the builds of the AVX2 kernels); elsewhere
+/// (x86-64 while the AVX2 kernels are in force); elsewhere
 /// [`block_dot_w16`]. The same integers either way.
-pub const SPLIT_W16: bool = cfg!(all(target_arch = "x86_64", target_feature = "avx2"));
+#[inline]
+pub fn split_w16() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::avx2().is_some()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
 
 /// An output block of `i16` weights ([`OUT_BLOCK`] outputs, at most
 /// [`SMALL_INPUTS`] inputs) split for exact pairwise 16-bit products:
@@ -1395,31 +1565,28 @@ impl SplitBlock {
     /// [`block_dot_w16`] of the loaded tile.
     pub fn dot(&self, x: &[i16]) -> [i64; OUT_BLOCK] {
         let x = x.get(..self.inputs).unwrap_or(x);
-        #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-        {
-            avx2::split_block_dot(&self.parts, x)
+        #[cfg(target_arch = "x86_64")]
+        if let Some(t) = cpu::avx2() {
+            return avx2::split_block_dot(t, &self.parts, x);
         }
-        #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
-        {
-            let mut hi = [0i32; OUT_BLOCK];
-            let mut lo = [0i32; OUT_BLOCK];
-            for (p, part) in self.parts.iter().enumerate().take(x.len().div_ceil(2)) {
-                let x0 = i32::from(x.get(2 * p).copied().unwrap_or(0));
-                let x1 = i32::from(x.get(2 * p + 1).copied().unwrap_or(0));
-                for o in 0..OUT_BLOCK {
-                    let pair = |w: &[i16; 2 * OUT_BLOCK]| {
-                        i32::from(w[2 * o]) * x0 + i32::from(w[2 * o + 1]) * x1
-                    };
-                    hi[o] = hi[o].wrapping_add(pair(&part[0]));
-                    lo[o] = lo[o].wrapping_add(pair(&part[1]));
-                }
+        let mut hi = [0i32; OUT_BLOCK];
+        let mut lo = [0i32; OUT_BLOCK];
+        for (p, part) in self.parts.iter().enumerate().take(x.len().div_ceil(2)) {
+            let x0 = i32::from(x.get(2 * p).copied().unwrap_or(0));
+            let x1 = i32::from(x.get(2 * p + 1).copied().unwrap_or(0));
+            for o in 0..OUT_BLOCK {
+                let pair = |w: &[i16; 2 * OUT_BLOCK]| {
+                    i32::from(w[2 * o]) * x0 + i32::from(w[2 * o + 1]) * x1
+                };
+                hi[o] = hi[o].wrapping_add(pair(&part[0]));
+                lo[o] = lo[o].wrapping_add(pair(&part[1]));
             }
-            let mut out = [0i64; OUT_BLOCK];
-            for (o, v) in out.iter_mut().enumerate() {
-                *v = (i64::from(hi[o]) << 8) + i64::from(lo[o]);
-            }
-            out
         }
+        let mut out = [0i64; OUT_BLOCK];
+        for (o, v) in out.iter_mut().enumerate() {
+            *v = (i64::from(hi[o]) << 8) + i64::from(lo[o]);
+        }
+        out
     }
 }
 
@@ -1956,6 +2123,46 @@ mod tests {
                     "case {case} update u {} h {} c {}",
                     u[i], a0[i], b[i]
                 );
+            }
+        }
+    }
+
+    /// Every kernel set this CPU runs, forced in turn ([`force`]): the
+    /// kernel tests above (which otherwise test only the set chosen by
+    /// default) and the layer paths of `crate::layers` against its `i128`
+    /// model, so that the portable kernels stay tested on an AVX2 machine
+    /// and the AVX2 ones on an AVX-512 machine. The only test of this
+    /// binary that forces a set: the others, running meanwhile, run
+    /// whichever set is in force (the same integers).
+    #[test]
+    fn each_kernel_set_vs_exact() {
+        let mut sets: Vec<KernelSet> = KernelSet::X86_64.to_vec();
+        if !sets.contains(&active()) {
+            sets.push(active());
+        }
+        sets.retain(|&s| supported(s));
+        assert!(sets.contains(&KernelSet::Portable) || cfg!(target_arch = "arm"));
+        for &set in &sets {
+            assert!(force(Some(set)), "{set}");
+            assert_eq!(active(), set);
+            pack_unpack_round_trip_random();
+            dot_rows_w8_i32_vs_exact();
+            paired_rows_match_single_rows();
+            dots_random_vs_i128();
+            split_block_vs_i128();
+            gates_vs_scalar();
+            crate::layers::tests::layers_random_vs_model();
+            crate::layers::tests::quad_path_vs_model();
+            assert_eq!(active(), set, "another test forced a set");
+            std::println!("kernel set {set}: ok");
+        }
+        assert!(force(None));
+        // A set this CPU does not run is refused, and leaves the set as is.
+        let before = active();
+        for set in KernelSet::X86_64 {
+            if !supported(set) {
+                assert!(!force(Some(set)), "{set}");
+                assert_eq!(active(), before);
             }
         }
     }

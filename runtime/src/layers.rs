@@ -15,9 +15,9 @@ use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
     block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot4_packed_rows_w8_i32,
     dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, packed_index,
-    pairs_requant_w16, pairs_requant_w8, requant_quads, requantize_i32, unpack_i8_row,
-    unpack_i8_rows2, FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK, MVE, OUT_BLOCK,
-    PAIRED_ROWS, PAIRS_MAX, QUAD, QUAD_ROWS, ROWS_FOR_W16, SMALL_INPUTS, SPLIT_W16,
+    pairs_requant_w16, pairs_requant_w8, quad_rows, requant_quads, requantize_i32, split_w16,
+    unpack_i8_row, unpack_i8_rows2, FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK,
+    MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -126,7 +126,7 @@ pub fn linear_range(
     }
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
     {
-        if SPLIT_W16 && l.bits == 16 {
+        if l.bits == 16 && split_w16() {
             blocked_split(l, x, rows, o0, end, relu, out, stride, scratch);
         } else {
             blocked(l, x, rows, o0, end, relu, out, stride, scratch, None);
@@ -136,7 +136,7 @@ pub fn linear_range(
     // i8 rows of at most one chunk: the sums are exact in i32.
     let narrow = l.bits == 8 && d_in <= I8_CHUNK;
     let mut o0_single = o0;
-    if narrow && QUAD_ROWS {
+    if narrow && quad_rows() {
         o0_single = quad(l, x, rows, o0, end, relu, out, stride);
     } else if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
         o0_single = paired(l, x, rows, o0, end, relu, out, stride, scratch);
@@ -269,7 +269,7 @@ fn paired(
 }
 
 /// The four-rows-per-pass form of the `i8` path of [`linear_range`]
-/// ([`QUAD_ROWS`]): outputs `o0, o0 + 1, …` by [`QUAD`], each group read
+/// ([`quad_rows`]): outputs `o0, o0 + 1, …` by [`QUAD`], each group read
 /// packed from the record by [`dot4_packed_rows_w8_i32`] and run against
 /// every row of `x`. Returns the first output it did not compute (`end`
 /// less the `(end − o0) mod 4` last ones, or earlier if the kernel
@@ -288,7 +288,7 @@ fn quad(
 ) -> usize {
     let d_in = usize::from(l.inputs);
     let mut s = [[0i32; QUAD]; SUMS];
-    // The four widened rows (2 KB of stack; only AVX2 builds come here).
+    // The four widened rows (2 KB of stack; only the AVX2 set comes here).
     let mut wide = [0i16; QUAD * I8_CHUNK];
     let mut o = o0;
     while o + QUAD <= end {
@@ -719,9 +719,9 @@ fn requant_group<S: Sum, const N: usize>(
     }
 }
 
-/// [`blocked`] of an `i16` layer through [`SplitBlock`] ([`SPLIT_W16`]
-/// builds), in its own frame so that other builds never reserve the 2 KB
-/// block on their stack.
+/// [`blocked`] of an `i16` layer through [`SplitBlock`] (while
+/// [`split_w16`]), in its own frame so that other targets never reserve
+/// the 2 KB block on their stack.
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
 fn blocked_split(
@@ -902,7 +902,7 @@ pub fn decode_i16(src: &[u8], dst: &mut [i16]) {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     extern crate std;
     use super::*;
     use crate::format::REQUANT_BYTES;
@@ -1050,7 +1050,7 @@ mod tests {
     /// multiple of anything, `d_in` not a multiple of 4, `d_in > 256`, both
     /// weight widths, whole layers, output ranges and input splits.
     #[test]
-    fn layers_random_vs_model() {
+    pub(crate) fn layers_random_vs_model() {
         let mut rng = Rng(31);
         for case in 0..300 {
             let bits = if rng.below(2) == 0 { 8 } else { 16 };
@@ -1175,7 +1175,7 @@ mod tests {
     /// widths the AVX2 kernel refuses (not a multiple of 16) still give
     /// exact sums through the fallback.
     #[test]
-    fn quad_path_vs_model() {
+    pub(crate) fn quad_path_vs_model() {
         let mut rng = Rng(33);
         for case in 0..150 {
             let rows = 1 + rng.below(40) as usize;

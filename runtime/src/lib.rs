@@ -27,15 +27,25 @@
 //! - `defmt`: derives `defmt::Format` for [`Error`] and its parts. No
 //!   feature changes numerics. Default: none.
 //!
-//! The crate uses no `alloc`. Its only `unsafe` code is in five kernel
+//! # Kernels
+//!
+//! On x86-64 the kernel set is chosen at run time: a default build (SSE2)
+//! asks the CPU once (CPUID, in `no_std`) and runs the AVX2 or AVX-512
+//! VNNI kernels where it has them; a `-C target-cpu=native` build runs what
+//! its target features enable. On Arm the Cortex-M4/M7 and M55 kernels are
+//! chosen at compile time. Every set gives the same integers;
+//! [`kernels::active`] names the one that runs ([`kernels::KernelSet`]).
+//!
+//! The crate uses no `alloc`. Its only `unsafe` code is in six kernel
 //! modules, each audited in its documentation: the inline assembly of the
 //! Cortex-M4/M7 kernels (`kernels/cortex_m.rs` and the G-GRU gates'
 //! `kernels/cortex_m_gates.rs`, built only for Arm with the DSP extension
 //! and without MVE), the inline MVE assembly of the
 //! Cortex-M55 kernels (`kernels/mve.rs`, built only for M-profile Arm with
-//! MVE), the AVX2 intrinsics of the x86-64 kernels (`kernels/avx2.rs`,
-//! built only when the build enables AVX2) and the AVX-512 VNNI loads of
-//! `kernels/x86.rs` (built only when the build enables those features). All read only the
+//! MVE), the AVX2 intrinsics of the x86-64 kernels (`kernels/avx2.rs`) and
+//! the AVX-512 VNNI loads of `kernels/x86.rs` (both in every x86-64 build
+//! as `#[target_feature]` functions, run only where `kernels/cpu.rs` found
+//! the features), and that module's `XGETBV`. The kernels read only the
 //! slices they are given and write only the output slices they are given,
 //! never the blob, and compute the same integers as the portable kernels
 //! every other target runs.

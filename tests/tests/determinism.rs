@@ -8,7 +8,9 @@
 //!   (other sizes, so every region lands on unrelated data) and a *filler*
 //!   model with the small model's sizes whose every layer outputs `0x5A5A`
 //!   (so every word the small model uses holds junk before it runs);
-//! - on concurrent runs in two threads (no global mutable state);
+//! - on concurrent runs in two threads (the runtime's one global, the
+//!   x86-64 kernel set in force, changes the speed and never the bits:
+//!   `kernel_sets.rs`);
 //! - for an all-int8 export too (`interaug export --int16 none`), whose
 //!   kernels take other code paths than the default blob's.
 //!

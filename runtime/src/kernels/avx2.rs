@@ -1,12 +1,17 @@
 //! The x86-64 AVX2 kernels (`VPMADDWD`): with `kernels::cortex_m`,
-//! `kernels::mve` and `kernels::x86`, one of the four modules of the
-//! runtime with `unsafe` code.
+//! `kernels::cortex_m_gates`, `kernels::mve`, `kernels::x86` and
+//! `kernels::cpu`, one of the modules of the runtime with `unsafe` code.
 //!
-//! Built only when the build enables AVX2 (`-C target-cpu=native` on an
-//! AMD Zen 3 or any recent Intel core); builds that also have AVX-512 VNNI
-//! take their `i8` layers through `kernels::x86` instead (`QUAD_ROWS`). The runtime is `no_std`,
-//! so there is no run-time detection: a default x86-64 build runs the
-//! portable kernels. Every function here computes **exactly the integer**
+//! Built into every x86-64 build, as `#[target_feature(enable = "avx2")]`
+//! functions whatever the build's own target features, and run only
+//! while `kernels::cpu` has [`KernelSet::Avx2`](super::KernelSet::Avx2)
+//! or `Avx512Vnni` in force: chosen at run time in a default build (the
+//! CPU asked once), at compile time in a build that enables AVX2 (`-C
+//! target-cpu=native` on an AMD Zen 3 or any recent Intel core). With
+//! AVX-512 VNNI the `i8` layers go through `kernels::x86` instead
+//! (`quad_rows`). Each entry point here takes an [`Avx2`] proof and makes
+//! one call into `#[target_feature]` code, which holds the whole loop (so
+//! that the vector helpers inline into it). Every function here computes **exactly the integer**
 //! of its portable twin: `VPMADDWD` forms the two signed 16 × 16 products
 //! of each 32-bit lane and their sum exactly (a pair of widened `i8`
 //! weights times any `i16` activations is below `2²⁴` in magnitude), the
@@ -19,8 +24,11 @@
 //! The `unsafe` blocks are vector loads and stores at offsets `k` with
 //! `k + 16 ≤ n` words (or `k + 16 ≤ n` bytes) of slices whose length `n`
 //! was checked just before (unaligned access, `loadu`/`storeu`, is allowed
-//! on x86-64), and the calls of the `#[target_feature]` functions, whose
-//! features this module's `cfg` guarantees for the whole build.
+//! on x86-64), and the calls of the `#[target_feature(enable = "avx2")]`
+//! functions from the entry points, each of which holds an [`Avx2`]:
+//! `kernels::cpu` makes one only while a set with AVX2 is in force, and
+//! puts a set in force only on a CPU (and OS) that runs it (its
+//! invariant).
 
 #![allow(unsafe_code)]
 
@@ -38,6 +46,7 @@ use core::arch::x86_64::{
     _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
 };
 
+use super::cpu::Avx2;
 use super::{QuadRequant, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS};
 use crate::activation::{TANH_TABLE, TANH_TABLE_LEN, Y_SAT};
 use crate::fixed::Q15_MAX;
@@ -60,13 +69,21 @@ const QUAD_JOINTS: usize = 5;
 /// 16 inputs two weight and five activation loads for ten `VPMADDWD`s. Returns `false`, having written nothing,
 /// unless `d` is a positive multiple of 16, at most [`I8_CHUNK`], and
 /// each row holds `d` bytes.
+#[inline]
 pub(super) fn dot4_packed_rows(
+    _: Avx2,
     rows: [&[u8]; QUAD],
     x: &[i16],
     d: usize,
     sums: &mut [i32],
     wide: &mut [i16],
 ) -> bool {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { dot4_rows(rows, x, d, sums, wide) }
+}
+
+#[target_feature(enable = "avx2")]
+fn dot4_rows(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &mut [i32], wide: &mut [i16]) -> bool {
     if d == 0
         || !d.is_multiple_of(LANES16)
         || d > I8_CHUNK
@@ -77,8 +94,7 @@ pub(super) fn dot4_packed_rows(
     }
     let m = (x.len() / d).min(sums.len() / QUAD);
     for (i, r) in rows.iter().enumerate() {
-        // SAFETY: the features are enabled for the whole build (module cfg).
-        unsafe { widen_row(&r[..d], &mut wide[i * d..(i + 1) * d]) };
+        widen_row(&r[..d], &mut wide[i * d..(i + 1) * d]);
     }
     for p in 0..QUAD / PASS_ROWS {
         let w = [
@@ -91,16 +107,12 @@ pub(super) fn dot4_packed_rows(
             let Some(xs) = x.get(r0 * d..(r0 + nj) * d) else {
                 return false;
             };
-            // SAFETY: the features these functions enable are enabled for
-            // the whole build (this module's cfg).
-            let s = unsafe {
-                match nj {
-                    5 => pass::<5>(w, xs),
-                    4 => pass::<4>(w, xs),
-                    3 => pass::<3>(w, xs),
-                    2 => pass::<2>(w, xs),
-                    _ => pass::<1>(w, xs),
-                }
+            let s = match nj {
+                5 => pass::<5>(w, xs),
+                4 => pass::<4>(w, xs),
+                3 => pass::<3>(w, xs),
+                2 => pass::<2>(w, xs),
+                _ => pass::<1>(w, xs),
             };
             for (j, sj) in s.iter().enumerate().take(nj) {
                 for (i, &v) in sj.iter().enumerate() {
@@ -213,10 +225,11 @@ fn reduce4(a: [__m256i; QUAD]) -> [i32; QUAD] {
 /// `2 · SPLIT_PAIRS` inputs (a missing last one counts as 0).
 #[inline]
 pub(super) fn split_block_dot(
+    _: Avx2,
     parts: &[[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS],
     x: &[i16],
 ) -> [i64; OUT_BLOCK] {
-    // SAFETY: the features are enabled for the whole build (module cfg).
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
     unsafe { split_dot(parts, x) }
 }
 
@@ -270,12 +283,17 @@ const LANES32: usize = 8;
 
 /// [`super::gate_sigmoid`] on whole groups of 8; returns how many it did.
 #[inline]
-pub(super) fn gate_sigmoid(a: &mut [i16], b: &[i16]) -> usize {
+pub(super) fn gate_sigmoid(_: Avx2, a: &mut [i16], b: &[i16]) -> usize {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { sigmoid_groups(a, b) }
+}
+
+#[target_feature(enable = "avx2")]
+fn sigmoid_groups(a: &mut [i16], b: &[i16]) -> usize {
     let n = a.len().min(b.len()) / LANES32 * LANES32;
     let mut k = 0;
     while k < n {
-        // SAFETY: `k + 8 ≤ n`: 8 words of `a` and `b`; the features are
-        // enabled for the whole build (module cfg).
+        // SAFETY: `k + 8 ≤ n`: 8 words of `a` and `b`.
         unsafe {
             let x = _mm_adds_epi16(load8(a.as_ptr().add(k)), load8(b.as_ptr().add(k)));
             store8(a.as_mut_ptr().add(k), sigmoid8(x));
@@ -287,11 +305,17 @@ pub(super) fn gate_sigmoid(a: &mut [i16], b: &[i16]) -> usize {
 
 /// [`super::gate_tanh`] on whole groups of 8; returns how many it did.
 #[inline]
-pub(super) fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
+pub(super) fn gate_tanh(_: Avx2, c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { tanh_groups(c, x, r) }
+}
+
+#[target_feature(enable = "avx2")]
+fn tanh_groups(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
     let n = c.len().min(x.len()).min(r.len()) / LANES32 * LANES32;
     let mut k = 0;
     while k < n {
-        // SAFETY: `k + 8 ≤ n`: 8 words of `c`, `x` and `r`; features as above.
+        // SAFETY: `k + 8 ≤ n`: 8 words of `c`, `x` and `r`.
         unsafe {
             let cv = load8(c.as_ptr().add(k));
             // VPMULHRSW: (r · c + 2¹⁴) >> 15, the round-half-up product
@@ -313,11 +337,17 @@ pub(super) fn gate_tanh(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
 /// `2³¹`. Needs `0 ≤ u ≤ 32767`; groups holding any other `u` are left
 /// to the portable loop (the return value stops before the first).
 #[inline]
-pub(super) fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
+pub(super) fn gru_update(_: Avx2, h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { update_groups(h, u, c) }
+}
+
+#[target_feature(enable = "avx2")]
+fn update_groups(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
     let n = h.len().min(u.len()).min(c.len()) / LANES32 * LANES32;
     let mut k = 0;
     while k < n {
-        // SAFETY: `k + 8 ≤ n`: 8 words of `h`, `u` and `c`; features as above.
+        // SAFETY: `k + 8 ≤ n`: 8 words of `h`, `u` and `c`.
         let done = unsafe { update8(h.as_mut_ptr().add(k), u.as_ptr().add(k), c.as_ptr().add(k)) };
         if !done {
             return k;
@@ -464,13 +494,14 @@ fn pack8(v: __m256i) -> __m128i {
 /// `VPACKSSDW`.
 #[inline]
 pub(super) fn requant_quads(
+    _: Avx2,
     sums: &[[i32; QUAD]],
     q: &QuadRequant,
     out: &mut [i16],
     start: usize,
     stride: usize,
 ) -> usize {
-    // SAFETY: the features are enabled for the whole build (module cfg).
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
     unsafe { requant_pairs(sums, q, out, start, stride) }
 }
 

@@ -1,12 +1,16 @@
 //! The x86-64 AVX-512 VNNI kernel (`VPDPWSSD`): with `kernels::cortex_m`,
-//! `kernels::mve` and `kernels::avx2` the only modules of the runtime with
-//! `unsafe` code.
+//! `kernels::cortex_m_gates`, `kernels::mve`, `kernels::avx2` and
+//! `kernels::cpu` the only modules of the runtime with `unsafe` code.
 //!
-//! Built only when the build enables AVX-512 F/BW and VNNI
-//! (`-C target-cpu=native` on such a machine, or `-C
-//! target-feature=+avx512f,+avx512bw,+avx512vnni`); the runtime is
-//! `no_std`, so there is no run-time detection: a default x86-64 build runs
-//! the portable kernels. The result is **exactly the integer** of the
+//! Built into every x86-64 build as `#[target_feature(enable =
+//! "avx512f,avx512bw,avx512vnni")]` functions, and run only while
+//! `kernels::cpu` has
+//! [`KernelSet::Avx512Vnni`](super::KernelSet::Avx512Vnni) in force:
+//! chosen at run time in a default build (the CPU asked once), at compile
+//! time in a build that enables these features (`-C target-cpu=native` on
+//! such a machine, or `-C target-feature=+avx512f,+avx512bw,+avx512vnni`).
+//! Each entry point takes a [`Vnni`] proof and makes one call into
+//! `#[target_feature]` code. The result is **exactly the integer** of the
 //! portable `i32` chunk sum ([`super::dot_rows_w8_i32`]): `VPDPWSSD` adds
 //! pairs of signed 16 × 16 products to 32-bit lanes modulo `2³²` (the
 //! non-saturating form), and the lanes are summed with wrapping adds, so
@@ -20,9 +24,10 @@
 //! Unaligned loads are allowed (`loadu`). The one store, in
 //! [`unpack_i8_row`], writes 32 words at offsets `k + 32 ≤ n` of the output
 //! slice (`n` its checked length), reading 32 bytes at the same offsets of
-//! the packed row. The other `unsafe` is calling the `#[target_feature]`
-//! functions, whose features this module's `cfg` guarantees for the whole
-//! build.
+//! the packed row. The other `unsafe` is the entry points' calls of the
+//! `#[target_feature]` functions, each entry point holding a [`Vnni`]:
+//! `kernels::cpu` makes one only while the AVX-512 VNNI set is in force,
+//! and puts it in force only on a CPU (and OS) that runs it.
 
 #![allow(unsafe_code)]
 
@@ -34,6 +39,7 @@ use core::arch::x86_64::{
     _mm512_unpacklo_epi64, _mm_cvtsi128_si32, _mm_extract_epi32,
 };
 
+use super::cpu::Vnni;
 use super::I8_CHUNK;
 
 /// `i16` words per vector.
@@ -43,7 +49,14 @@ const LANES16: usize = 32;
 /// widened weights is loaded once for four `VPDPWSSD`s. Returns `false`,
 /// having written nothing, unless `d = w.len()` is a positive multiple of
 /// 32 and at most [`I8_CHUNK`].
-pub(super) fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
+#[inline]
+pub(super) fn dot_rows_w8(_: Vnni, w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
+    // SAFETY: the `Vnni` proof: this CPU runs AVX-512 F/BW/VNNI code.
+    unsafe { dot_rows(w, x, sums) }
+}
+
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+fn dot_rows(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     let d = w.len();
     if d == 0 || !d.is_multiple_of(LANES16) || d > I8_CHUNK {
         return false;
@@ -55,14 +68,10 @@ pub(super) fn dot_rows_w8(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     let mut x4 = x.chunks_exact(4 * d);
     let mut s4 = sums.chunks_exact_mut(4);
     for (xs, ss) in (&mut x4).zip(&mut s4) {
-        // SAFETY: the features `dot4` enables are enabled for the whole
-        // build (this module's cfg).
-        let v = unsafe { dot4(w, xs) };
-        ss.copy_from_slice(&v);
+        ss.copy_from_slice(&dot4(w, xs));
     }
     for (xr, s) in x4.remainder().chunks_exact(d).zip(s4.into_remainder()) {
-        // SAFETY: as above.
-        *s = unsafe { dot1(w, xr) };
+        *s = dot1(w, xr);
     }
     true
 }
@@ -159,8 +168,9 @@ fn dot1(w: &[i16], xr: &[i16]) -> i32 {
 /// within each group of four (`VPERMW`, the blob's order `0, 2, 1, 3` is
 /// its own inverse). Returns how many weights it widened (a multiple of
 /// 32); the caller widens the rest.
-pub(super) fn unpack_i8_row(packed: &[u8], out: &mut [i16]) -> usize {
-    // SAFETY: the features are enabled for the whole build (module cfg).
+#[inline]
+pub(super) fn unpack_i8_row(_: Vnni, packed: &[u8], out: &mut [i16]) -> usize {
+    // SAFETY: the `Vnni` proof: this CPU runs AVX-512 F/BW code.
     unsafe { unpack_blocks(packed, out) }
 }
 
