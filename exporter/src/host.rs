@@ -599,6 +599,10 @@ pub struct InspectReport {
     pub workspace_i32_words: usize,
     /// Workspace RAM.
     pub workspace_bytes: usize,
+    /// The runtime's kernel set on this machine, not a property of the
+    /// blob ([`interaug_runtime::kernels::active`]: `avx2` etc., chosen at
+    /// run time on x86-64).
+    pub kernels: &'static str,
 }
 
 fn push_linear(v: &mut Vec<TensorInfo>, name: &str, l: &Linear<'_>) {
@@ -699,6 +703,7 @@ pub fn inspect(model: &HostModel<'_>) -> InspectReport {
         workspace_i16_words: s.workspace_i16(),
         workspace_i32_words: s.workspace_i32(),
         workspace_bytes: s.workspace_bytes(),
+        kernels: interaug_runtime::kernels::active().name(),
     }
 }
 

@@ -627,6 +627,10 @@ fn demo(
             .unwrap_or_else(|_| out.clone())
             .display()
     );
+    println!(
+        "fixed-point kernels: {}",
+        interaug_runtime::kernels::active()
+    );
     let r = demo::run(&demo::Options {
         model_dir,
         out_dir: out,
@@ -880,6 +884,7 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
     if let Some(b_s) = &b_s {
         println!("{}", asked_line(&bones, b_s));
     }
+    println!("kernels: {}", interaug_runtime::kernels::active());
     let mut ws = host::workspace();
     let out = host::run(
         &model,
@@ -1018,6 +1023,12 @@ fn inspect(path: &std::path::Path, json: bool) -> Result<(), Error> {
         r.workspace_i16_words,
         r.workspace_i32_words
     );
+    let how = if interaug_runtime::kernels::CHOSEN_AT_RUN_TIME {
+        "chosen at run time from this CPU"
+    } else {
+        "this build's target features"
+    };
+    println!("kernels on this machine: {} ({how})", r.kernels);
     Ok(())
 }
 

@@ -56,6 +56,14 @@ fn export_inspect_verify_run() {
     );
     assert!(inspect["workspace_bytes"].as_u64().unwrap() > 0);
     assert_eq!(inspect["templates"].as_array().unwrap().len(), 4);
+    // The kernel set this machine runs (chosen at run time on x86-64).
+    assert_eq!(
+        inspect["kernels"],
+        interaug_runtime::kernels::active().name(),
+        "{inspect}"
+    );
+    let text = ok(&interaug(&["inspect", b]));
+    assert!(text.contains("kernels on this machine: "), "{text}");
 
     let traces = dir.join("traces.safetensors");
     let v: serde_json::Value = serde_json::from_str(&ok(&interaug(&[
