@@ -9,7 +9,8 @@
 #               fixtures/cmu25-small when missing; the export is not timed)
 #        SPEC   augment's spec flags (default: the 44 motions above)
 # Prints one line per run (motions/s as `augment` measures it: from the first motion
-# to the last file renamed into place; loading and the spec's checks excluded), the
+# to the last file renamed into place; loading and the spec's checks excluded; and the
+# process's CPU time per motion, which other jobs on the machine change less), the
 # median and the best per --jobs, and `uptime` before and after.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -33,10 +34,13 @@ declare -A rates
 for r in $(seq 1 "$rounds"); do
     for j in "${jobs[@]}"; do
         # shellcheck disable=SC2086
-        line=$("$bin" augment "$blob" $spec --jobs "$j" --out "$out/r$r-j$j" 2>/dev/null |
-            grep ' motions/s$')
+        cpu=$( { TIMEFORMAT='%U %S'; time "$bin" augment "$blob" $spec --jobs "$j" \
+            --out "$out/r$r-j$j" > "$out/stdout" 2>/dev/null; } 2>&1 )
+        line=$(grep ' motions/s$' "$out/stdout")
         rate=$(echo "$line" | sed 's/.*: \([0-9.]*\) motions\/s$/\1/')
-        echo "round $r, --jobs $j: $line"
+        n=$(echo "$line" | cut -d' ' -f1)
+        per=$(echo "$cpu" | awk -v n="$n" '{printf "%.0f", 1000 * ($1 + $2) / n}')
+        echo "round $r, --jobs $j: $line; CPU (user + sys, whole process) $per ms per motion"
         rates[$j]="${rates[$j]:-} $rate"
         rm -rf "$out/r$r-j$j"
     done

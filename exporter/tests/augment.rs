@@ -698,6 +698,17 @@ fn bad_specs_are_refused_before_anything_is_written() {
         empty.to_str().unwrap(),
     ]));
     assert!(e.contains("--out is a file"), "{e}");
+    let e = refused(&interaug(&[
+        "augment",
+        blob(),
+        "--templates",
+        "highfive",
+        "--spec",
+        empty.to_str().unwrap(),
+        "--out",
+        tmp.to_str().unwrap(),
+    ]));
+    assert!(e.contains("--out holds --spec"), "{e}");
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
@@ -901,6 +912,40 @@ fn the_manifest_describes_each_motion_and_its_files() {
     }
     // No record folder once complete.
     assert!(!dir.join("done").exists());
+
+    // A motion is what `interaug run` writes for the same inputs.
+    let tmp = tmp_dir("run");
+    let (st, csv) = (tmp.join("m.safetensors"), tmp.join("m.csv"));
+    ok(&interaug(&[
+        "run",
+        blob(),
+        "--task",
+        "retarget",
+        "--template",
+        "handshake",
+        "--scale",
+        "0.8",
+        "--seed",
+        "2",
+        "--out",
+        st.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--config",
+        &config(),
+    ]));
+    let name = "handshake-retarget-b0.8-seed2";
+    for (ours, theirs) in [
+        (format!("{name}.safetensors"), &st),
+        (format!("{name}.csv"), &csv),
+    ] {
+        let a = std::fs::read(dir.join("motions").join(&ours)).unwrap();
+        assert!(
+            a == std::fs::read(theirs).unwrap(),
+            "{ours} differs from interaug run's"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
 }
 
 #[test]

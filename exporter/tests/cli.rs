@@ -400,7 +400,9 @@ fn tmp_dir(name: &str) -> PathBuf {
 fn every_command_has_help_with_an_example() {
     let top = ok(&interaug(&["--help"]));
     assert!(top.contains("Example") && top.contains("demo"), "{top}");
-    for cmd in ["demo", "float", "export", "run", "inspect", "verify", "augment"] {
+    for cmd in [
+        "demo", "float", "export", "run", "inspect", "verify", "augment",
+    ] {
         let help = ok(&interaug(&[cmd, "--help"]));
         assert!(help.contains("Example"), "{cmd} --help:\n{help}");
         assert!(

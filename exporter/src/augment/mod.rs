@@ -519,10 +519,12 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
             .iter()
             .find(|(_, p)| safe_write::resolve(p).starts_with(&resolved))
         {
-            return Err(Error::SamePath {
-                output: "--out".into(),
-                other: format!("the folder of {what} (an input)"),
-                path: safe_write::resolve(p),
+            return Err(Error::Augment {
+                dir: o.out.clone(),
+                reason: format!(
+                    "--out holds {what} ({}), an input; write into another folder",
+                    p.display()
+                ),
             });
         }
         if o.out.exists() && !o.out.is_dir() {
