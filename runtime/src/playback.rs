@@ -88,7 +88,7 @@ pub const UNITS_PER_ELEMENT: u32 = 16;
 
 /// Work units of one Gaussian draw of the seeded sampler
 /// (`docs/SAMPLER.md`: three SplitMix64 words).
-pub const UNITS_PER_DRAW: u32 = 128;
+pub const UNITS_PER_DRAW: u32 = 150;
 
 /// Which of MODEL.md's tasks a [`Playback`] runs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -142,12 +142,14 @@ enum Stage {
     LatentB1(u16),
     /// Part of G-GRU1's step `t`, first pass.
     StepB1(u32, StepPart),
-    /// B's frame `t` through the encoder.
-    Encode(u32),
-    /// Adaptation: B's given frame `t` through the encoder.
+    /// B's frame `t` (first pass) into encoder block `.1`.
+    Encode(u32, u8),
+    /// Adaptation: B's given frame `t`, then into the encoder.
     ReadB1(u32),
     /// One output of the encoder's end-of-clip flush.
     Flush,
+    /// That output into encoder block `.0`.
+    FlushFeed(u8),
     /// `c_B`; A's `X`; B's `X` again.
     Condition,
     /// `z_A` into A's `H`, one joint per slice.
@@ -196,6 +198,8 @@ pub struct Playback<'p, const N16: usize, const N32: usize, S: FrameSource = NoS
     frames_b: u32,
     /// Frames completed (the frame in progress is `done`).
     done: u32,
+    /// Work units the last call ran.
+    last: u32,
 }
 
 impl<const N16: usize, const N32: usize, S: FrameSource> core::fmt::Debug
@@ -338,6 +342,7 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
             frames_a: tpl.frames,
             frames_b,
             done: 0,
+            last: 0,
         })
     }
 
@@ -404,10 +409,16 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
         self.ws.w16.get(at..at + n).unwrap_or(&[])
     }
 
+    /// Work units of the slices the last [`Playback::poll_start`],
+    /// [`Playback::poll_next`] (or `start`, `next`, one poll of the `async`
+    /// forms) ran: at most `max(budget, max_slice_units())`.
+    pub fn last_units(&self) -> u32 {
+        self.last
+    }
+
     /// The largest slice's work units: a call with a smaller budget runs
     /// one slice.
     pub fn max_slice_units(&self) -> u32 {
-        let sz = self.model.sizes;
         let ro1 = self.model.rollout(&self.model.tensors.ggru1, 1);
         let ro2 = self.model.rollout(&self.model.tensors.ggru2, 2);
         let mut m = self.mlp2_units().max(self.latent_row_units());
@@ -419,9 +430,7 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
         ] {
             m = m.max(ro1.cost(p)).max(ro2.cost(p));
         }
-        let j3 = 3 * sz.joints as u32;
-        m.max(self.enc.cost_max().saturating_add(j3))
-            .max(self.condition_units())
+        m.max(self.enc.cost_max()).max(self.condition_units())
     }
 
     fn draw_units(&self) -> u32 {
@@ -433,8 +442,14 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
 
     fn mlp2_units(&self) -> u32 {
         let sz = self.model.sizes;
-        let (z, j) = (sz.skeleton_latent as u32, sz.joints as u32);
-        z * self.draw_units() + z * 128 + 128 * 64 + 64 * 32 + 32 * (j - 1)
+        let l = &self.model.tensors.mlp2.layers;
+        // One input row per layer: each weight row is widened for a single
+        // dot product, about four instructions per multiply-accumulate.
+        let macs: u32 = l
+            .iter()
+            .map(|l| 4 * u32::from(l.bits / 8) * u32::from(l.inputs) * u32::from(l.outputs))
+            .sum();
+        sz.skeleton_latent as u32 * self.draw_units() + macs
     }
 
     fn latent_row_units(&self) -> u32 {
@@ -443,7 +458,8 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
 
     fn condition_units(&self) -> u32 {
         let sz = self.model.sizes;
-        (sz.joints * (3 * sz.condition + 2 * sz.x_width())) as u32
+        // The mean: an i64 division per value.
+        (sz.joints * (100 * sz.condition + 2 * sz.x_width())) as u32
     }
 
     /// Work units of the current stage's slice.
@@ -453,12 +469,13 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
         let ro1 = || self.model.rollout(&self.model.tensors.ggru1, 1);
         match self.stage {
             Stage::Mlp2 => self.mlp2_units(),
-            Stage::Begin => j * j + j * 10,
+            Stage::Begin => 16 * j * j + 10 * j,
             Stage::LatentB1(_) | Stage::LatentA(_) | Stage::LatentB2(_) => self.latent_row_units(),
             Stage::StepB1(_, p) | Stage::StepB(p) => ro1().cost(p),
             Stage::StepA(p) => self.model.rollout(&self.model.tensors.ggru2, 2).cost(p),
-            Stage::Encode(_) | Stage::Flush => self.enc.cost_max(),
-            Stage::ReadB1(_) => self.enc.cost_max().saturating_add(j3),
+            Stage::Encode(_, b) | Stage::FlushFeed(b) => self.enc.cost(usize::from(b)),
+            Stage::Flush => self.enc.cost_max(),
+            Stage::ReadB1(_) => j3,
             Stage::Condition => self.condition_units(),
             Stage::ReadB => j3,
             Stage::Ready | Stage::Done => 0,
@@ -472,6 +489,7 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
     /// (or [`crate::tasks::Discard`]).
     pub fn poll_start(&mut self, budget: u32, sink: &mut impl FrameSink) -> Poll<()> {
         let mut spent = 0u32;
+        self.last = 0;
         while self.stage.starting() {
             let cost = self.cost();
             if spent > 0 && spent.saturating_add(cost) > budget {
@@ -479,6 +497,7 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
             }
             self.start_slice(sink);
             spent = spent.saturating_add(cost);
+            self.last = spent;
         }
         Poll::Ready(())
     }
@@ -562,12 +581,14 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
             _ => {}
         }
         let mut spent = 0u32;
+        self.last = 0;
         loop {
             let cost = self.cost();
             if spent > 0 && spent.saturating_add(cost) > budget {
                 return Ok(false);
             }
             spent = spent.saturating_add(cost);
+            self.last = spent;
             if self.frame_slice() {
                 self.done += 1;
                 self.stage = if self.done < self.frames() {
@@ -651,7 +672,6 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
         let bones = sz.joints - 1;
         let layout = m.layout();
         let last_row = u16::try_from(sz.joints - 1).unwrap_or(0);
-        let frames = self.tpl.frames;
         if let Stage::Condition = self.stage {
             self.condition_slice(sink);
             return;
@@ -715,38 +735,36 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
                         ro.emit(&mut r, self.tpl.q_b, t as usize);
                         sink.frame(Character::B, t, r.frame.get(..j3).unwrap_or(&[]));
                         to_encoder(&mut r, j3);
-                        Stage::Encode(t)
+                        Stage::Encode(t, 0)
                     }
                 }
             }
-            Stage::Encode(t) => {
-                self.enc.push(&mut r);
-                sink.encoded(t);
-                if t + 1 < frames {
-                    Stage::StepB1(t + 1, StepPart::Adjacency)
-                } else {
-                    Stage::Flush
+            Stage::Encode(t, b) => match self.enc.feed_one(&mut r, usize::from(b)) {
+                Some(next) => Stage::Encode(t, u8::try_from(next).unwrap_or(u8::MAX)),
+                None => {
+                    // The frame has gone as far as it goes; the next one.
+                    sink.encoded(t);
+                    match self.task {
+                        _ if t + 1 >= self.frames_b => Stage::Flush,
+                        Task::Adapt => Stage::ReadB1(t + 1),
+                        _ => Stage::StepB1(t + 1, StepPart::Adjacency),
+                    }
                 }
-            }
+            },
             Stage::ReadB1(t) => {
                 read_frame(&mut r, &mut self.source, t);
                 sink.frame(Character::B, t, r.frame.get(..j3).unwrap_or(&[]));
                 to_encoder(&mut r, j3);
-                self.enc.push(&mut r);
-                sink.encoded(t);
-                if t + 1 < self.frames_b {
-                    Stage::ReadB1(t + 1)
-                } else {
-                    Stage::Flush
-                }
+                Stage::Encode(t, 0)
             }
-            Stage::Flush => {
-                if self.enc.flush_one(&mut r) && self.enc.pending() {
-                    Stage::Flush
-                } else {
-                    Stage::Condition
-                }
-            }
+            Stage::Flush => match self.enc.flush_output(&mut r) {
+                Some(next) => Stage::FlushFeed(u8::try_from(next).unwrap_or(u8::MAX)),
+                None => Stage::Condition,
+            },
+            Stage::FlushFeed(b) => match self.enc.feed_one(&mut r, usize::from(b)) {
+                Some(next) => Stage::FlushFeed(u8::try_from(next).unwrap_or(u8::MAX)),
+                None => Stage::Flush,
+            },
             Stage::LatentB2(row) => {
                 // H is a region before the encoder's: the same in both layouts.
                 let j0 = usize::from(row);

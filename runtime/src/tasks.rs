@@ -464,16 +464,27 @@ impl Rollout<'_, '_> {
     /// activation or state update).
     pub(crate) fn cost(&self, p: StepPart) -> u32 {
         let (j, d, d_in) = (self.j, self.d, self.d_in);
+        let g = self.g;
         let e = crate::playback::UNITS_PER_ELEMENT as usize;
+        // A multiply-accumulate with 16-bit weights counts twice.
+        let w = |l: &Linear<'_>| usize::from(l.bits / 8).max(1);
         let units = match p {
-            StepPart::Adjacency => j * j * d + j * j,
+            // Calibrated on the Cortex-M4: about 1.25 instructions per
+            // multiply-accumulate and 160 per (row, column) pair.
+            StepPart::Adjacency => j * j * (d + d / 4 + 160),
             StepPart::Gates(c) => {
                 let n = self.chunk(c).1;
-                j * n * (3 * d_in + 3 * d) + 4 * e * j * n
+                let x: usize = g.x.iter().map(w).sum();
+                let h: usize = g.h.iter().map(w).sum();
+                j * n * (x * d_in + h * d) + 4 * e * j * n
             }
-            StepPart::Head1(c) => j * self.chunk(c).1 * d,
-            StepPart::Head2(c) => j * self.chunk(c).1 * (d + 3),
-            StepPart::Output => 3 * j * (e + 1),
+            StepPart::Head1(c) => w(&g.head[0]) * j * self.chunk(c).1 * d,
+            StepPart::Head2(c) => {
+                let n = self.chunk(c).1;
+                w(&g.head[1]) * j * n * d + w(&g.head[2]) * 3 * j * n + e * j * n
+            }
+            // Δ's requantization from the i64 sums, the emitted frame.
+            StepPart::Output => 3 * j * 170,
         };
         u32::try_from(units).unwrap_or(u32::MAX)
     }
@@ -495,7 +506,7 @@ impl Rollout<'_, '_> {
     }
 
     /// One step: `H ← cell(X, H)`, `Δ ← head(H)`: every [`StepPart`] in
-    /// order.
+    /// order (the head's first layer in one call rather than by chunks).
     ///
     /// `G = A·H` is computed once; then, for [`LINEAR_CHUNK`] output
     /// channels of all joints at a time, the gates `r`, `u`, `c` of those
@@ -509,6 +520,13 @@ impl Rollout<'_, '_> {
     fn step(&self, r: &mut Regions<'_>) {
         let mut p = Some(StepPart::Adjacency);
         while let Some(part) = p {
+            if part == StepPart::Head1(0) {
+                // All of L_1 in one call (what its chunks compute, with
+                // less per-call work).
+                linear(&self.g.head[0], r.h, self.j, true, r.g, r.scratch);
+                p = Some(StepPart::Head2(0));
+                continue;
+            }
             self.part(r, part);
             p = self.after(part);
         }
@@ -663,19 +681,35 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
         self.flushing = 0;
     }
 
-    /// Work units of the most a [`Encoder::push`] or a
-    /// [`Encoder::flush_one`] can do (every block's input and output).
-    pub(crate) fn cost_max(&self) -> u32 {
+    /// Work units ([`crate::playback`]'s cost model) of the most a
+    /// [`Encoder::feed_one`] of block `b` can do: its input (`A_n·X`,
+    /// `[A_n X | X] → c`, BN1) and its output (the window, TConv), or past
+    /// the last block the running sum.
+    pub(crate) fn cost(&self, b: usize) -> u32 {
         let sz = self.m.sizes;
         let (j, k, c) = (sz.joints, sz.kernel, sz.condition);
         let e = crate::playback::UNITS_PER_ELEMENT as usize;
-        let mut units = 3 * j + j * c;
-        for b in 0..sz.blocks {
-            let c_in = sz.block_input(b);
-            // A_n·X, [A_n X | X] → c, BN1, the window, TConv.
-            units += j * j * c_in + j * 2 * c_in * c + e * j * c + j * k * c + j * k * c * c;
-        }
-        u32::try_from(units).unwrap_or(u32::MAX)
+        let Some(blk) = self.m.tensors.stgcn3.blocks.get(b) else {
+            return u32::try_from(j * c * e).unwrap_or(u32::MAX);
+        };
+        let c_in = sz.block_input(b);
+        let w = |l: &Linear<'_>| usize::from(l.bits / 8).max(1);
+        let units = 2 * j * j * c_in
+            + w(&blk.graph) * j * 2 * c_in * c
+            + 2 * e * j * c
+            + e * j * k * c
+            + w(&blk.tconv) * j * k * c * c;
+        // The encoder's narrow layers cost about 1.5 times as much per
+        // multiply-accumulate on the Cortex-M4.
+        u32::try_from(units + units / 2).unwrap_or(u32::MAX)
+    }
+
+    /// The largest [`Encoder::cost`] (of any block).
+    pub(crate) fn cost_max(&self) -> u32 {
+        (0..=self.m.sizes.blocks)
+            .map(|b| self.cost(b))
+            .max()
+            .unwrap_or(0)
     }
 
     fn stride(&self, b: usize) -> usize {
@@ -688,21 +722,32 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
     }
 
     /// `enc_frame` enters block `b`; outputs cascade.
-    fn feed(&mut self, r: &mut Regions<'_>, mut b: usize) {
-        let blocks = self.m.sizes.blocks;
-        while b < blocks {
-            self.input(r, b);
-            let st = self.stride(b);
-            let pad = (self.m.sizes.kernel - 1) / 2;
-            let s = self.state.get(b).copied().unwrap_or_default();
-            if s.n_out * st + pad < s.n_in {
-                self.output(r, b);
-                b += 1;
-            } else {
-                return;
-            }
+    fn feed(&mut self, r: &mut Regions<'_>, b: usize) {
+        let mut b = Some(b);
+        while let Some(at) = b {
+            b = self.feed_one(r, at);
         }
-        self.accumulate(r);
+    }
+
+    /// One block of [`Encoder::feed`]: `enc_frame` into block `b`, and
+    /// that block's next output into `enc_frame` if its window is complete;
+    /// the block to feed next (`Some(b + 1)`), or `None` when the cascade
+    /// stops. Past the last block, `enc_frame` goes into the mean's sum.
+    pub(crate) fn feed_one(&mut self, r: &mut Regions<'_>, b: usize) -> Option<usize> {
+        if b >= self.m.sizes.blocks {
+            self.accumulate(r);
+            return None;
+        }
+        self.input(r, b);
+        let st = self.stride(b);
+        let pad = (self.m.sizes.kernel - 1) / 2;
+        let s = self.state.get(b).copied().unwrap_or_default();
+        if s.n_out * st + pad < s.n_in {
+            self.output(r, b);
+            Some(b + 1)
+        } else {
+            None
+        }
     }
 
     /// Graph conv + relu + BN1 + relu of `enc_frame` into block `b`'s ring.
@@ -824,6 +869,18 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
     /// `false` when none is left. Repeated until `false`, this is the loop
     /// over the blocks in order: a flush only feeds later blocks.
     pub(crate) fn flush_one(&mut self, r: &mut Regions<'_>) -> bool {
+        match self.flush_output(r) {
+            Some(next) => {
+                self.feed(r, next);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The output part of [`Encoder::flush_one`]: the block to feed it to
+    /// next, or `None` when nothing is left to flush.
+    pub(crate) fn flush_output(&mut self, r: &mut Regions<'_>) -> Option<usize> {
         let blocks = self.m.sizes.blocks;
         while self.flushing < blocks {
             let b = self.flushing;
@@ -834,23 +891,11 @@ impl<'m, 'a, const N16: usize, const N32: usize> Encoder<'m, 'a, N16, N32> {
                 .is_some_and(|s| s.n_out < s.n_in.div_ceil(st))
             {
                 self.output(r, b);
-                self.feed(r, b + 1);
-                return true;
+                return Some(b + 1);
             }
             self.flushing += 1;
         }
-        false
-    }
-
-    /// Whether [`Encoder::flush_one`] has work left.
-    pub(crate) fn pending(&self) -> bool {
-        let blocks = self.m.sizes.blocks;
-        (self.flushing..blocks).any(|b| {
-            let st = self.stride(b);
-            self.state
-                .get(b)
-                .is_some_and(|s| s.n_out < s.n_in.div_ceil(st))
-        })
+        None
     }
 
     /// `c_B = round(sum / n)` (`[J, d_c]`) into the start of `r.x`, after

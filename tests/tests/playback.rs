@@ -184,10 +184,13 @@ fn play<const N16: usize, const N32: usize, S: FrameSource>(
         }
         Drive::Sliced(budget) => {
             let mut n = 1;
+            let cap = budget.max(p.max_slice_units());
             while p.poll_start(budget, &mut start).is_pending() {
+                assert!(p.last_units() <= cap);
                 assert_eq!(p.poll_next(budget).err(), Some(TaskError::NotStarted));
                 n += 1;
             }
+            assert!(p.last_units() <= cap);
             n
         }
         Drive::Async(budget) => block_on(p.start_async(budget, &mut start)).1,
@@ -212,8 +215,16 @@ fn play<const N16: usize, const N32: usize, S: FrameSource>(
         match drive {
             Drive::Whole => keep(p.next().unwrap()),
             Drive::Sliced(budget) => loop {
-                if let Poll::Ready(f) = p.poll_next(budget).unwrap() {
-                    keep(f);
+                let cap = budget.max(p.max_slice_units());
+                let ready = match p.poll_next(budget).unwrap() {
+                    Poll::Ready(f) => {
+                        keep(f);
+                        true
+                    }
+                    Poll::Pending => false,
+                };
+                assert!(p.last_units() <= cap);
+                if ready {
                     break;
                 }
                 calls += 1;
