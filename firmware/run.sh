@@ -9,6 +9,7 @@
 #   build     build golden/paced/bench/kernels (M4/M7 ELF) and the no-panic link check
 #   kernels   the kernels' on-target test (assembly vs an i64 reference) on M4 and M7
 #   m4 m7     run the golden cases on mps2-an386 (Cortex-M4F) / mps2-an500 (Cortex-M7)
+#   playback  the golden cases through the step API (Playback, sliced) on the M4
 #   m55       build for thumbv8m.main (Cortex-M55, MVE): kernels and golden on mps3-an547
 #   nopanic   run the link-checked build (same digests, no log)
 #   paced     the integration example: paced retarget streamed to the UART
@@ -46,7 +47,7 @@ step_prepare() {
 }
 
 step_build() {
-    "${fw_cargo[@]}" build --release --features paper --bin golden --bin paced --bin bench --bin kernels
+    "${fw_cargo[@]}" build --release --features paper --bin golden --bin paced --bin bench --bin kernels --bin playback --bin stepbench
     # The no-panic link check: links only if no panic path remains (README.md).
     "${fw_cargo[@]}" build --release --features paper,link-check --bin nopanic
     echo "no-panic link check: $elf/nopanic linked, so no panic path remains in the code it calls"
@@ -71,6 +72,9 @@ step_kernels() {
 }
 step_m4() { ./qemu.sh mps2-an386 cortex-m4 "$elf/golden"; }
 step_m7() { ./qemu.sh mps2-an500 cortex-m7 "$elf/golden"; }
+# The step API: the same digests as the whole-clip tasks, B's second pass
+# equal to the first, with one slice per call, ~1 M work units and no bound.
+step_playback() { ./qemu.sh mps2-an386 cortex-m4 "$elf/playback"; }
 
 step_m55() {
     # 512 KB of code memory on this board: cmu25-small only. The kernels'
@@ -126,7 +130,7 @@ step_size() {
 }
 
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(prepare negative build kernels m4 m7 m55 paced size)
+[ ${#steps[@]} -eq 0 ] && steps=(prepare negative build kernels m4 m7 playback m55 paced size)
 for s in "${steps[@]}"; do
     echo "=== firmware/run.sh: $s ==="
     start=$(date +%s)

@@ -2,7 +2,10 @@
 //! Every read is bounds-checked; a short or malformed file is a
 //! [`CasesError`], never a panic.
 
-use interaug_runtime::{FrameSource, Latents};
+use core::task::Poll;
+
+use interaug_runtime::digest::Digest;
+use interaug_runtime::{Character, FrameSink, FrameSource, Latents, Playback};
 
 /// Why a cases file was rejected.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, defmt::Format)]
@@ -328,4 +331,104 @@ pub fn run<S: interaug_runtime::FrameSink>(
             model.adapt(ws, t, &mut src, case.latents(), sink)
         }
     }
+}
+
+/// Runs `case` on `model` through the step API ([`Playback`]): the
+/// start-up with [`Playback::poll_start`] and every frame with
+/// [`Playback::poll_next`], `budget` work units per call. `sink` gets the
+/// start-up's outputs (`B_s`, B's frames, `c_B`) and then A's frames of
+/// `next` in order: what [`run`] gives a sink, so a
+/// [`Digest`](interaug_runtime::digest::Digest) there is the host's digest.
+/// Returns whether B's frames of `next` (the second G-GRU1 pass, or the
+/// source read again) equal the start-up's.
+pub fn play<S: interaug_runtime::FrameSink>(
+    model: &crate::FwModel<'_>,
+    ws: &mut crate::FwWorkspace,
+    case: &Case<'_>,
+    budget: u32,
+    sink: &mut S,
+) -> Result<bool, interaug_runtime::TaskError> {
+    let t = usize::from(case.template);
+    let joints = model.sizes().joints;
+    match case.task {
+        Task::Generate => Ok(drive(
+            Playback::generate(model, ws, t, case.latents())?,
+            budget,
+            sink,
+        )),
+        Task::Retarget => {
+            let mut b_s = [0i16; interaug_runtime::format::MAX_JOINTS];
+            let n = (case.b_s.len() / 2).min(b_s.len());
+            for (i, v) in b_s.iter_mut().enumerate().take(n) {
+                *v = case.b_s_value(i);
+            }
+            let b_s = b_s.get(..n).unwrap_or(&[]);
+            let p = Playback::retarget(model, ws, t, b_s, case.b_s_frac, case.latents())?;
+            Ok(drive(p, budget, sink))
+        }
+        Task::Adapt => {
+            let src = CaseFrames::new(case, joints);
+            Ok(drive(
+                Playback::adapt(model, ws, t, src, case.latents())?,
+                budget,
+                sink,
+            ))
+        }
+    }
+}
+
+/// A sink that also hashes B's frames.
+struct Tee<'s, S> {
+    sink: &'s mut S,
+    b: Digest,
+}
+
+impl<S: FrameSink> FrameSink for Tee<'_, S> {
+    fn frame(&mut self, who: Character, t: u32, frame: &[i16]) {
+        if who == Character::B {
+            self.b.frame(who, t, frame);
+        }
+        self.sink.frame(who, t, frame);
+    }
+    fn bone_scales(&mut self, b_s: &[i16], frac: u8) {
+        self.sink.bone_scales(b_s, frac);
+    }
+    fn condition(&mut self, c_b: &[i16], frac: u8) {
+        self.sink.condition(c_b, frac);
+    }
+    fn encoded(&mut self, t: u32) {
+        self.sink.encoded(t);
+    }
+}
+
+fn drive<const N16: usize, const N32: usize, F: FrameSource, S: FrameSink>(
+    mut p: Playback<'_, N16, N32, F>,
+    budget: u32,
+    sink: &mut S,
+) -> bool {
+    let mut tee = Tee {
+        sink,
+        b: Digest::new(),
+    };
+    while p.poll_start(budget, &mut tee).is_pending() {}
+    let first = tee.b;
+    let mut again = Digest::new();
+    for _ in 0..p.frames() {
+        loop {
+            match p.poll_next(budget) {
+                Ok(Poll::Ready(f)) => {
+                    if !f.b.is_empty() {
+                        again.frame(Character::B, f.t, f.b);
+                    }
+                    if !f.a.is_empty() {
+                        tee.sink.frame(Character::A, f.t, f.a);
+                    }
+                    break;
+                }
+                Ok(Poll::Pending) => {}
+                Err(_) => return false,
+            }
+        }
+    }
+    p.is_finished() && again == first
 }
