@@ -603,3 +603,85 @@ fn a_workspace_sized_at_compile_time_runs_the_model() {
         assert!(Model::<PAPER16, PAPER32>::from_blob(&b.small).is_ok());
     }
 }
+
+/// Host timings for BENCHMARKS.md (not a check; `--ignored --nocapture`):
+/// per model, a seeded generation on the shortest template through
+/// `poll_start`/`poll_next` with budgets 0 (one slice per call), 1 M and
+/// unbounded, every call timed with `Instant`; prints the start-up, the
+/// frames and the calls' median, 99th percentile and largest times.
+/// Repeats `ROUNDS` times and keeps each figure's smallest (the machine
+/// may be busy: on a shared one the largest call is a preemption).
+#[test]
+#[ignore]
+fn host_call_times() {
+    use std::time::{Duration, Instant};
+    const ROUNDS: usize = 3;
+    let b = blobs();
+    let mut models = vec![("cmu25-small", &b.small)];
+    if let Some(p) = &b.paper {
+        models.push(("cmu25-paper", p));
+    }
+    for (name, blob) in models {
+        let model = host::load(blob, Path::new(name)).unwrap();
+        let n = model.tensors().templates.len();
+        let t = (0..n)
+            .min_by_key(|&i| model.template(i).unwrap().frames)
+            .unwrap();
+        let mut ws = host::workspace();
+        let mut whole = Duration::MAX;
+        for _ in 0..ROUNDS {
+            let at = Instant::now();
+            model
+                .generate(&mut ws, t, Latents::Seeded(1), &mut Discard)
+                .unwrap();
+            whole = whole.min(at.elapsed());
+        }
+        println!("{name}: whole-clip generate {whole:?}");
+        for budget in [0u32, 1_000_000, u32::MAX] {
+            let (mut start, mut frames, mut median, mut p99, mut largest) = (
+                Duration::MAX,
+                Duration::MAX,
+                Duration::MAX,
+                Duration::MAX,
+                Duration::MAX,
+            );
+            let mut calls = 0;
+            for _ in 0..ROUNDS {
+                let mut p = Playback::generate(&model, &mut ws, t, Latents::Seeded(1)).unwrap();
+                let mut times = Vec::new();
+                let s0 = Instant::now();
+                loop {
+                    let at = Instant::now();
+                    let r = p.poll_start(budget, &mut Discard);
+                    times.push(at.elapsed());
+                    if r.is_ready() {
+                        break;
+                    }
+                }
+                let s = s0.elapsed();
+                let f0 = Instant::now();
+                for _ in 0..p.frames() {
+                    loop {
+                        let at = Instant::now();
+                        let ready = p.poll_next(budget).unwrap().is_ready();
+                        times.push(at.elapsed());
+                        if ready {
+                            break;
+                        }
+                    }
+                }
+                let f = f0.elapsed() / p.frames();
+                calls = times.len();
+                times.sort();
+                start = start.min(s);
+                frames = frames.min(f);
+                median = median.min(times[times.len() / 2]);
+                p99 = p99.min(times[times.len() * 99 / 100]);
+                largest = largest.min(times[times.len() - 1]);
+            }
+            println!(
+                "  budget {budget}: start-up {start:?}, per frame {frames:?}, {calls} calls, median call {median:?}, 99th percentile {p99:?}, largest call {largest:?}"
+            );
+        }
+    }
+}
