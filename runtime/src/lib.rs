@@ -10,7 +10,13 @@
 //!
 //! - [`format`]: the blob's wire format (`runtime/FORMAT.md`), its parser
 //!   and validator; [`error`]: every way a blob can be rejected.
-//! - [`model`]: [`Model`] and [`Workspace`].
+//! - [`model`]: [`Model`] and [`Workspace`]; the whole-clip tasks
+//!   ([`Model::generate`], [`Model::retarget`], [`Model::adapt`], in
+//!   [`tasks`]) stream to a [`FrameSink`].
+//! - [`playback`]: [`Playback`], the same tasks as a state the caller steps:
+//!   a start-up, then one frame of both characters per `next`, in slices of
+//!   bounded work (`poll_start`/`poll_next`) or `async`; the workspace
+//!   sizes of both, as `const fn`s, are in [`format::Sizes`].
 //! - [`fixed`], [`activation`], [`kernels`]: the integer kernels and the
 //!   one rounding rule.
 //! - [`sampler`]: the integer-only seeded Gaussian sampler of

@@ -45,19 +45,28 @@
 //!
 //! # Bounded time per call
 //!
-//! The work is cut into slices, none of which is larger than one of these
-//! (`n = 16`, [`crate::format::LINEAR_CHUNK`]): `A·H` of one G-GRU step;
-//! the gates and state update of `n` channels of every joint (the step's
-//! largest slice: `J · n · (3 d_in + 3 d_h)` MACs); `n` output channels of
-//! the head's first or second layer; a frame through the encoder's blocks;
-//! one joint row of a seeded latent; MLP2. [`Playback::poll_start`] and
+//! The work is cut into slices, none larger than one of these (`n = 16`,
+//! [`crate::format::LINEAR_CHUNK`]): `A·H` of one G-GRU step; the gates
+//! and state update of `n` channels of every joint (a step's largest
+//! slice: `J · n · (3 d_in + 3 d_h)` MACs); `n` output channels of the
+//! head's first or second layer; the head's output `Δ` and the emitted
+//! frame; one encoder block's input or output for one frame; one joint
+//! row of a latent; MLP2; `c_B`'s mean. [`Playback::poll_start`] and
 //! [`Playback::poll_next`] take a `budget` in *work units* and run slices
-//! while the next one fits in what is left of it (always at least one), so
-//! a call costs at most `max(budget, max_slice_units())` units. A unit is
-//! one multiply-accumulate; an activation or state update counts
-//! [`UNITS_PER_ELEMENT`], a Gaussian draw of the sampler
-//! [`UNITS_PER_DRAW`]. `BENCHMARKS.md` has the instructions per unit and per
-//! call measured on the Cortex-M4 and the host.
+//! while the next one fits in what is left of it (always at least one),
+//! so a call costs at most `max(budget, max_slice_units())` units
+//! ([`Playback::last_units`] says what it cost).
+//!
+//! A work unit is the cost model's estimate of one Cortex-M4 instruction,
+//! calibrated on QEMU's instruction counts of both shipped models: a
+//! multiply-accumulate with 8-bit weights is one unit, with 16-bit weights
+//! two; an activation or state update [`UNITS_PER_ELEMENT`]; a Gaussian
+//! draw [`UNITS_PER_DRAW`]; `A·H`, MLP2 (one input row) and the encoder's
+//! narrow layers with their measured overheads. Measured on the M4
+//! (`BENCHMARKS.md`): a call of budget `b` took up to `1.01 · b`
+//! instructions on `cmu25-paper` and `1.17 · b` on `cmu25-small`, and one
+//! slice per call (budget 0) at most 304 000 and 250 000. On other cores
+//! the units still order the work, at another rate.
 //!
 //! # Workspace
 //!
@@ -83,11 +92,12 @@ use crate::tasks::{
 };
 
 /// Work units of one activation or state-update element (sigmoid, tanh,
-/// `r ⊙ hc`, `H'`), against one multiply-accumulate.
+/// `r ⊙ hc`, `H'`); a multiply-accumulate with 8-bit weights is one.
 pub const UNITS_PER_ELEMENT: u32 = 16;
 
 /// Work units of one Gaussian draw of the seeded sampler
-/// (`docs/SAMPLER.md`: three SplitMix64 words).
+/// (`docs/SAMPLER.md`: three SplitMix64 words, about 150 Cortex-M4
+/// instructions).
 pub const UNITS_PER_DRAW: u32 = 150;
 
 /// Which of MODEL.md's tasks a [`Playback`] runs.
