@@ -1089,6 +1089,12 @@ pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
     if cortex_m::dot_rows_w16(w, x, sums) {
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if let Some(t) = cpu::avx2() {
+        if avx2::dot_rows_w16(t, w, x, sums) {
+            return;
+        }
+    }
     let d = w.len();
     if d == 0 {
         sums.iter_mut().for_each(|s| *s = 0);
@@ -1965,6 +1971,42 @@ mod tests {
         assert_eq!(dot_w8(&w, &x), 256 * 255 * 32768);
     }
 
+    /// `dot_rows_w16` (AVX2's split-byte kernel where it runs) against the
+    /// exact sums: widths around the vector width and its chunk, every row
+    /// count up to 9, random and extreme values (`-32768 · -32768`).
+    #[test]
+    fn dot_rows_w16_vs_exact() {
+        let mut rng = Rng(26);
+        for d in [
+            0usize, 1, 15, 16, 17, 31, 64, 250, 255, 256, 257, 272, 300, 513, 1030,
+        ] {
+            for rows in 0..10 {
+                for mode in 0..3 {
+                    let pick = |rng: &mut Rng| match mode {
+                        0 => rng.i16(),
+                        1 => i16::MIN,
+                        _ => [i16::MIN, i16::MAX, -1, 255, 256][rng.below(5) as usize],
+                    };
+                    let w: Vec<i16> = (0..d).map(|_| pick(&mut rng)).collect();
+                    let x: Vec<i16> = (0..rows * d + 5).map(|_| pick(&mut rng)).collect();
+                    let mut sums = vec![7i64; rows + 1];
+                    dot_rows_w16(&w, &x, &mut sums[..rows]);
+                    for r in 0..rows {
+                        let exact: i128 = (0..d)
+                            .map(|k| i128::from(w[k]) * i128::from(x[r * d + k]))
+                            .sum();
+                        assert_eq!(
+                            i128::from(sums[r]),
+                            exact,
+                            "d {d} rows {rows} r {r} mode {mode}"
+                        );
+                    }
+                    assert_eq!(sums[rows], 7, "d {d}: wrote past the rows");
+                }
+            }
+        }
+    }
+
     #[test]
     fn dot_w16_adversarial_all_max() {
         for d in [1usize, 256, 1024] {
@@ -2147,6 +2189,7 @@ mod tests {
             assert_eq!(active(), set);
             pack_unpack_round_trip_random();
             dot_rows_w8_i32_vs_exact();
+            dot_rows_w16_vs_exact();
             paired_rows_match_single_rows();
             dots_random_vs_i128();
             split_block_vs_i128();

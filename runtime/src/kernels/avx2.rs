@@ -219,6 +219,137 @@ fn reduce4(a: [__m256i; QUAD]) -> [i32; QUAD] {
     out
 }
 
+/// Inputs per chunk of [`dot_rows_w16`]: one weight row's split parts on
+/// the stack (2 × 512 bytes), 16 `VPMADDWD` sums per `i32` lane.
+const W16_CHUNK: usize = 256;
+
+/// Joints per pass of [`dot_rows_w16`]: 4 joints × 2 parts = 8
+/// accumulators, the two weight vectors and one activation vector.
+const W16_JOINTS: usize = 4;
+
+/// [`super::dot_rows_w16`] (any `i16` weights, exact `i64` sums):
+/// `sums[r] = Σₖ w[k] · x[r][k]` for `r < min(x.len() / d, sums.len())`,
+/// `d = w.len()`. Per chunk of up to [`W16_CHUNK`] inputs each weight is
+/// split as `w = 256 · hi + lo` (`hi = w >> 8` in `-128 ..= 127`, `lo = w
+/// & 255` in `0 ..= 255`, as [`super::SplitBlock`] does): a `VPMADDWD`
+/// pair of either part with two `i16` activations is below `2²⁴` in
+/// magnitude (exact), 16 of them per `i32` lane stay below `2²⁸`, and
+/// each chunk's lanes are widened to `i64` and joined as `256 · Σhi +
+/// Σlo`, the exact sum. [`W16_JOINTS`] joints share each weight load. The
+/// last `d mod 16` inputs are added in scalar `i64`. Returns `false`,
+/// having written nothing, for `d < 16`.
+#[inline]
+pub(super) fn dot_rows_w16(_: Avx2, w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { rows_w16(w, x, sums) }
+}
+
+#[target_feature(enable = "avx2")]
+fn rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
+    let d = w.len();
+    if d < LANES16 {
+        return false;
+    }
+    let m = (x.len() / d).min(sums.len());
+    let (Some(x), Some(sums)) = (x.get(..m * d), sums.get_mut(..m)) else {
+        return false;
+    };
+    sums.iter_mut().for_each(|s| *s = 0);
+    let whole = d / LANES16 * LANES16;
+    let mut hi = [0i16; W16_CHUNK];
+    let mut lo = [0i16; W16_CHUNK];
+    let mut k0 = 0;
+    while k0 < whole {
+        let kc = (whole - k0).min(W16_CHUNK);
+        for ((h, l), &v) in hi.iter_mut().zip(lo.iter_mut()).zip(&w[k0..k0 + kc]) {
+            (*h, *l) = (v >> 8, v & 0xFF);
+        }
+        let (h, l) = (&hi[..kc], &lo[..kc]);
+        let mut r = 0;
+        while r < m {
+            let nj = (m - r).min(W16_JOINTS);
+            let xs = &x[r * d..(r + nj) * d];
+            let s = match nj {
+                4 => w16_pass::<4>(h, l, xs, d, k0),
+                3 => w16_pass::<3>(h, l, xs, d, k0),
+                2 => w16_pass::<2>(h, l, xs, d, k0),
+                _ => w16_pass::<1>(h, l, xs, d, k0),
+            };
+            for (dst, &v) in sums[r..r + nj].iter_mut().zip(&s) {
+                *dst = dst.wrapping_add(v);
+            }
+            r += nj;
+        }
+        k0 += kc;
+    }
+    if whole < d {
+        for (s, xr) in sums.iter_mut().zip(x.chunks_exact(d)) {
+            for (&a, &b) in w[whole..].iter().zip(&xr[whole..]) {
+                *s = s.wrapping_add(i64::from(i32::from(a) * i32::from(b)));
+            }
+        }
+    }
+    true
+}
+
+/// One chunk (`hi`, `lo`: `kc` words, a multiple of 16) against inputs
+/// `k0 .. k0 + kc` of each of the `NJ ≤ 4` rows of `xs` (`NJ · d` words):
+/// the exact `i64` sums, or zeros if the shapes disagree.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn w16_pass<const NJ: usize>(
+    hi: &[i16],
+    lo: &[i16],
+    xs: &[i16],
+    d: usize,
+    k0: usize,
+) -> [i64; W16_JOINTS] {
+    let kc = hi.len();
+    let mut out = [0i64; W16_JOINTS];
+    if NJ > W16_JOINTS
+        || lo.len() != kc
+        || !kc.is_multiple_of(LANES16)
+        || kc > W16_CHUNK
+        || xs.len() != NJ * d
+        || k0 + kc > d
+    {
+        return out;
+    }
+    let xp = xs.as_ptr();
+    let mut acc = [[_mm256_setzero_si256(); 2]; NJ];
+    let mut k = 0;
+    while k < kc {
+        // SAFETY: `k + 16 ≤ kc`: 16 words inside `hi` and `lo` (`kc`
+        // words); for `j < NJ`, `j · d + k0 + k + 16 ≤ j · d + d`: inside
+        // row `j` of `xs` (`NJ · d` words).
+        unsafe {
+            let h = _mm256_loadu_si256(hi.as_ptr().add(k).cast::<__m256i>());
+            let l = _mm256_loadu_si256(lo.as_ptr().add(k).cast::<__m256i>());
+            for (j, aj) in acc.iter_mut().enumerate() {
+                let xv = _mm256_loadu_si256(xp.add(j * d + k0 + k).cast::<__m256i>());
+                aj[0] = _mm256_add_epi32(aj[0], _mm256_madd_epi16(h, xv));
+                aj[1] = _mm256_add_epi32(aj[1], _mm256_madd_epi16(l, xv));
+            }
+        }
+        k += LANES16;
+    }
+    for (o, a) in out.iter_mut().zip(&acc) {
+        // Lanes to i64: 256 · Σhi + Σlo, then the four i64 lanes added.
+        let wide = |v: __m256i| {
+            _mm256_add_epi64(
+                _mm256_cvtepi32_epi64(_mm256_castsi256_si128(v)),
+                _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(v)),
+            )
+        };
+        let t = _mm256_add_epi64(_mm256_slli_epi64::<8>(wide(a[0])), wide(a[1]));
+        let mut lanes = [0i64; 4];
+        // SAFETY: 32 bytes into the 4-element `i64` array.
+        unsafe { _mm256_storeu_si256(lanes.as_mut_ptr().cast::<__m256i>(), t) };
+        *o = lanes.iter().fold(0i64, |s, &v| s.wrapping_add(v));
+    }
+    out
+}
+
 /// [`super::SplitBlock::dot`]: per input pair one broadcast of the two
 /// activations and four `VPMADDWD`s (16 outputs × the `hi` and `lo`
 /// parts), then `256 · hi + lo` in `i64` lanes. `x` holds at most
