@@ -1380,6 +1380,59 @@ pub fn requant_quads(
     }
 }
 
+/// The fast requantizers of one output block ([`OUT_BLOCK`] outputs, the
+/// form of [`QuadRequant`]): for a right shift `s` of 32 to 62 bits and a
+/// biased sum `v` that fits `i32`, `y = ((v · mult + half) >> 32) >> hs`,
+/// `half = 2^(s−1)`, `hs = s − 32`, then saturated to `i16` and clamped at
+/// `lo`.
+#[derive(Clone, Copy, Debug)]
+pub struct BlockRequant {
+    /// Per output: the bias.
+    pub bias: [i32; OUT_BLOCK],
+    /// Per output: the multiplier.
+    pub mult: [i32; OUT_BLOCK],
+    /// Per output: `2^(s−1)`.
+    pub half: [i64; OUT_BLOCK],
+    /// Per output: `s − 32`.
+    pub hs: [u32; OUT_BLOCK],
+    /// The lower clamp (`0` or `-32768`).
+    pub lo: i16,
+}
+
+/// Whether [`requant_block`] has a vector form now (x86-64 while the
+/// AVX2 kernels are in force; a constant `false` elsewhere, so callers
+/// that test it first compile none of it).
+#[inline]
+pub fn block_requant() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::avx2().is_some()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Requantizes one output block's exact sums (an `i16` block of
+/// [`SplitBlock::dot`]): `out[i] = y` of [`BlockRequant`] for `v =
+/// sums[i] + bias[i]`, `i < OUT_BLOCK`, where there is a vector form
+/// ([`block_requant`]). Returns `false`, having written nothing, if there
+/// is none, if some `v` does not fit `i32`, or if `out` is shorter than
+/// [`OUT_BLOCK`]; the caller then requantizes the block itself.
+#[inline]
+pub fn requant_block(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::avx2().is_some_and(|t| avx2::requant_block(t, sums, q, out))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (sums, q, out);
+        false
+    }
+}
+
 /// The gate kernels of this target that do a prefix of a gate and
 /// return its length (the portable loops below finish the rest): the
 /// Cortex-M4/M7 assembly, the AVX2 kernels (while they are in force), or
@@ -1643,6 +1696,14 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
         .take(joints)
     {
         let l1: u32 = a_row.iter().map(|&v| u32::from(v.unsigned_abs())).sum();
+        #[cfg(target_arch = "x86_64")]
+        if l1 < 1 << 16 {
+            if let Some(t) = cpu::avx2() {
+                if avx2::adjacency_row(t, a_row, h, d, frac_bits, out_row) {
+                    continue;
+                }
+            }
+        }
         if l1 < 1 << 16 {
             adjacency_row::<i32>(a_row, l1, h, d, frac_bits, out_row);
         } else {
@@ -1981,14 +2042,23 @@ mod tests {
             0usize, 1, 15, 16, 17, 31, 64, 250, 255, 256, 257, 272, 300, 513, 1030,
         ] {
             for rows in 0..10 {
-                for mode in 0..3 {
+                for mode in 0..5 {
                     let pick = |rng: &mut Rng| match mode {
                         0 => rng.i16(),
                         1 => i16::MIN,
                         _ => [i16::MIN, i16::MAX, -1, 255, 256][rng.below(5) as usize],
                     };
-                    let w: Vec<i16> = (0..d).map(|_| pick(&mut rng)).collect();
-                    let x: Vec<i16> = (0..rows * d + 5).map(|_| pick(&mut rng)).collect();
+                    // Modes 3 and 4: every low byte 255 (w = -1, 255) against
+                    // x = -32768, the largest low-part sums.
+                    let w: Vec<i16> = match mode {
+                        3 => vec![-1; d],
+                        4 => vec![255; d],
+                        _ => (0..d).map(|_| pick(&mut rng)).collect(),
+                    };
+                    let x: Vec<i16> = match mode {
+                        3 | 4 => vec![i16::MIN; rows * d + 5],
+                        _ => (0..rows * d + 5).map(|_| pick(&mut rng)).collect(),
+                    };
                     let mut sums = vec![7i64; rows + 1];
                     dot_rows_w16(&w, &x, &mut sums[..rows]);
                     for r in 0..rows {
@@ -2004,6 +2074,56 @@ mod tests {
                     assert_eq!(sums[rows], 7, "d {d}: wrote past the rows");
                 }
             }
+        }
+    }
+
+    /// `requant_block` (AVX2 where it runs) against the scalar formula of
+    /// [`BlockRequant`], with sums whose biased value leaves `i32` (then
+    /// nothing may be written) and every shift the fast form takes.
+    #[test]
+    fn requant_block_vs_scalar() {
+        let mut rng = Rng(27);
+        for case in 0..2000 {
+            let wide = case % 5 == 0;
+            let q = BlockRequant {
+                bias: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(32)),
+                mult: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(8)),
+                half: [0; OUT_BLOCK],
+                hs: core::array::from_fn(|_| rng.below(31) as u32),
+                lo: if case % 2 == 0 { 0 } else { i16::MIN },
+            };
+            let q = BlockRequant {
+                half: core::array::from_fn(|i| 1i64 << (31 + q.hs[i])),
+                ..q
+            };
+            let sums: [i64; OUT_BLOCK] = core::array::from_fn(|_| {
+                let v = (rng.next() as i32) >> rng.below(32);
+                if wide && rng.below(8) == 0 {
+                    i64::from(v) << 20
+                } else {
+                    i64::from(v)
+                }
+            });
+            let fits = (0..OUT_BLOCK).all(|i| {
+                let v = sums[i] + i64::from(q.bias[i]);
+                v == i64::from(v as i32)
+            });
+            let mut out = [7i16; OUT_BLOCK + 1];
+            let done = requant_block(&sums, &q, &mut out);
+            assert!(!done || fits, "case {case}: a sum outside i32 was taken");
+            assert_eq!(done, fits && block_requant(), "case {case}");
+            for i in 0..OUT_BLOCK {
+                if !done {
+                    assert_eq!(out[i], 7, "case {case}: wrote after refusing");
+                    continue;
+                }
+                let v = sums[i] + i64::from(q.bias[i]);
+                let y = ((v * i64::from(q.mult[i]) + q.half[i]) >> 32) as i32 >> q.hs[i];
+                let want = y.max(i32::from(q.lo)).min(32767) as i16;
+                assert_eq!(out[i], want, "case {case} output {i}");
+            }
+            assert_eq!(out[OUT_BLOCK], 7);
+            assert!(!requant_block(&sums, &q, &mut out[..OUT_BLOCK - 1]));
         }
     }
 
@@ -2190,10 +2310,13 @@ mod tests {
             pack_unpack_round_trip_random();
             dot_rows_w8_i32_vs_exact();
             dot_rows_w16_vs_exact();
+            requant_block_vs_scalar();
             paired_rows_match_single_rows();
             dots_random_vs_i128();
             split_block_vs_i128();
             gates_vs_scalar();
+            adjacency_random_vs_model();
+            adjacency_i32_bound();
             crate::layers::tests::layers_random_vs_model();
             crate::layers::tests::quad_path_vs_model();
             assert_eq!(active(), set, "another test forced a set");
@@ -2263,15 +2386,19 @@ mod tests {
     /// takes the `i64` path. Both are exact.
     #[test]
     fn adjacency_i32_bound() {
-        for extra in [0i16, 1] {
-            // J = 3, d = 2; only row 0 of a is non-zero.
-            let a = [32767, 32767, 1 + extra, 0, 0, 0, 0, 0, 0];
-            let h = [i16::MIN; 3 * 2];
-            let mut out = [0i16; 6];
-            matmul_adjacency(&a, 3, &h, 16, &mut out);
-            let sum = -(65535 + i128::from(extra)) * 32768;
-            let want = round_ref(sum, 16) as i16;
-            assert_eq!(out, [want, want, 0, 0, 0, 0], "extra {extra}");
+        // J = 3; only row 0 of a is non-zero. d = 8 and 40 take the AVX2
+        // rows where they run (8 and 32 + 8 channels per pass).
+        for d in [2usize, 8, 40] {
+            for extra in [0i16, 1] {
+                let a = [32767, 32767, 1 + extra, 0, 0, 0, 0, 0, 0];
+                let h = vec![i16::MIN; 3 * d];
+                let mut out = vec![0i16; 3 * d];
+                matmul_adjacency(&a, 3, &h, 16, &mut out);
+                let sum = -(65535 + i128::from(extra)) * 32768;
+                let want = round_ref(sum, 16) as i16;
+                assert!(out[..d].iter().all(|&v| v == want), "d {d} extra {extra}");
+                assert!(out[d..].iter().all(|&v| v == 0), "d {d} extra {extra}");
+            }
         }
     }
 

@@ -13,11 +13,12 @@
 use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64, Requant};
 use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};
 use crate::kernels::{
-    block_dot_w16, block_dot_w8, decode_i16_row, dot2_rows_w8_i32, dot4_packed_rows_w8_i32,
-    dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, packed_index,
-    pairs_requant_w16, pairs_requant_w8, quad_rows, requant_quads, requantize_i32, split_w16,
-    unpack_i8_row, unpack_i8_rows2, FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK,
-    MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
+    block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w8_i32,
+    dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16,
+    dot_w8, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows, requant_block,
+    requant_quads, requantize_i32, split_w16, unpack_i8_row, unpack_i8_rows2, BlockRequant,
+    FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS,
+    PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -677,10 +678,28 @@ fn block_rows(
     out: &mut [i16],
     stride: usize,
 ) {
+    // A full block with fast requantizers, where the build has a vector
+    // form of it (AVX2): all 16 outputs of a row at once.
+    let vector = match &b.lanes {
+        Some(q) if b.n == OUT_BLOCK && block_requant() => Some(BlockRequant {
+            bias: b.bias,
+            mult: q.m,
+            half: q.half,
+            hs: q.hs,
+            lo: if b.relu { 0 } else { i16::MIN },
+        }),
+        _ => None,
+    };
     for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
         let at = r * stride + b.col;
+        let s = sums(xr);
+        if let (Some(q), Some(dst)) = (&vector, out.get_mut(at..at + OUT_BLOCK)) {
+            if requant_block(&s, q, dst) {
+                continue;
+            }
+        }
         let lanes = b.lanes.as_ref();
-        requant_group(&sums(xr), lanes, &b.bias, &b.rq, b.relu, b.n, out, at);
+        requant_group(&s, lanes, &b.bias, &b.rq, b.relu, b.n, out, at);
     }
 }
 

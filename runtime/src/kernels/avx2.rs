@@ -35,19 +35,20 @@
 use core::arch::x86_64::{
     __m128i, __m256i, _mm256_abs_epi32, _mm256_add_epi32, _mm256_add_epi64, _mm256_and_si256,
     _mm256_andnot_si256, _mm256_blend_epi32, _mm256_blendv_epi8, _mm256_castsi256_ps,
-    _mm256_castsi256_si128, _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64,
-    _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_i32gather_epi32,
-    _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi32, _mm256_min_epi32,
-    _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mullo_epi32,
-    _mm256_set1_epi32, _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi32,
-    _mm256_slli_epi64, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
+    _mm256_castsi256_si128, _mm256_cmpeq_epi64, _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32,
+    _mm256_cvtepi32_epi64, _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32,
+    _mm256_i32gather_epi32, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi32,
+    _mm256_min_epi32, _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32,
+    _mm256_mullo_epi32, _mm256_permutevar8x32_epi32, _mm256_set1_epi32, _mm256_setr_epi32,
+    _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi32, _mm256_slli_epi64,
+    _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
     _mm256_storeu_si256, _mm256_sub_epi32, _mm256_xor_si256, _mm_add_epi32, _mm_adds_epi16,
-    _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32, _mm_setr_epi8, _mm_shuffle_epi8,
-    _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
+    _mm_cvtsi32_si128, _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32, _mm_setr_epi8,
+    _mm_setzero_si128, _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
 };
 
 use super::cpu::Avx2;
-use super::{QuadRequant, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS};
+use super::{BlockRequant, QuadRequant, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS};
 use crate::activation::{TANH_TABLE, TANH_TABLE_LEN, Y_SAT};
 use crate::fixed::Q15_MAX;
 
@@ -350,6 +351,95 @@ fn w16_pass<const NJ: usize>(
     out
 }
 
+/// Channels per pass of [`adjacency_row`]: four vectors of eight `i32`
+/// sums share each broadcast coefficient.
+const ADJ_PASS: usize = 32;
+
+/// One output row of [`super::matmul_adjacency`] whose coefficients have
+/// `Σⱼ |a_row[j]| < 2¹⁶` (so every partial sum of `a · h` is below `2³¹` in
+/// magnitude and `i32` lanes are exact): `out_row[c] = sat16(round(Σⱼ
+/// a_row[j] · h[j][c] / 2^frac_bits))`, round half up as `Acc::output`
+/// (`(v >> f) + (bit f − 1 of v)`), `h: [a_row.len(), d]`. Per pass 32 (or
+/// 8) channels: each coefficient broadcast once, the `h` values widened
+/// (`VPMOVSXWD`) and multiplied (`VPMULLD`). Returns `false`, having
+/// written nothing, unless `d` is a multiple of 8, `frac_bits` is in `1
+/// ..= 31`, `h` holds `a_row.len() · d` words and `out_row` `d`; the
+/// caller checks the coefficient bound.
+#[inline]
+pub(super) fn adjacency_row(
+    _: Avx2,
+    a_row: &[i16],
+    h: &[i16],
+    d: usize,
+    frac_bits: u32,
+    out_row: &mut [i16],
+) -> bool {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { adjacency(a_row, h, d, frac_bits, out_row) }
+}
+
+#[target_feature(enable = "avx2")]
+fn adjacency(a_row: &[i16], h: &[i16], d: usize, frac_bits: u32, out_row: &mut [i16]) -> bool {
+    let joints = a_row.len();
+    if d == 0
+        || !d.is_multiple_of(LANES32)
+        || !(1..=31).contains(&frac_bits)
+        || h.len() != joints * d
+        || out_row.len() != d
+    {
+        return false;
+    }
+    let mut c0 = 0;
+    while c0 < d {
+        if c0 + ADJ_PASS <= d {
+            adjacency_pass::<4>(a_row, h, d, c0, frac_bits, out_row);
+            c0 += ADJ_PASS;
+        } else {
+            adjacency_pass::<1>(a_row, h, d, c0, frac_bits, out_row);
+            c0 += LANES32;
+        }
+    }
+    true
+}
+
+/// Channels `c0 .. c0 + 8 · NV` of [`adjacency`] (`c0 + 8 · NV ≤ d`,
+/// checked by the caller's loop).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn adjacency_pass<const NV: usize>(
+    a_row: &[i16],
+    h: &[i16],
+    d: usize,
+    c0: usize,
+    frac_bits: u32,
+    out_row: &mut [i16],
+) {
+    if c0 + LANES32 * NV > d || h.len() < a_row.len() * d || out_row.len() < d {
+        return;
+    }
+    let mut acc = [_mm256_setzero_si256(); NV];
+    for (j, &aj) in a_row.iter().enumerate() {
+        let av = _mm256_set1_epi32(i32::from(aj));
+        for (v, a) in acc.iter_mut().enumerate() {
+            // SAFETY: `j · d + c0 + 8v + 8 ≤ j · d + d ≤ h.len()` (checked
+            // above): 8 words of row `j` of `h`.
+            let hv = unsafe { load8(h.as_ptr().add(j * d + c0 + LANES32 * v)) };
+            *a = _mm256_add_epi32(*a, _mm256_mullo_epi32(av, _mm256_cvtepi16_epi32(hv)));
+        }
+    }
+    let f = _mm_cvtsi32_si128(frac_bits as i32);
+    let f1 = _mm_cvtsi32_si128(frac_bits as i32 - 1);
+    let one = _mm256_set1_epi32(1);
+    for (v, a) in acc.iter().enumerate() {
+        let r = _mm256_add_epi32(
+            _mm256_sra_epi32(*a, f),
+            _mm256_and_si256(_mm256_sra_epi32(*a, f1), one),
+        );
+        // SAFETY: `c0 + 8v + 8 ≤ d ≤ out_row.len()` (checked above).
+        unsafe { store8(out_row.as_mut_ptr().add(c0 + LANES32 * v), pack8(r)) };
+    }
+}
+
 /// [`super::SplitBlock::dot`]: per input pair one broadcast of the two
 /// activations and four `VPMADDWD`s (16 outputs × the `hi` and `lo`
 /// parts), then `256 · hi + lo` in `i64` lanes. `x` holds at most
@@ -615,6 +705,77 @@ unsafe fn update8(h: *mut i16, u: *const i16, c: *const i16) -> bool {
 #[target_feature(enable = "avx2")]
 fn pack8(v: __m256i) -> __m128i {
     _mm_packs_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v))
+}
+
+/// [`super::requant_block`]: eight outputs per pass, in the arithmetic of
+/// [`requant_quads`]. The `i64` sums plus the biases are narrowed to `i32`
+/// lanes (their low words) and widened back; if any differs from its
+/// `i64` value the block is left to the caller (`false`, nothing stored).
+#[inline]
+pub(super) fn requant_block(
+    _: Avx2,
+    sums: &[i64; OUT_BLOCK],
+    q: &BlockRequant,
+    out: &mut [i16],
+) -> bool {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { requant_block16(sums, q, out) }
+}
+
+#[target_feature(enable = "avx2")]
+fn requant_block16(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -> bool {
+    if out.len() < OUT_BLOCK {
+        return false;
+    }
+    const HALF: usize = OUT_BLOCK / 2;
+    let mut y = [_mm_setzero_si128(); 2];
+    let low_words = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+    let lo = _mm256_set1_epi32(i32::from(q.lo));
+    for (p, yp) in y.iter_mut().enumerate() {
+        let at = HALF * p;
+        let h = &q.half[at..at + HALF];
+        let hs: [i32; HALF] = core::array::from_fn(|i| q.hs[at + i] as i32);
+        // SAFETY: 8 `i64` (two loads of 32 bytes), 8 `i32` (32 bytes) of
+        // arrays of `OUT_BLOCK = 16` from `at ≤ 8`, and 4 `i64` of the
+        // 4-element arrays below.
+        let (s0, s1, b, m, hsv, half_even, half_odd) = unsafe {
+            (
+                _mm256_loadu_si256(sums.as_ptr().add(at).cast::<__m256i>()),
+                _mm256_loadu_si256(sums.as_ptr().add(at + 4).cast::<__m256i>()),
+                _mm256_loadu_si256(q.bias.as_ptr().add(at).cast::<__m256i>()),
+                _mm256_loadu_si256(q.mult.as_ptr().add(at).cast::<__m256i>()),
+                _mm256_loadu_si256(hs.as_ptr().cast::<__m256i>()),
+                _mm256_loadu_si256([h[0], h[2], h[4], h[6]].as_ptr().cast::<__m256i>()),
+                _mm256_loadu_si256([h[1], h[3], h[5], h[7]].as_ptr().cast::<__m256i>()),
+            )
+        };
+        let v0 = _mm256_add_epi64(s0, _mm256_cvtepi32_epi64(_mm256_castsi256_si128(b)));
+        let v1 = _mm256_add_epi64(s1, _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(b)));
+        // The low words in order: lanes 0..4 from v0, 4..8 from v1.
+        let v = _mm256_blend_epi32::<0b1111_0000>(
+            _mm256_permutevar8x32_epi32(v0, low_words),
+            _mm256_permutevar8x32_epi32(v1, low_words),
+        );
+        let back0 = _mm256_cvtepi32_epi64(_mm256_castsi256_si128(v));
+        let back1 = _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(v));
+        let same = _mm256_and_si256(_mm256_cmpeq_epi64(back0, v0), _mm256_cmpeq_epi64(back1, v1));
+        if _mm256_movemask_epi8(same) != -1 {
+            return false;
+        }
+        let pe = _mm256_add_epi64(_mm256_mul_epi32(v, m), half_even);
+        let po = _mm256_add_epi64(
+            _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), _mm256_srli_epi64::<32>(m)),
+            half_odd,
+        );
+        let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
+        *yp = pack8(_mm256_max_epi32(_mm256_srav_epi32(hi, hsv), lo));
+    }
+    // SAFETY: `out.len() ≥ 16` (checked above): 8 words at 0 and at 8.
+    unsafe {
+        store8(out.as_mut_ptr(), y[0]);
+        store8(out.as_mut_ptr().add(HALF), y[1]);
+    }
+    true
 }
 
 /// [`super::requant_quads`]: two joints (8 outputs) per pass. The biased
