@@ -4,8 +4,13 @@ default x86-64 target and -C target-cpu=native), the Rust f32 path (for informat
 the same float decoder (G-GRU1 -> ST-GCN3 -> G-GRU2) in PyTorch on one thread.
 
     python3 bench/host_vs_pytorch.py --blob B --model-dir fixtures/cmu25-paper \
-        --rust base=target/hostbench-base/release/interaug-hostbench \
+        --rust default=target/hostbench-base/release/interaug-hostbench \
+        --rust default-portable=target/hostbench-base/release/interaug-hostbench@portable \
         --rust native=target/hostbench-native/release/interaug-hostbench [--rounds 3] [--runs 3]
+
+`LABEL=BINARY@SET` runs that build with the kernel set SET forced (`--kernels` of
+bench/host: portable, avx2, avx512-vnni); without it the build runs the set the runtime
+picks (at run time in a default x86-64 build). Each row names the set that ran.
 
 bench/host_vs_pytorch.sh builds the Rust side and calls this. Needs torch (2.15),
 numpy and safetensors. Only the task is timed: loading and checking the blob, the weights
@@ -100,9 +105,11 @@ def torch_runner(model_dir, template, scale, fold):
 
 
 def rust_runs(binary, blob, model_dir, template, scale, runs, label):
+    binary, _, kernels = binary.partition("@")
+    extra = ["--kernels", kernels] if kernels else []
     out = subprocess.run(
         [binary, "--blob", blob, "--model-dir", model_dir, "--template", template,
-         "--scale", str(scale), "--runs", str(runs), "--label", label],
+         "--scale", str(scale), "--runs", str(runs), "--label", label] + extra,
         capture_output=True, text=True, check=True,
     ).stdout
     return json.loads(out)
@@ -119,8 +126,8 @@ def main():
     ap.add_argument("--model-dir", default=os.path.join(ROOT, "fixtures", "cmu25-paper"))
     ap.add_argument("--template", default="pull")
     ap.add_argument("--scale", type=float, default=1.2)
-    ap.add_argument("--rust", action="append", default=[], metavar="LABEL=BINARY",
-                    help="a bench/host build to time (repeatable)")
+    ap.add_argument("--rust", action="append", default=[], metavar="LABEL=BINARY[@SET]",
+                    help="a bench/host build to time (repeatable), optionally with a kernel set forced")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--runs", type=int, default=3, help="runs of each implementation per round")
     ap.add_argument("--json", help="write the results here")
@@ -138,7 +145,8 @@ def main():
             r = rust_runs(binary, a.blob, a.model_dir, a.template, a.scale, a.runs, label)
             times[label] += r["fixed_ms"]
             float_ms += r["float_ms"] if label == rust[-1][0] else []
-            info[label] = {"features": r["features"], "output_crc32": r["output_crc32"],
+            info[label] = {"features": r["features"], "kernels": r.get("kernels", "?"),
+                           "output_crc32": r["output_crc32"],
                            "workspace_bytes": r["workspace_bytes"], "flash_bytes": r["flash_bytes"]}
         for _ in range(a.runs):
             times["pytorch"].append(torch_ref()[0])
@@ -150,6 +158,7 @@ def main():
     torch_med = res["pytorch"]["median_ms"]
     report = {
         "cpu": cpu_name(),
+        "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
         "template": a.template,
         "frames": frames,
         "scale": a.scale,
@@ -159,16 +168,20 @@ def main():
         "builds": info,
         "ratio_vs_pytorch": {label: torch_med / res[label]["median_ms"] for label, _ in rust},
     }
-    print(f"CPU: {report['cpu']}; PyTorch {torch_version}, {threads} thread")
+    load = report["load_average"]
+    load = ", ".join(f"{v:.2f}" for v in load) if load else "?"
+    print(f"CPU: {report['cpu']}; PyTorch {torch_version}, {threads} thread; "
+          f"load average at the end {load}")
     print(f"one retargeting of '{a.template}' ({frames} frames, B_s = {a.scale}), "
           f"{a.rounds} rounds x {a.runs} runs, interleaved")
-    print(f"{'implementation':<34} {'median ms':>10} {'fastest ms':>11} {'PyTorch / it':>13}")
+    print(f"{'implementation':<56} {'median ms':>10} {'fastest ms':>11} {'PyTorch / it':>13}")
     for label, r in res.items():
         name = {"pytorch": "PyTorch f32 (reference model)",
                 "pytorch-folded": "PyTorch f32, W_g folded",
                 "rust-f32": "Rust f32 path (exporter)"}.get(label, f"Rust fixed point [{label}]")
-        feat = f" {','.join(info[label]['features'])}" if label in info else ""
-        print(f"{name + feat:<34} {r['median_ms']:>10.1f} {r['min_ms']:>11.1f} "
+        feat = (f" build {','.join(info[label]['features'])}, ran {info[label]['kernels']}"
+                if label in info else "")
+        print(f"{name + feat:<56} {r['median_ms']:>10.1f} {r['min_ms']:>11.1f} "
               f"{torch_med / r['median_ms']:>12.2f}x")
     crcs = {i["output_crc32"] for i in info.values()}
     print(f"fixed-point output CRC-32 of every build: {', '.join(sorted(crcs))}")

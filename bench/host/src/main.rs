@@ -3,8 +3,13 @@
 //! the model folder, in this process, and prints the times as JSON.
 //!
 //! ```text
-//! interaug-hostbench --blob B --model-dir D [--template pull] [--scale 1.2] [--runs 9] [--float-runs N] [--label L]
+//! interaug-hostbench --blob B --model-dir D [--template pull] [--scale 1.2] [--runs 9] [--float-runs N] [--label L] [--kernels SET]
 //! ```
+//!
+//! The runtime picks its kernel set itself (`interaug_runtime::kernels`:
+//! at run time in a default x86-64 build); `--kernels portable` (or
+//! `avx2`, `avx512-vnni`) forces one, to time it beside the others in one
+//! build. The JSON names the set that ran.
 //!
 //! Only the task call is timed: the blob and the weights are read and
 //! checked before, and the outputs go to a sink that folds them into a
@@ -18,6 +23,7 @@ use interaug_exporter::files::ModelDir;
 use interaug_exporter::float::{FloatModel, Latents as FloatLatents};
 use interaug_exporter::host::{self, HostModel};
 use interaug_runtime::format::crc32;
+use interaug_runtime::kernels::{self, KernelSet};
 use interaug_runtime::{Character, Latents};
 
 struct Args {
@@ -28,6 +34,7 @@ struct Args {
     runs: usize,
     float_runs: Option<usize>,
     label: String,
+    kernels: Option<KernelSet>,
 }
 
 fn parse() -> Result<Args, String> {
@@ -39,6 +46,7 @@ fn parse() -> Result<Args, String> {
         runs: 9,
         float_runs: None,
         label: String::new(),
+        kernels: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -53,11 +61,19 @@ fn parse() -> Result<Args, String> {
                 a.float_runs = Some(v()?.parse().map_err(|e| format!("--float-runs: {e}"))?)
             }
             "--label" => a.label = v()?,
+            "--kernels" => {
+                let name = v()?;
+                let set = KernelSet::X86_64
+                    .into_iter()
+                    .find(|s| s.name() == name)
+                    .ok_or_else(|| format!("--kernels: no x86-64 kernel set {name}"))?;
+                a.kernels = Some(set);
+            }
             _ => return Err(format!("unknown argument {k}")),
         }
     }
     if a.blob.as_os_str().is_empty() || a.model_dir.as_os_str().is_empty() {
-        return Err("usage: interaug-hostbench --blob B --model-dir D [--template T] [--scale S] [--runs N] [--float-runs N] [--label L]".into());
+        return Err("usage: interaug-hostbench --blob B --model-dir D [--template T] [--scale S] [--runs N] [--float-runs N] [--label L] [--kernels SET]".into());
     }
     if a.runs == 0 {
         return Err("--runs must be at least 1".into());
@@ -108,6 +124,11 @@ fn features() -> Vec<&'static str> {
 }
 
 fn run(a: &Args) -> Result<serde_json::Value, String> {
+    if let Some(set) = a.kernels {
+        if !kernels::force(Some(set)) {
+            return Err(format!("--kernels: this CPU does not run {set}"));
+        }
+    }
     let bytes = host::read_blob(&a.blob).map_err(|e| e.to_string())?;
     let model: HostModel<'_> = host::load(&bytes, &a.blob).map_err(|e| e.to_string())?;
     let index = model
@@ -155,6 +176,7 @@ fn run(a: &Args) -> Result<serde_json::Value, String> {
     Ok(serde_json::json!({
         "label": a.label,
         "features": features(),
+        "kernels": kernels::active().name(),
         "template": a.template,
         "frames": frames,
         "scale": a.scale,
