@@ -75,8 +75,8 @@ pub enum KernelSet {
     /// target features only).
     Portable,
     /// x86-64 AVX2 (`VPMADDWD`): the `i8` layers four rows at a time, the
-    /// split-byte `i16` blocks, the gates, the requantization of the
-    /// `i8` layers.
+    /// split-byte `i16` blocks and rows, `A·H`, the gates, the
+    /// requantization of the `i8` layers and of whole `i16` blocks.
     Avx2,
     /// x86-64 AVX-512 VNNI (`VPDPWSSD`) for the `i8` dot products and the
     /// widening of `i8` rows, AVX2 for the rest.
