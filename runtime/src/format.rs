@@ -449,14 +449,7 @@ impl Sizes {
 
     /// `i16` words of the workspace.
     pub const fn workspace_i16(&self) -> usize {
-        let r = self.regions_i16();
-        let mut sum = 0;
-        let mut i = 0;
-        while i < REGIONS {
-            sum += r[i];
-            i += 1;
-        }
-        sum
+        sum_first(&self.regions_i16(), REGIONS)
     }
 
     /// `i32` words of the workspace (the running sum of the encoder's mean).
@@ -473,14 +466,7 @@ impl Sizes {
     /// [`ENCODER_REGION`]): the [`crate::playback::Playback`] regions of
     /// [`Sizes::regions_playback_i16`] start here once the encoder is done.
     pub const fn encoder_offset(&self) -> usize {
-        let r = self.regions_i16();
-        let mut sum = 0;
-        let mut i = 0;
-        while i < ENCODER_REGION {
-            sum += r[i];
-            i += 1;
-        }
-        sum
+        sum_first(&self.regions_i16(), ENCODER_REGION)
     }
 
     /// The `i16` regions [`crate::playback::Playback`] adds for A's rollout,
@@ -506,14 +492,8 @@ impl Sizes {
     /// ([`Sizes::regions_playback_i16`]) do not fit in the encoder's. Both
     /// shipped models need no more than the whole-clip tasks.
     pub const fn playback_i16(&self) -> usize {
-        let r = self.regions_playback_i16();
-        let mut sum = self.encoder_offset();
-        let mut i = 0;
-        while i < PLAYBACK_REGIONS {
-            sum += r[i];
-            i += 1;
-        }
-        max(sum, self.workspace_i16())
+        let own = sum_first(&self.regions_playback_i16(), PLAYBACK_REGIONS);
+        max(self.encoder_offset() + own, self.workspace_i16())
     }
 
     /// `i32` words [`crate::playback::Playback`] needs (the same as the
@@ -548,6 +528,17 @@ pub const fn workspace_i16(
 /// ([`Sizes::workspace_i32`]: `J · d_c`).
 pub const fn workspace_i32(joints: usize, condition: usize) -> usize {
     joints * condition
+}
+
+/// The sum of the first `n` of `r` (all of it if shorter), in a `const fn`.
+const fn sum_first(r: &[usize], n: usize) -> usize {
+    let mut sum = 0;
+    let mut i = 0;
+    while i < n && i < r.len() {
+        sum += r[i];
+        i += 1;
+    }
+    sum
 }
 
 /// `i16` words of the workspace [`crate::playback::Playback`] (and the
