@@ -154,7 +154,8 @@ pub(crate) const UNIFORM_STEPS: usize = (Y_SAT as usize >> 6) + 1;
     not(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     )),
     allow(dead_code)
 )]

@@ -65,8 +65,12 @@ use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64};
 ///   runs that one without asking. The entry points call the target code
 ///   only while its set is in force.
 /// - **Arm, at compile time**: the Cortex-M4/M7 DSP assembly where the
-///   target has the DSP extension and no MVE, the MVE assembly on
-///   Cortex-M55, chosen by `cfg` as before (an MCU build is for one core).
+///   target has the DSP extension and no MVE (Cortex-M4, M7, and M33 with
+///   `target-cpu=cortex-m33`), the MVE assembly on Cortex-M55, chosen by
+///   `cfg` as before (an MCU build is for one core). A build whose flags
+///   reserve `r9` (`+reserve-r9`, an `rwpi` relocation model), or that sets
+///   `--cfg interaug_no_dsp_asm`, leaves the DSP assembly out (its fused
+///   blocks name `r9`; `build.rs`) and runs the portable kernels.
 /// - Anything else runs [`KernelSet::Portable`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[non_exhaustive]
@@ -82,7 +86,7 @@ pub enum KernelSet {
     /// widening of `i8` rows, AVX2 for the rest.
     Avx512Vnni,
     /// The Cortex-M4/M7 `SMLAD`/`SXTB16` assembly (Arm with the DSP
-    /// extension, no MVE; chosen at compile time).
+    /// extension, no MVE, `r9` not reserved; chosen at compile time).
     CortexMDsp,
     /// The Cortex-M55 MVE (Helium) assembly (chosen at compile time).
     CortexMMve,
@@ -175,7 +179,8 @@ pub fn force(set: Option<KernelSet>) -> bool {
 const BUILD_SET: KernelSet = if cfg!(all(
     target_arch = "arm",
     target_feature = "dsp",
-    not(target_feature = "neon")
+    not(target_feature = "neon"),
+    not(interaug_no_dsp_asm)
 )) {
     KernelSet::CortexMDsp
 } else if cfg!(all(
@@ -199,7 +204,8 @@ mod cpu;
 #[cfg(all(
     target_arch = "arm",
     target_feature = "dsp",
-    not(target_feature = "neon")
+    not(target_feature = "neon"),
+    not(interaug_no_dsp_asm)
 ))]
 mod cortex_m;
 
@@ -209,7 +215,8 @@ mod cortex_m;
 #[cfg(all(
     target_arch = "arm",
     target_feature = "dsp",
-    not(target_feature = "neon")
+    not(target_feature = "neon"),
+    not(interaug_no_dsp_asm)
 ))]
 mod cortex_m_gates;
 
@@ -260,7 +267,8 @@ const GROUP_ORDER: [usize; PACK_GROUP] = [0, 2, 1, 3];
 const CHANNEL_BLOCK: usize = if cfg!(all(
     target_arch = "arm",
     target_feature = "dsp",
-    not(target_feature = "neon")
+    not(target_feature = "neon"),
+    not(interaug_no_dsp_asm)
 )) {
     4
 } else {
@@ -306,7 +314,8 @@ pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     let (packed, out) = {
         let done = cortex_m::unpack_i8_groups(packed, out);
@@ -372,13 +381,15 @@ pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     cortex_m::decode_i16_row(bytes, out);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     )))]
     {
         let (pairs, _) = bytes.as_chunks::<2>();
@@ -433,7 +444,8 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     if cortex_m::dot_rows_w8(w, x, sums) {
         return true;
@@ -520,7 +532,8 @@ pub fn requantize_i32(
 pub const PAIRED_ROWS: bool = cfg!(all(
     target_arch = "arm",
     target_feature = "dsp",
-    not(target_feature = "neon")
+    not(target_feature = "neon"),
+    not(interaug_no_dsp_asm)
 ));
 
 /// Widens two packed `i8` rows of `d = min(row0.len(), row1.len())`
@@ -536,7 +549,8 @@ pub fn unpack_i8_rows2(row0: &[u8], row1: &[u8], out: &mut [i16]) -> bool {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     if cortex_m::unpack_i8_rows2(row0, row1, d, out) {
         return true;
@@ -574,7 +588,8 @@ pub fn dot2_rows_w8_i32(
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     if cortex_m::dot2_rows_w8(w2, x, d, sums0, sums1) {
         return true;
@@ -783,7 +798,8 @@ pub fn pair_requant_w8(
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     if let Some(ok) = cortex_m::pair_requant_w8(rows2, d, x, n, q, relu, out, at, stride, w2) {
         return ok;
@@ -838,7 +854,8 @@ pub fn pairs_requant_w8(
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     {
         // The whole batch in one block where every pair applies; the
@@ -997,13 +1014,15 @@ pub fn pair_requant_w16(
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     let first = cortex_m::pair_requant_w16(rows2, d, x, n, q, relu, out, at, stride).unwrap_or(0);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     )))]
     let first = 0;
     let w = |row: &[u8], k: usize| i64::from(read_le_i16(row, k));
@@ -1047,7 +1066,8 @@ pub fn pairs_requant_w16(
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     {
         // The whole batch in one block where every pair applies; the
@@ -1084,7 +1104,8 @@ pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     if cortex_m::dot_rows_w16(w, x, sums) {
         return;
@@ -1440,7 +1461,8 @@ pub fn requant_block(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16])
 #[cfg(all(
     target_arch = "arm",
     target_feature = "dsp",
-    not(target_feature = "neon")
+    not(target_feature = "neon"),
+    not(interaug_no_dsp_asm)
 ))]
 use cortex_m_gates as gate_prefix;
 
@@ -1465,7 +1487,8 @@ mod gate_prefix {
     all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ),
     target_arch = "x86_64"
 )))]
@@ -1716,7 +1739,11 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
 trait Acc: Copy + Default {
     /// `i32` sums (the Cortex-M4/M7 and M55 kernels' width; read only there).
     #[cfg_attr(
-        not(all(target_arch = "arm", target_feature = "dsp")),
+        not(all(
+            target_arch = "arm",
+            target_feature = "dsp",
+            any(target_feature = "neon", not(interaug_no_dsp_asm))
+        )),
         allow(dead_code)
     )]
     const NARROW: bool;
@@ -1771,7 +1798,8 @@ impl Acc for i64 {
     not(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     )),
     allow(unused_variables)
 )]
@@ -1788,7 +1816,8 @@ fn adjacency_row<T: Acc>(
     #[cfg(all(
         target_arch = "arm",
         target_feature = "dsp",
-        not(target_feature = "neon")
+        not(target_feature = "neon"),
+        not(interaug_no_dsp_asm)
     ))]
     if T::NARROW {
         if cortex_m::adjacency_row8(a_row, l1, h, d, frac_bits, out_row)
@@ -1805,7 +1834,8 @@ fn adjacency_row<T: Acc>(
         #[cfg(all(
             target_arch = "arm",
             target_feature = "dsp",
-            not(target_feature = "neon")
+            not(target_feature = "neon"),
+            not(interaug_no_dsp_asm)
         ))]
         if T::NARROW {
             if let Some(v) = cortex_m::adjacency_block4(a_row, h, d, c0) {

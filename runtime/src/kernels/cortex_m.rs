@@ -3,8 +3,12 @@
 //! runtime that is `unsafe`.
 //!
 //! Built only for 32-bit Arm with the DSP extension and without MVE
-//! (`thumbv7em`, and `thumbv8m.main` cores without Helium); everywhere else
-//! the portable kernels of [`super`] run. Each function here computes
+//! (`thumbv7em`, and `thumbv8m.main` cores without Helium, such as the
+//! Cortex-M33, where `firmware/run.sh m33` tests them), and not where `r9`
+//! is reserved: the fused blocks below name `r9`, which LLVM accepts even
+//! under `+reserve-r9` and would then overwrite, so the crate's `build.rs`
+//! sets `cfg(interaug_no_dsp_asm)` for such flags. Everywhere else the
+//! portable kernels of [`super`] run. Each function here computes
 //! **exactly the integer** of its portable twin (the golden digests on the
 //! QEMU boards check it end to end, `firmware/run.sh m4 m7`), so a blob
 //! gives the same bits on every target.
