@@ -293,6 +293,38 @@ pub fn template_bones(
     TemplateBones::new(name, &frame0, &parents, names)
 }
 
+/// The blob's `parents` as the exporter's `i64` (`-1` for the root).
+pub fn parents(model: &HostModel<'_>) -> Vec<i64> {
+    model
+        .config()
+        .parents
+        .iter()
+        .map(|&p| if p == 0xFF { -1 } else { i64::from(p) })
+        .collect()
+}
+
+/// The blob's template `name` as `f32` clips `(q_A, q_B)` (`[T, J, 3]`,
+/// metres, exact from the blob's `i16` positions).
+pub fn template_clips(model: &HostModel<'_>, name: &str) -> Result<(Clip, Clip)> {
+    let index = template_index(model, name)?;
+    let j = model.sizes().joints;
+    let frac = model.pos_frac();
+    let t = model
+        .template(index)
+        .ok_or_else(|| Error::UnknownTemplate {
+            name: name.to_owned(),
+            available: String::new(),
+        })?;
+    let clip = |bytes: &[u8]| {
+        let v: Vec<f32> = bytes
+            .chunks_exact(2)
+            .map(|b| to_f32(i16::from_le_bytes([b[0], b[1]]), frac))
+            .collect();
+        Clip::from_vec(t.frames as usize, j, v)
+    };
+    Ok((clip(t.q_a)?, clip(t.q_b)?))
+}
+
 /// Runs one task.
 pub fn run(
     model: &HostModel<'_>,

@@ -27,7 +27,9 @@
 //!   and plots; [`motion_io`]: CSV and `.npy` motion files
 //!   (`docs/MOTION_FORMATS.md`); [`safe_write`]: every output file through
 //!   a temporary and a rename, all of a command's or none, and the check
-//!   that no output is an input.
+//!   that no output is an input; [`bvh`]: BVH files (rotations fitted to
+//!   the output's bone directions on the template's skeleton) and a BVH
+//!   reader with forward kinematics.
 //!
 //! - [`augment`]: `interaug augment`, many motions from a spec on every
 //!   core, sharded over machines, resumable, with a manifest.
@@ -37,6 +39,7 @@
 
 pub mod augment;
 pub mod bone_scales;
+pub mod bvh;
 pub mod demo;
 pub mod error;
 pub mod export;

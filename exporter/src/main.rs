@@ -5,7 +5,7 @@
 //! interaug float <model-dir> --task generate|retarget|adapt --template NAME [--seed N] [--scale X]
 //! interaug export <model-dir> -o <blob> [--traces FILE] [--int16 PREFIX,...]
 //! interaug inspect <blob> [--json]
-//! interaug run <blob> --task T --template NAME [--seed N | --latents F] [--scale X | --scales F] [--motion-b F] [--out F] [--csv F] [--npy DIR] [--c3d F]
+//! interaug run <blob> --task T --template NAME [--seed N | --latents F] [--scale X | --scales F] [--motion-b F] [--out F] [--csv F] [--npy DIR] [--c3d F] [--bvh DIR]
 //! interaug verify <blob> --traces <traces.safetensors> [--json]
 //! interaug augment <blob> --spec spec.toml --out DIR [--format F,...] [--float DIR] [--jobs N] [--shard K/N]
 //! interaug augment merge DIR... --out DIR
@@ -137,7 +137,7 @@ enum Command {
     },
     /// Run one task of the fixed-point runtime (on the host) from a blob.
     #[command(
-        after_help = "Examples:\n  interaug run target/cmu25-small.postcard --task retarget --template pull --scale 1.2 --out motion.safetensors\n  interaug run target/cmu25-small.postcard --task generate --template handshake --seed 3 --csv motion.csv --config fixtures/cmu25-small/config.json --npy motion/\n\nAt least one of --out, --csv, --npy, --c3d. Positions are f32 metres, y up (C3D: millimetres); docs/MOTION_FORMATS.md."
+        after_help = "Examples:\n  interaug run target/cmu25-small.postcard --task retarget --template pull --scale 1.2 --out motion.safetensors\n  interaug run target/cmu25-small.postcard --task generate --template handshake --seed 3 --csv motion.csv --config fixtures/cmu25-small/config.json --npy motion/\n\nAt least one of --out, --csv, --npy, --c3d, --bvh. Positions are f32 metres, y up (C3D: millimetres; BVH: the CMU source files' units, 0.0564 m); docs/MOTION_FORMATS.md."
     )]
     Run {
         /// The blob.
@@ -182,8 +182,13 @@ enum Command {
         /// float, millimetres, y up.
         #[arg(long)]
         c3d: Option<PathBuf>,
-        /// A model's config.json, to name the CSV columns and C3D points by joint
-        /// (`Hips.x`, …); without it they are `j0.x`, ….
+        /// Output folder for BVH files: `A.bvh` and `B.bvh`, each character's
+        /// skeleton (A's template's, B's × B_s) with joint rotations fitted to
+        /// the output's bone directions, in the CMU source units (0.0564 m).
+        #[arg(long)]
+        bvh: Option<PathBuf>,
+        /// A model's config.json, to name the CSV columns, C3D points and BVH
+        /// joints by joint (`Hips.x`, …); without it they are `j0.x`, ….
         #[arg(long)]
         config: Option<PathBuf>,
     },
@@ -253,7 +258,7 @@ struct AugmentArgs {
     /// (resumed).
     #[arg(long, required_unless_present = "list")]
     out: Option<PathBuf>,
-    /// Motion file formats, comma-separated: safetensors, npy, csv, c3d.
+    /// Motion file formats, comma-separated: safetensors, npy, csv, c3d, bvh.
     #[arg(long, value_delimiter = ',', default_value = "safetensors")]
     format: Vec<String>,
     /// Run the f32 float path of this model folder instead of the
@@ -388,6 +393,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             csv,
             npy,
             c3d,
+            bvh,
             config,
         } => run_blob(RunArgs {
             blob,
@@ -402,6 +408,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             csv,
             npy,
             c3d,
+            bvh,
             config,
         }),
         Command::Augment(a) => augment(a),
@@ -749,6 +756,7 @@ struct RunArgs {
     csv: Option<PathBuf>,
     npy: Option<PathBuf>,
     c3d: Option<PathBuf>,
+    bvh: Option<PathBuf>,
     config: Option<PathBuf>,
 }
 
@@ -756,10 +764,10 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
     use interaug_exporter::float::Task;
     use interaug_exporter::host::{self, HostLatents};
     use interaug_exporter::motion_io;
-    if a.out.is_none() && a.csv.is_none() && a.npy.is_none() && a.c3d.is_none() {
+    if a.out.is_none() && a.csv.is_none() && a.npy.is_none() && a.c3d.is_none() && a.bvh.is_none() {
         return Err(Error::BadInput {
             what: "output",
-            expected: "at least one of --out, --csv, --npy, --c3d".into(),
+            expected: "at least one of --out, --csv, --npy, --c3d, --bvh".into(),
             found: "none".into(),
         });
     }
@@ -784,6 +792,11 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
     if let Some(dir) = &a.npy {
         for f in motion_io::npy_dir_files(dir, task != Task::Adapt) {
             outputs.push((format!("--npy ({})", file_name(&f)), f));
+        }
+    }
+    if let Some(dir) = &a.bvh {
+        for f in interaug_exporter::bvh::pair_files(dir) {
+            outputs.push((format!("--bvh ({})", file_name(&f)), f));
         }
     }
     safe_write::check_paths(&inputs, &outputs)?;
@@ -933,6 +946,27 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
         let npy = motion_io::write_npy_dir(&mut files, dir, &out)?;
         let list: Vec<String> = npy.iter().map(|f| f.display().to_string()).collect();
         wrote.push(format!("wrote {}", list.join(", ")));
+    }
+    if let Some(dir) = &a.bvh {
+        use interaug_exporter::bvh;
+        let parents = host::parents(&model);
+        let skeleton = bvh::Skeleton::new(&parents, &names)?;
+        let (tpl_a, tpl_b) = host::template_clips(&model, &a.template)?;
+        let paths = bvh::write_pair(
+            &mut files,
+            dir,
+            &skeleton,
+            &parents,
+            &out,
+            (&tpl_a, &tpl_b),
+            fps,
+        )?;
+        let list: Vec<String> = paths.iter().map(|f| f.display().to_string()).collect();
+        wrote.push(format!(
+            "wrote {}: {j} joints, A {t_a} frames, B {t_b} frames (units of {} m)",
+            list.join(", "),
+            bvh::CMU_UNIT_M
+        ));
     }
     files.commit()?;
     for line in wrote {

@@ -6,8 +6,8 @@
 //! committed.
 //!
 //! Positions are `f32` metres, y up, one row (CSV) or one `[J, 3]` slab
-//! (`.npy`) per frame at the model's frame rate. BVH is not written: the
-//! network produces joint positions, not joint rotations.
+//! (`.npy`) per frame at the model's frame rate. BVH, which holds joint
+//! rotations on a fixed skeleton, is [`crate::bvh`].
 //!
 //! - [`write_csv`]: one row per character and frame, `character, frame,
 //!   time_s` and then `x, y, z` of every joint in joint order.

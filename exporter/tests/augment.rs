@@ -613,7 +613,7 @@ fn bad_specs_are_refused_before_anything_is_written() {
         (vec!["--templates", "pull", "--shard", "3/3"], &["K is 0-based, from 0 to 2"]),
         (vec!["--templates", "pull", "--shard", "1"], &["is not K/N"]),
         (vec!["--templates", "pull", "--shard-from-env", "4"], &["neither JOB_COMPLETION_INDEX nor SLURM_ARRAY_TASK_ID is set"]),
-        (vec!["--templates", "pull", "--format", "bvh"], &["\"bvh\" is not npy, csv, c3d or safetensors"]),
+        (vec!["--templates", "pull", "--format", "fbx"], &["\"fbx\" is not npy, csv, c3d, bvh or safetensors"]),
         (vec!["--templates", "pull", "--jobs", "0"], &["--jobs: expected at least 1"]),
     ];
     for (args, wanted) in cases {

@@ -60,6 +60,8 @@ pub enum Format {
     Csv,
     /// `motions/<name>.c3d`.
     C3d,
+    /// `motions/<name>/A.bvh`, `B.bvh` ([`crate::bvh`]).
+    Bvh,
 }
 
 impl Format {
@@ -70,6 +72,7 @@ impl Format {
             Format::Npy => "npy",
             Format::Csv => "csv",
             Format::C3d => "c3d",
+            Format::Bvh => "bvh",
         }
     }
 
@@ -80,9 +83,10 @@ impl Format {
             "npy" => Ok(Format::Npy),
             "csv" => Ok(Format::Csv),
             "c3d" => Ok(Format::C3d),
+            "bvh" => Ok(Format::Bvh),
             other => Err(Error::Spec {
                 input: "--format".into(),
-                reason: format!("{other:?} is not npy, csv, c3d or safetensors"),
+                reason: format!("{other:?} is not npy, csv, c3d, bvh or safetensors"),
             }),
         }
     }
@@ -166,6 +170,8 @@ struct Context<'m, 'b> {
     fps: f32,
     out: PathBuf,
     formats: Vec<Format>,
+    /// The BVH skeleton (with `--format bvh`).
+    skeleton: Option<crate::bvh::Skeleton>,
 }
 
 impl Context<'_, '_> {
@@ -415,6 +421,18 @@ fn one(ctx: &Context<'_, '_>, ws: &mut Option<Box<HostWorkspace>>, m: &Motion) -
                 let bytes = motion_io::c3d(&out.q_a, &out.q_b, &ctx.names, ctx.fps)?;
                 put(&mut set, format!("{base}.c3d"), bytes)?;
             }
+            Format::Bvh => {
+                let skeleton = ctx.skeleton.as_ref().ok_or_else(|| Error::BadInput {
+                    what: "--format bvh",
+                    expected: "a BVH skeleton".into(),
+                    found: "none".into(),
+                })?;
+                let texts =
+                    crate::bvh::pair(skeleton, &ctx.parents, &out, &tpl.q_a, &tpl.q_b, ctx.fps)?;
+                for (file, text) in crate::bvh::FILES.iter().zip(texts) {
+                    put(&mut set, format!("{base}/{file}"), text.into_bytes())?;
+                }
+            }
             Format::Npy => {
                 let mut arrays = vec![
                     ("q_A", out.q_a.shape().to_vec(), out.q_a.data()),
@@ -605,8 +623,14 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         Some(dir) => Engine::Float(Box::new(FloatModel::new(&dir.config, &dir.weights)), dir),
         None => Engine::Fixed(&model),
     };
+    let skeleton = if o.formats.contains(&Format::Bvh) {
+        Some(crate::bvh::Skeleton::new(&parents, &names)?)
+    } else {
+        None
+    };
     let ctx = Context {
         engine,
+        skeleton,
         templates,
         parents,
         pairs,
