@@ -1,4 +1,5 @@
-//! Picks the board's memory map for the target, checks that the golden
+//! Picks the board's memory map for the target (and, on `thumbv8m.main`,
+//! its features: MVE is the M55's board, without it the M33's), checks that the golden
 //! files exist, and computes the workspace capacity the embedded models need
 //! (with the runtime's own `Sizes`, so the static is exactly as large as the
 //! largest embedded model requires).
@@ -8,10 +9,16 @@ use std::path::{Path, PathBuf};
 
 use interaug_runtime::format::{self, Sizes};
 
-fn memory_x(target: &str) -> &'static str {
-    if target.starts_with("thumbv8m") {
+fn memory_x(target: &str, features: &str) -> &'static str {
+    // Rust reports the Cortex-M55's MVE as `neon` on an M-profile target.
+    let mve = features.split(',').any(|f| f == "neon");
+    if target.starts_with("thumbv8m") && mve {
         // mps3-an547 (Cortex-M55): 512 KB ITCM for code, 512 KB DTCM.
         "MEMORY\n{\n  FLASH : ORIGIN = 0x10000000, LENGTH = 512K\n  RAM : ORIGIN = 0x30000000, LENGTH = 512K\n}\n"
+    } else if target.starts_with("thumbv8m") {
+        // mps2-an505 (Cortex-M33, `-C target-cpu=cortex-m33`: DSP, no MVE):
+        // 4 MB of ZBT SRAM at its secure alias for code, 4 MB of SSRAM2/3.
+        "MEMORY\n{\n  FLASH : ORIGIN = 0x10000000, LENGTH = 4M\n  RAM : ORIGIN = 0x38000000, LENGTH = 4M\n}\n"
     } else {
         // mps2-an386 (Cortex-M4F) and mps2-an500 (Cortex-M7): 4 MB each.
         "MEMORY\n{\n  FLASH : ORIGIN = 0x00000000, LENGTH = 4M\n  RAM : ORIGIN = 0x20000000, LENGTH = 4M\n}\n"
@@ -35,7 +42,8 @@ fn need(path: &Path) -> Vec<u8> {
 fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     let target = env::var("TARGET").unwrap_or_default();
-    fs::write(out.join("memory.x"), memory_x(&target)).expect("write memory.x");
+    let features = env::var("CARGO_CFG_TARGET_FEATURE").unwrap_or_default();
+    fs::write(out.join("memory.x"), memory_x(&target, &features)).expect("write memory.x");
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed=build.rs");
 

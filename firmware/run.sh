@@ -6,13 +6,23 @@
 # steps (default: all but nopanic, in this order):
 #   prepare   export the blobs and write the golden cases (host side)
 #   negative  a cases file with one wrong digest must make the firmware fail
-#   build     build golden/paced/bench/kernels (M4/M7 ELF) and the no-panic link check
+#   build     check GUIDE.md's snippets against src/bin/guide.rs; build golden/paced/
+#             bench/kernels/playback/stepbench/guide/unaligned (M4/M7 ELF) and the
+#             no-panic link check
 #   kernels   the kernels' on-target test (assembly vs an i64 reference) on M4 and M7
 #   m4 m7     run the golden cases on mps2-an386 (Cortex-M4F) / mps2-an500 (Cortex-M7)
 #   playback  the golden cases through the step API (Playback, sliced) on the M4
 #   m55       build for thumbv8m.main (Cortex-M55, MVE): kernels and golden on mps3-an547
+#   m33       build for thumbv8m.main with -C target-cpu=cortex-m33 (DSP, no MVE: the
+#             M4/M7 assembly): kernels and golden on mps2-an505
+#   r9        a build with -C target-feature=+reserve-r9: no instruction names r9
+#             (the assembly that does is left out), golden on the M4
+#   stack     the worst-case stack bound of every entry point of each ELF
+#             (stack-bound.py), checked against the depths the runs above measured
 #   nopanic   run the link-checked build (same digests, no log)
 #   paced     the integration example: paced retarget streamed to the UART
+#   guide     GUIDE.md's snippets (src/bin/guide.rs) run on the M4
+#   unaligned UNALIGN_TRP clear: an odd-address blob works; set: the load faults
 #   size      the memory report (arm-none-eabi-size)
 # Any failure exits non-zero. Needs: Debian's rustc-web rust-web-src cargo-web
 # qemu-system-arm gcc-arm-none-eabi binutils-arm-none-eabi, and defmt-print
@@ -22,14 +32,33 @@ cd "$(dirname "$0")"
 export CARGO_TERM_COLOR=never
 # The firmware toolchain: Debian's Rust building core from source, unless
 # INTERAUG_FW_CARGO names another (e.g. "cargo" with a rustup target installed).
+# The default also asks LLVM for each function's frame (`-Z emit-stack-sizes`,
+# a `.stack_sizes` section that changes no code), which the `stack` step
+# cross-checks its own frame sizes against.
 if [ -n "${INTERAUG_FW_CARGO:-}" ]; then
     read -r -a fw_cargo <<<"$INTERAUG_FW_CARGO"
+    emit=""
 else
-    fw_cargo=(env RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 /usr/bin/cargo -Zbuild-std=core)
+    emit='"-Zemit-stack-sizes"'
+    fw_cargo=(env RUSTC=/usr/bin/rustc RUSTC_BOOTSTRAP=1 /usr/bin/cargo -Zbuild-std=core
+        --config "target.thumbv7em-none-eabihf.rustflags=[$emit]")
 fi
+# Target flags of thumbv8m.main beyond .cargo/config.toml's: M55 (as there)
+# and M33, each with `emit`.
+v8m55=(--config "target.thumbv8m.main-none-eabihf.rustflags=[$emit]")
+v8m33=(--config "target.thumbv8m.main-none-eabihf.rustflags=[\"-C\",\"target-cpu=cortex-m33\"${emit:+,$emit}]")
 host_cargo=$(command -v cargo || echo "$HOME/.cargo/bin/cargo")
 elf=target/thumbv7em-none-eabihf/release
 elf55=target/thumbv8m.main-none-eabihf/release
+# The M33 build: the same target as the M55's with another CPU, so its own
+# target folder (the two would otherwise rebuild each other).
+m33_dir=target/m33
+elf33=$m33_dir/thumbv8m.main-none-eabihf/release
+r9_dir=target/r9
+elfr9=$r9_dir/thumbv7em-none-eabihf/release
+# The decoded logs of the runs, read by the `stack` step.
+logs=target/logs
+mkdir -p "$logs"
 # cmu25-paper cases on the boards: the shortest-template case of each task
 # (all 44 cases of cmu25-small run everywhere).
 PAPER_PER_TASK=${INTERAUG_PAPER_PER_TASK:-1}
@@ -47,7 +76,9 @@ step_prepare() {
 }
 
 step_build() {
-    "${fw_cargo[@]}" build --release --features paper --bin golden --bin paced --bin bench --bin kernels --bin playback --bin stepbench
+    # GUIDE.md's firmware snippets are regions of src/bin/guide.rs, built here.
+    python3 guide-snippets.py
+    "${fw_cargo[@]}" build --release --features paper --bin golden --bin paced --bin bench --bin kernels --bin playback --bin stepbench --bin guide --bin unaligned
     # The no-panic link check: links only if no panic path remains (README.md).
     "${fw_cargo[@]}" build --release --features paper,link-check --bin nopanic
     echo "no-panic link check: $elf/nopanic linked, so no panic path remains in the code it calls"
@@ -70,19 +101,65 @@ step_kernels() {
     ./qemu.sh mps2-an386 cortex-m4 "$elf/kernels"
     ./qemu.sh mps2-an500 cortex-m7 "$elf/kernels"
 }
-step_m4() { ./qemu.sh mps2-an386 cortex-m4 "$elf/golden"; }
-step_m7() { ./qemu.sh mps2-an500 cortex-m7 "$elf/golden"; }
+step_m4() { ./qemu.sh mps2-an386 cortex-m4 "$elf/golden" | tee "$logs/m4-golden.log"; }
+step_m7() { ./qemu.sh mps2-an500 cortex-m7 "$elf/golden" | tee "$logs/m7-golden.log"; }
 # The step API: the same digests as the whole-clip tasks, B's second pass
 # equal to the first, with one slice per call, ~1 M work units and no bound.
-step_playback() { ./qemu.sh mps2-an386 cortex-m4 "$elf/playback"; }
+step_playback() { ./qemu.sh mps2-an386 cortex-m4 "$elf/playback" | tee "$logs/m4-playback.log"; }
 
 step_m55() {
     # 512 KB of code memory on this board: cmu25-small only. The kernels'
     # test first (the MVE assembly against an i64 reference), then the
     # golden cases.
-    "${fw_cargo[@]}" build --release --bin golden --bin kernels --target thumbv8m.main-none-eabihf
+    "${fw_cargo[@]}" "${v8m55[@]}" build --release --bin golden --bin kernels --target thumbv8m.main-none-eabihf
     ./qemu.sh mps3-an547 cortex-m55 "$elf55/kernels"
-    ./qemu.sh mps3-an547 cortex-m55 "$elf55/golden"
+    ./qemu.sh mps3-an547 cortex-m55 "$elf55/golden" | tee "$logs/m55-golden.log"
+}
+
+step_m33() {
+    # Cortex-M33 (Armv8-M Mainline with the DSP extension, no MVE): the
+    # runtime's cfg picks the Cortex-M4/M7 assembly, which the kernels'
+    # test checks here against the i64 reference, then the golden cases
+    # (4 MB of code memory: both models, as on the M4).
+    "${fw_cargo[@]}" "${v8m33[@]}" build --release --features paper --bin golden --bin kernels --bin playback \
+        --target thumbv8m.main-none-eabihf --target-dir "$m33_dir"
+    ./qemu.sh mps2-an505 cortex-m33 "$elf33/kernels"
+    ./qemu.sh mps2-an505 cortex-m33 "$elf33/golden" | tee "$logs/m33-golden.log"
+}
+
+step_r9() {
+    # r9 reserved for the platform: the runtime's build script leaves the
+    # assembly that names r9 out (cfg interaug_no_dsp_asm), so no
+    # instruction of the ELF may name r9; the portable kernels give the
+    # same digests (cmu25-small's cases on the M4).
+    "${fw_cargo[@]}" build --release --bin golden --target-dir "$r9_dir" \
+        --config 'target.thumbv7em-none-eabihf.rustflags=["-C", "target-feature=+reserve-r9"]'
+    python3 check-r9.py "$elfr9/golden"
+    ./qemu.sh mps2-an386 cortex-m4 "$elfr9/golden"
+}
+
+step_stack() {
+    # Each ELF's bound, with the depths its run measured (a missing log
+    # leaves that ELF's bounds unchecked against a measurement, not
+    # unbounded).
+    local m=()
+    bound() {
+        local elf=$1; shift
+        m=()
+        for l in "$@"; do [ -s "$logs/$l" ] && m+=(--measured "$logs/$l"); done
+        echo "--- $elf"
+        python3 stack-bound.py "$elf" "${m[@]}" --json "$logs/$(echo "$elf" | tr / _).json"
+    }
+    bound "$elf/golden" m4-golden.log m7-golden.log
+    bound "$elf/playback" m4-playback.log
+    bound "$elf55/golden" m55-golden.log
+    [ -e "$elf33/golden" ] && bound "$elf33/golden" m33-golden.log
+    [ -e "$elf33/playback" ] && bound "$elf33/playback"
+    # The link-checked firmware (no log, no panic path) has no indirect
+    # call left, so its whole program, from the reset handler, is bounded.
+    echo "--- $elf/nopanic, whole program"
+    python3 stack-bound.py "$elf/nopanic" --entry Reset --json "$logs/nopanic-reset.json"
+    return 0
 }
 
 step_paced() {
@@ -94,6 +171,21 @@ step_paced() {
     local bytes; bytes=$(stat -c %s "$out")
     echo "paced: the UART received $bytes bytes"
     [ "$bytes" -eq $((58 * 155)) ] || { echo "paced: expected $((58 * 155)) UART bytes" >&2; return 1; }
+}
+
+# GUIDE.md's snippets, run: the four ways of stepping a retargeting agree.
+step_guide() { ./qemu.sh mps2-an386 cortex-m4 "$elf/guide"; }
+
+# UNALIGN_TRP: clear, an odd-address blob gives the host's digest; set,
+# loading the blob faults (the HardFault exit, 3), as GUIDE.md says.
+step_unaligned() {
+    local rc=0
+    ./qemu.sh mps2-an386 cortex-m4 "$elf/unaligned" || rc=$?
+    if [ "$rc" -ne 3 ]; then
+        echo "unaligned: expected the HardFault exit (3) once UNALIGN_TRP is set, got $rc" >&2
+        return 1
+    fi
+    echo "unaligned: odd-address blob ok with UNALIGN_TRP clear; with it set the load faults, as documented"
 }
 
 # The link-checked build also runs: same digests, with the panic-free handler.
@@ -130,7 +222,7 @@ step_size() {
 }
 
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(prepare negative build kernels m4 m7 playback m55 paced size)
+[ ${#steps[@]} -eq 0 ] && steps=(prepare negative build kernels m4 m7 playback guide unaligned m55 m33 r9 paced stack size)
 for s in "${steps[@]}"; do
     echo "=== firmware/run.sh: $s ==="
     start=$(date +%s)

@@ -1,5 +1,6 @@
-//! The QEMU-specific side: exit codes, HardFault and panic handlers, stack
-//! painting, a SysTick `DelayNs` and the CMSDK UART of the MPS2 boards.
+//! The QEMU-specific side: exit codes, HardFault and panic handlers, the
+//! start-up check of `SCB.CCR.UNALIGN_TRP` ([`init`]), the stack's bounds
+//! in RAM, a SysTick `DelayNs` and the CMSDK UART of the MPS2 boards.
 //! On a real board these come from its HAL; nothing in
 //! [`crate::io`] or the runtime depends on them.
 
@@ -28,6 +29,52 @@ pub fn write0(msg: &core::ffi::CStr) {
     unsafe {
         cortex_m_semihosting::syscall1(0x04, msg.as_ptr() as usize);
     }
+}
+
+/// The System Control Block's Configuration and Control Register.
+const SCB_CCR: usize = 0xE000_ED14;
+/// `CCR.UNALIGN_TRP`: when set, every unaligned `LDR`/`STR`/`LDRH`/`STRH`
+/// faults (`LDRD`/`STRD`/`LDM`/`STM` fault on unaligned addresses whatever
+/// it holds).
+const UNALIGN_TRP: u32 = 1 << 3;
+
+/// Whether `SCB.CCR.UNALIGN_TRP` is set.
+pub fn unaligned_trap() -> bool {
+    // SAFETY: a read of the SCB's CCR, a core register present on every
+    // Armv7-M and Armv8-M core.
+    unsafe { ptr::read_volatile(SCB_CCR as *const u32) & UNALIGN_TRP != 0 }
+}
+
+/// Sets or clears `SCB.CCR.UNALIGN_TRP`.
+pub fn set_unaligned_trap(on: bool) {
+    // SAFETY: read-modify-write of the CCR's one bit; the firmware is
+    // single-threaded and nothing else writes the CCR. The barriers make
+    // the new setting apply to the instructions that follow.
+    unsafe {
+        let v = ptr::read_volatile(SCB_CCR as *const u32);
+        let v = if on {
+            v | UNALIGN_TRP
+        } else {
+            v & !UNALIGN_TRP
+        };
+        ptr::write_volatile(SCB_CCR as *mut u32, v);
+    }
+    cortex_m::asm::dsb();
+    cortex_m::asm::isb();
+}
+
+/// What a board's start-up does before it runs the runtime: the runtime's
+/// compiled code reads the blob's multi-byte fields with plain loads
+/// that may be unaligned (the blob needs no alignment), so
+/// `UNALIGN_TRP` must be clear (its reset value); returns whether it was
+/// set (and is now cleared), for the caller to report. See
+/// `docs/GUIDE.md`, "Unaligned loads".
+pub fn init() -> bool {
+    let was = unaligned_trap();
+    if was {
+        set_unaligned_trap(false);
+    }
+    was
 }
 
 #[exception]
@@ -62,45 +109,20 @@ extern "C" {
     static _stack_start: u32;
 }
 
-const PAINT: u32 = 0x5EED_F00D;
-
 fn stack_bounds() -> (*mut u32, usize) {
     let lo = ptr::addr_of_mut!(__sheap);
     let hi = ptr::addr_of!(_stack_start) as usize;
     (lo, hi)
 }
 
-/// Fills the free stack (from the end of the statics up to 256 bytes below
-/// the current stack pointer) with a pattern; [`stack_used`] later finds
-/// the deepest word overwritten.
-pub fn paint_stack() {
-    let (lo, _) = stack_bounds();
-    let sp = cortex_m::register::msp::read() as usize;
-    let mut p = lo;
-    while (p as usize) + 256 < sp {
-        // SAFETY: [__sheap, sp - 256) is RAM no live object uses.
-        unsafe {
-            ptr::write_volatile(p, PAINT);
-            p = p.add(1);
-        }
-    }
+/// The lowest address the stack may grow to: the end of the statics.
+pub fn stack_floor() -> usize {
+    stack_bounds().0 as usize
 }
 
-/// Bytes of stack used since [`paint_stack`]: from the top of RAM down to
-/// the deepest word that no longer holds the pattern.
-pub fn stack_used() -> usize {
-    let (lo, hi) = stack_bounds();
-    let mut p = lo;
-    while (p as usize) < hi {
-        // SAFETY: reads RAM between the statics and the stack top.
-        let v = unsafe { ptr::read_volatile(p) };
-        if v != PAINT {
-            break;
-        }
-        // SAFETY: stays below the stack top (checked above).
-        p = unsafe { p.add(1) };
-    }
-    hi - p as usize
+/// The top of the stack (`_stack_start`, the end of RAM).
+pub fn stack_top() -> usize {
+    stack_bounds().1
 }
 
 /// Bytes of RAM from the start of the statics to the top of the stack.

@@ -5,7 +5,9 @@
 use core::task::Poll;
 
 use interaug_runtime::digest::Digest;
-use interaug_runtime::{Character, FrameSink, FrameSource, Latents, Playback};
+use interaug_runtime::{Character, Frame, FrameSink, FrameSource, Latents, Playback, TaskError};
+
+use crate::entry;
 
 /// Why a cases file was rejected.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, defmt::Format)]
@@ -300,53 +302,54 @@ impl FrameSource for CaseFrames<'_> {
     }
 }
 
-/// Runs `case` on `model`, handing everything it emits to `sink`.
-pub fn run<S: interaug_runtime::FrameSink>(
+/// Runs `case` on `model`, handing everything it emits to `sink`, through
+/// the out-of-line entry points of [`crate::entry`], each call's stack
+/// depth measured.
+pub fn run(
     model: &crate::FwModel<'_>,
     ws: &mut crate::FwWorkspace,
     case: &Case<'_>,
-    sink: &mut S,
+    sink: &mut Digest,
 ) -> Result<(), interaug_runtime::TaskError> {
     let t = usize::from(case.template);
     let joints = model.sizes().joints;
     match case.task {
-        Task::Generate => model.generate(ws, t, case.latents(), sink),
+        Task::Generate => entry::measure(1, || entry::generate(model, ws, t, case.latents(), sink)),
         Task::Retarget => {
             let mut b_s = [0i16; interaug_runtime::format::MAX_JOINTS];
             let n = (case.b_s.len() / 2).min(b_s.len());
             for (i, v) in b_s.iter_mut().enumerate().take(n) {
                 *v = case.b_s_value(i);
             }
-            model.retarget(
-                ws,
-                t,
-                b_s.get(..n).unwrap_or(&[]),
-                case.b_s_frac,
-                case.latents(),
-                sink,
-            )
+            let b_s = b_s.get(..n).unwrap_or(&[]);
+            entry::measure(2, || {
+                entry::retarget(model, ws, t, b_s, case.b_s_frac, case.latents(), sink)
+            })
         }
         Task::Adapt => {
             let mut src = CaseFrames::new(case, joints);
-            model.adapt(ws, t, &mut src, case.latents(), sink)
+            entry::measure(3, || {
+                entry::adapt(model, ws, t, &mut src, case.latents(), sink)
+            })
         }
     }
 }
 
 /// Runs `case` on `model` through the step API ([`Playback`]): the
 /// start-up with [`Playback::poll_start`] and every frame with
-/// [`Playback::poll_next`], `budget` work units per call. `sink` gets the
+/// [`Playback::poll_next`], `budget` work units per call (each call's
+/// stack depth measured, [`crate::entry`]). `sink` gets the
 /// start-up's outputs (`B_s`, B's frames, `c_B`) and then A's frames of
 /// `next` in order: what [`run`] gives a sink, so a
-/// [`Digest`](interaug_runtime::digest::Digest) there is the host's digest.
+/// [`Digest`] there is the host's digest.
 /// Returns whether B's frames of `next` (the second G-GRU1 pass, or the
 /// source read again) equal the start-up's.
-pub fn play<S: interaug_runtime::FrameSink>(
+pub fn play(
     model: &crate::FwModel<'_>,
     ws: &mut crate::FwWorkspace,
     case: &Case<'_>,
     budget: u32,
-    sink: &mut S,
+    sink: &mut Digest,
 ) -> Result<bool, interaug_runtime::TaskError> {
     let t = usize::from(case.template);
     let joints = model.sizes().joints;
@@ -378,12 +381,12 @@ pub fn play<S: interaug_runtime::FrameSink>(
 }
 
 /// A sink that also hashes B's frames.
-struct Tee<'s, S> {
-    sink: &'s mut S,
+pub struct Tee<'s> {
+    sink: &'s mut Digest,
     b: Digest,
 }
 
-impl<S: FrameSink> FrameSink for Tee<'_, S> {
+impl FrameSink for Tee<'_> {
     fn frame(&mut self, who: Character, t: u32, frame: &[i16]) {
         if who == Character::B {
             self.b.frame(who, t, frame);
@@ -401,21 +404,56 @@ impl<S: FrameSink> FrameSink for Tee<'_, S> {
     }
 }
 
-fn drive<const N16: usize, const N32: usize, F: FrameSource, S: FrameSink>(
-    mut p: Playback<'_, N16, N32, F>,
-    budget: u32,
-    sink: &mut S,
-) -> bool {
+/// The two playback types of [`play`], each stepped through its own
+/// entry points of [`crate::entry`].
+trait Step {
+    fn start(&mut self, budget: u32, sink: &mut Tee<'_>) -> Poll<()>;
+    fn step(&mut self, budget: u32) -> Result<Poll<Frame<'_>>, TaskError>;
+    fn frames(&self) -> u32;
+    fn is_finished(&self) -> bool;
+}
+
+impl Step for entry::FwPlayback<'_> {
+    fn start(&mut self, budget: u32, sink: &mut Tee<'_>) -> Poll<()> {
+        entry::measure(4, || entry::poll_start(self, budget, sink))
+    }
+    fn step(&mut self, budget: u32) -> Result<Poll<Frame<'_>>, TaskError> {
+        entry::measure(6, || entry::poll_next(self, budget))
+    }
+    fn frames(&self) -> u32 {
+        Playback::frames(self)
+    }
+    fn is_finished(&self) -> bool {
+        Playback::is_finished(self)
+    }
+}
+
+impl Step for entry::FwPlaybackAdapt<'_> {
+    fn start(&mut self, budget: u32, sink: &mut Tee<'_>) -> Poll<()> {
+        entry::measure(5, || entry::poll_start_adapt(self, budget, sink))
+    }
+    fn step(&mut self, budget: u32) -> Result<Poll<Frame<'_>>, TaskError> {
+        entry::measure(7, || entry::poll_next_adapt(self, budget))
+    }
+    fn frames(&self) -> u32 {
+        Playback::frames(self)
+    }
+    fn is_finished(&self) -> bool {
+        Playback::is_finished(self)
+    }
+}
+
+fn drive<P: Step>(mut p: P, budget: u32, sink: &mut Digest) -> bool {
     let mut tee = Tee {
         sink,
         b: Digest::new(),
     };
-    while p.poll_start(budget, &mut tee).is_pending() {}
+    while p.start(budget, &mut tee).is_pending() {}
     let first = tee.b;
     let mut again = Digest::new();
     for _ in 0..p.frames() {
         loop {
-            match p.poll_next(budget) {
+            match p.step(budget) {
                 Ok(Poll::Ready(f)) => {
                     if !f.b.is_empty() {
                         again.frame(Character::B, f.t, f.b);

@@ -1,5 +1,5 @@
 //! Board support for running interaug on emulated Cortex-M boards (QEMU's
-//! `mps2-an386`, `mps2-an500`, `mps3-an547`), and the pieces a real
+//! `mps2-an386`, `mps2-an500`, `mps2-an505`, `mps3-an547`), and the pieces a real
 //! integration reuses unchanged:
 //!
 //! - [`golden`]: the golden-cases file written by `interaug golden` (its
@@ -8,6 +8,9 @@
 //! - [`io`]: [`io::FrameWriter`], a [`FrameSink`](interaug_runtime::FrameSink)
 //!   that streams A's frames to any `embedded_io::Write` (a UART, a USB CDC
 //!   port, a ring buffer).
+//! - [`entry`]: the runtime calls as out-of-line functions, the symbols
+//!   whose worst-case stack `stack-bound.py` bounds, and [`entry::measure`],
+//!   which paints the stack below one call to check the bound.
 //! - [`board`]: what is QEMU-specific: exit codes through semihosting, a
 //!   `DelayNs` on SysTick, a CMSDK UART, HardFault and panic handlers, stack
 //!   painting.
@@ -18,6 +21,7 @@
 #![no_std]
 
 pub mod board;
+pub mod entry;
 pub mod golden;
 pub mod io;
 

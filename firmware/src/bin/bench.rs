@@ -113,6 +113,8 @@ fn print_u64(label: &[u8], v: u64) {
 
 #[entry]
 fn main() -> ! {
+    // UNALIGN_TRP clear (docs/GUIDE.md, "Unaligned loads").
+    interaug_firmware::board::init();
     // SAFETY: the only reference to the workspace, taken once here.
     let ws = unsafe { &mut *core::ptr::addr_of_mut!(WORKSPACE) };
     // Window 0: empty, the cost of the markers themselves.

@@ -4,27 +4,29 @@
 #![no_std]
 #![no_main]
 
-use cortex_m_rt::entry;
-use interaug_firmware::board::{exit, paint_stack, stack_region, stack_used};
+use cortex_m_rt::entry as main_entry;
+use interaug_firmware::board::{exit, stack_region};
 use interaug_firmware::golden::{self, Cases};
-use interaug_firmware::{embedded, FwModel, FwWorkspace};
+use interaug_firmware::{embedded, entry, FwWorkspace};
 use interaug_runtime::digest::Digest;
 
 static mut WORKSPACE: FwWorkspace = FwWorkspace::new();
 
-#[entry]
+#[main_entry]
 fn main() -> ! {
-    paint_stack();
+    // UNALIGN_TRP clear (docs/GUIDE.md, "Unaligned loads").
+    interaug_firmware::board::init();
     // SAFETY: the only reference to the workspace, taken once here.
     let ws = unsafe { &mut *core::ptr::addr_of_mut!(WORKSPACE) };
     defmt::info!(
-        "interaug golden: workspace {=usize} bytes (static), stack region {=usize} bytes",
+        "interaug golden: workspace {=usize} bytes (static), stack region {=usize} bytes, a Model value {=usize} bytes",
         FwWorkspace::BYTES,
-        stack_region()
+        stack_region(),
+        core::mem::size_of::<interaug_firmware::FwModel<'static>>()
     );
     let (mut passed, mut failed) = (0u32, 0u32);
     for m in embedded() {
-        let model = match FwModel::from_blob(m.blob) {
+        let model = match entry::measure(0, || entry::from_blob(m.blob)) {
             Ok(model) => model,
             Err(e) => {
                 defmt::error!("{=str}: blob rejected: {}", m.name, e);
@@ -84,10 +86,11 @@ fn main() -> ! {
         }
     }
     defmt::info!(
-        "interaug golden: {=u32} passed, {=u32} failed; stack used {=usize} bytes",
+        "interaug golden: {=u32} passed, {=u32} failed; stack used {=usize} bytes (the deepest measured call, from the top of RAM)",
         passed,
         failed,
-        stack_used()
+        entry::deepest_from_top()
     );
+    entry::log_deepest();
     exit(if failed == 0 && passed > 0 { 0 } else { 1 })
 }

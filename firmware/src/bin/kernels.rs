@@ -428,6 +428,8 @@ fn gates(rng: &mut Rng) -> usize {
 
 #[entry]
 fn main() -> ! {
+    // UNALIGN_TRP clear (docs/GUIDE.md, "Unaligned loads").
+    interaug_firmware::board::init();
     // SAFETY: the only reference to X, taken once here.
     let xbuf = unsafe { &mut *core::ptr::addr_of_mut!(X) };
     let mut rng = Rng(0x1234_5678_9ABC_DEF1);

@@ -48,6 +48,8 @@ fn play_async(model: &FwModel<'_>, ws: &mut FwWorkspace, case: &golden::Case<'_>
 
 #[entry]
 fn main() -> ! {
+    // UNALIGN_TRP clear (docs/GUIDE.md, "Unaligned loads").
+    interaug_firmware::board::init();
     // SAFETY: the only reference to the workspace, taken once here.
     let ws = unsafe { &mut *core::ptr::addr_of_mut!(WORKSPACE) };
     let mut failed = false;

@@ -27,6 +27,8 @@ const CORE_HZ: u32 = 25_000_000;
 
 #[entry]
 fn main() -> ! {
+    // UNALIGN_TRP clear (docs/GUIDE.md, "Unaligned loads").
+    interaug_firmware::board::init();
     // SAFETY: the only reference to the workspace, taken once here.
     let ws = unsafe { &mut *core::ptr::addr_of_mut!(WORKSPACE) };
     let Some(p) = cortex_m::Peripherals::take() else {

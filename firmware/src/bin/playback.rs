@@ -9,10 +9,10 @@
 #![no_std]
 #![no_main]
 
-use cortex_m_rt::entry;
+use cortex_m_rt::entry as main_entry;
 use interaug_firmware::board::exit;
 use interaug_firmware::golden::{self, Cases};
-use interaug_firmware::{embedded, FwModel, FwWorkspace};
+use interaug_firmware::{embedded, entry, FwWorkspace};
 use interaug_runtime::digest::Digest;
 
 static mut WORKSPACE: FwWorkspace = FwWorkspace::new();
@@ -20,13 +20,15 @@ static mut WORKSPACE: FwWorkspace = FwWorkspace::new();
 /// Work units per call, by case index.
 const BUDGETS: [u32; 3] = [1_000_000, 0, u32::MAX];
 
-#[entry]
+#[main_entry]
 fn main() -> ! {
+    // UNALIGN_TRP clear (docs/GUIDE.md, "Unaligned loads").
+    interaug_firmware::board::init();
     // SAFETY: the only reference to the workspace, taken once here.
     let ws = unsafe { &mut *core::ptr::addr_of_mut!(WORKSPACE) };
     let (mut passed, mut failed) = (0u32, 0u32);
     for m in embedded() {
-        let model = match FwModel::from_blob(m.blob) {
+        let model = match entry::measure(0, || entry::from_blob(m.blob)) {
             Ok(model) => model,
             Err(e) => {
                 defmt::error!("{=str}: blob rejected: {}", m.name, e);
@@ -89,5 +91,6 @@ fn main() -> ! {
         passed,
         failed
     );
+    entry::log_deepest();
     exit(if failed == 0 && passed > 0 { 0 } else { 1 })
 }

@@ -118,6 +118,8 @@ fn run<const N16: usize, const N32: usize, S: FrameSource>(
 
 #[entry]
 fn main() -> ! {
+    // UNALIGN_TRP clear (docs/GUIDE.md, "Unaligned loads").
+    interaug_firmware::board::init();
     // SAFETY: the only reference to the workspace, taken once here.
     let ws = unsafe { &mut *core::ptr::addr_of_mut!(WORKSPACE) };
     cm_start();
