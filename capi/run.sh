@@ -131,6 +131,11 @@ link_example() { # <staticlib> <golden dir> <elf> [extra flags]
 step_c() {
     link_example "$out/libinteraug_capi.a" "$golden" "$out/golden-c.elf" -Wl,-Map,"$out/golden-c.map"
     echo "c: $out/golden-c.elf linked with the link-check library: no exported function can reach a panic"
+    # No libc needed: the same link without newlib and libgcc.
+    arm-none-eabi-gcc "${CFLAGS[@]}" -Wa,-I,"$golden" -nostdlib -T "$ex/mps2-an386.ld" -Wl,--gc-sections \
+        -Wl,-z,noexecstack $(keep_api) "$ex/main.c" "$ex/snippet.c" "$ex/board_mps2.c" "$ex/golden.S" \
+        "$out/libinteraug_capi.a" -o "$out/golden-c-nolibc.elf"
+    echo "c: the example also links with -nostdlib (the library needs no libc)"
     if link_example "$out/libinteraug_capi-canary.a" "$golden" "$out/canary.elf" -Wl,-u,interaug_canary \
         >"$out/canary.log" 2>&1; then
         echo "c: the canary linked, so the check cannot see panic paths" >&2
