@@ -121,9 +121,11 @@ static mut FROM_TOP: usize = 0;
 
 const PAINT: u32 = 0xA5C3_5AC3;
 /// Bytes painted below the stack pointer before a measured call: more
-/// than any bound `stack-bound.py` has found (a call that went deeper
-/// would read as using the whole window, and fail the comparison).
-const WINDOW: usize = 48 * 1024;
+/// than any bound `stack-bound.py` has found (under 10 KB; a call that
+/// went deeper would read as using the whole window, and fail the
+/// comparison), and small, since `playback` paints before each of its
+/// thousands of calls.
+const WINDOW: usize = 16 * 1024;
 
 /// Runs `f` (one call of the entry point `NAMES[which]`) with the
 /// `WINDOW` bytes below this function's stack pointer painted, and records
