@@ -18,10 +18,18 @@ import sys
 
 
 def main(elf):
+    attrs = subprocess.run(["arm-none-eabi-readelf", "-A", elf], check=True,
+                           capture_output=True, text=True).stdout
+    m = re.search(r"Tag_CPU_arch: (\S+)", attrs)
+    arch = {"v7E-M": ["-m", "armv7e-m"], "v8-M.mainline": ["-m", "armv8-m.main"],
+            "v8.1-M.mainline": ["-m", "armv8.1-m.main"]}.get(m.group(1) if m else "", [])
     out = subprocess.run(
-        ["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", elf],
+        ["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", *arch, elf],
         check=True, capture_output=True, text=True,
     ).stdout
+    if "<UNDEFINED>" in out:
+        print(f"{elf}: objdump cannot decode some instructions; cannot check r9")
+        return 1
     func, hits, insns = "?", [], 0
     for line in out.splitlines():
         m = re.match(r"^[0-9a-f]+ <(.+)>:$", line)

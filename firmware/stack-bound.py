@@ -11,15 +11,20 @@ Method (firmware/README.md, "Stack bound"):
 
 1. Disassemble the ELF (`arm-none-eabi-objdump -d`). Every function is a
    symbol of the listing; instructions run from its label to the next.
+   The architecture is the ELF's (`Tag_CPU_arch`), so that Armv8.1-M and
+   MVE instructions decode; one that does not decode is an error.
 2. Frame of a function: the sum of **every** stack decrement in its body,
    wherever it is: `push`/`stmdb sp!` (4 bytes a register), `vpush`/
    `vstmdb sp!` (4 per `s`, 8 per `d` register), `sub sp, #n`, and stores
    with a pre-decrement of `sp` (`str r, [sp, #-n]!`). So the prologue and
    every `push` of an inline assembly block are counted, and a block
    inlined several times is counted every time (an over-count, never an
-   under-count). Increments (`pop`, `add sp`) are never subtracted. An
-   instruction that lowers `sp` by a register amount (a variable-length
-   frame), or writes `sp` in any form not listed, is an error.
+   under-count). Increments (`pop`, `add sp`) are never subtracted. A
+   stack realignment (`mov rX, sp; bfc rX, #0, #k; mov sp, rX`) counts
+   2^k - 4 bytes (LLVM's .stack_sizes leaves it out); a `mov sp, rX` with
+   rX from `r7` (an epilogue) counts 0. An instruction that lowers `sp`
+   by a register amount (a variable-length frame), or writes `sp` in any
+   form not listed, is an error.
 3. Cross-check with LLVM: where the ELF holds a `.stack_sizes` section
    (`-Z emit-stack-sizes`, which `run.sh` passes), each function's frame of
    step 2 must be at least LLVM's; a smaller one means a decrement this
@@ -120,8 +125,6 @@ def decrement(mn, ops):
     if writes_sp:
         if base in ("add", "addw", "adds") and re.fullmatch(r"(?:sp,)?sp,#\d+", o):
             return 0  # an increment
-        if base == "mov" and re.fullmatch(r"sp,r\d+", o):
-            return 0  # an epilogue's restore from the frame pointer (r7)
         if base == "sub" and re.fullmatch(r"sp,r7,#\d+", o):
             return 0  # the same, below r7's saved registers
         return None
@@ -130,11 +133,25 @@ def decrement(mn, ops):
     return 0
 
 
-def disassemble(elf):
-    out = subprocess.run(
-        ["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", elf],
+ARCH = {"v7E-M": "armv7e-m", "v8-M.mainline": "armv8-m.main", "v8.1-M.mainline": "armv8.1-m.main"}
+
+
+def objdump(elf):
+    """The disassembly, for the architecture the ELF's build attributes
+    name: without it binutils decodes no Armv8.1-M instruction (CSEL, the
+    MVE set) and prints them as <UNDEFINED>."""
+    attrs = subprocess.run(["arm-none-eabi-readelf", "-A", elf], check=True,
+                           capture_output=True, text=True).stdout
+    m = re.search(r"Tag_CPU_arch: (\S+)", attrs)
+    arch = ["-m", ARCH[m.group(1)]] if m and m.group(1) in ARCH else []
+    return subprocess.run(
+        ["arm-none-eabi-objdump", "-d", "--no-show-raw-insn", *arch, elf],
         check=True, capture_output=True, text=True,
     ).stdout
+
+
+def disassemble(elf):
+    out = objdump(elf)
     funcs = {}  # start -> name
     body = {}  # start -> [(addr, mnemonic, operands)]
     cur = None
@@ -144,6 +161,10 @@ def disassemble(elf):
             cur = int(m.group(1), 16)
             funcs[cur] = m.group(2)
             body[cur] = []
+            continue
+        if cur is not None and "<UNDEFINED>" in line:
+            a = re.match(r"^\s*([0-9a-f]+):", line)
+            body[cur].append((int(a.group(1), 16) if a else 0, "undefined", "UNDEFINED"))
             continue
         m = INSN.match(line)
         if m and cur is not None:
@@ -205,7 +226,44 @@ def analyse(elf):
         total = 0
         cs, ind, unk = set(), [], []
         end = starts[bisect.bisect_right(starts, s)] if bisect.bisect_right(starts, s) < len(starts) else None
+        regdef = {}  # what each register last held: "sp", ("aligned", k), "fp", or other
         for addr, mn, ops in body[s]:
+            if "UNDEFINED" in ops or mn == "undefined":
+                unk.append(f"{addr:x}: an instruction objdump cannot decode")
+                continue
+            o = ops.replace(" ", "")
+            m = re.fullmatch(r"sp,(r\d+|ip|fp|sl|sb)", o)
+            if mn.split(".")[0] == "mov" and m:
+                held = regdef.get(m.group(1))
+                if isinstance(held, tuple):
+                    # Stack realignment (`mov rX, sp; bfc rX, #0, #k; mov
+                    # sp, rX`, for over-aligned locals): sp drops by up to
+                    # 2^k - 4 bytes (it is at least 4-byte aligned), which
+                    # LLVM's .stack_sizes leaves out.
+                    total += (1 << held[1]) - 4
+                elif held != "fp":
+                    unk.append(f"{addr:x}: {mn} {ops} (sp from a register not derived from r7)")
+                continue
+            branch = BRANCH.match(mn) or CB.match(mn) or mn.startswith(("bx", "le", "wls", "dls"))
+            writes = not branch and not mn.startswith(("st", "vst", "cmp", "cmn", "tst", "teq", "push"))
+            dest = o.split(",")[0]
+            if writes and re.fullmatch(r"r\d+|ip|fp|sl|sb|lr", dest):
+                base = mn.split(".")[0]
+                if base == "mov" and o == dest + ",sp":
+                    regdef[dest] = "sp"
+                elif base == "bfc" and regdef.get(dest) == "sp" and re.fullmatch(re.escape(dest) + r",#0,#\d+", o):
+                    regdef[dest] = ("aligned", int(o.split("#")[-1]))
+                elif base in ("sub", "add", "subw", "addw") and re.fullmatch(re.escape(dest) + r",r7,#\d+", o):
+                    regdef[dest] = "fp"
+                else:
+                    regdef[dest] = None
+            if writes:
+                # Second destinations (LDRD, long multiplies) and register
+                # lists (LDM, POP): whatever they held is gone.
+                if mn.startswith(("ldrd", "ldrexd", "umull", "smull", "umlal", "smlal", "smlald", "smlsld", "lsll", "lsrl", "asrl")):
+                    regdef[o.split(",")[1] if "," in o else ""] = None
+                for r in re.findall(r"\b(r\d+|ip|fp|sl|sb|lr)\b", ops[ops.find("{"):ops.find("}")] if "{" in ops else ""):
+                    regdef[r] = None
             d = decrement(mn, ops)
             if d is None:
                 unk.append(f"{addr:x}: {mn} {ops}")
