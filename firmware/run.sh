@@ -129,7 +129,7 @@ step_m33() {
 
 step_r9() {
     # r9 reserved for the platform: the runtime's build script leaves the
-    # assembly that names r9 out (cfg interaug_no_dsp_asm), so no
+    # assembly that names r9 out (cfg interaug_no_arm_asm), so no
     # instruction of the ELF may name r9; the portable kernels give the
     # same digests (cmu25-small's cases on the M4).
     "${fw_cargo[@]}" build --release --bin golden --target-dir "$r9_dir" \

@@ -1,15 +1,16 @@
-//! Sets `cfg(interaug_no_dsp_asm)`, which keeps the Cortex-M4/M7/M33 DSP
-//! assembly (`src/kernels/cortex_m.rs`, `cortex_m_gates.rs`) out of the
-//! build, when the target flags reserve `r9`: its fused blocks name `r9`,
+//! Sets `cfg(interaug_no_arm_asm)`, which keeps the Arm assembly (the
+//! Cortex-M4/M7/M33 DSP kernels of `src/kernels/cortex_m.rs` and
+//! `cortex_m_gates.rs`, the Cortex-M55 MVE kernels of `mve.rs`) out of the
+//! build, when the target flags reserve `r9`: blocks of both name `r9`,
 //! which `-C target-feature=+reserve-r9` and the RWPI relocation models
 //! keep for the platform (`docs/GUIDE.md`, "r9"). Rust has no `cfg` for
 //! either, so this reads the flags cargo passes to the compiler. Building
-//! with `--cfg interaug_no_dsp_asm` does the same by hand. The portable
+//! with `--cfg interaug_no_arm_asm` does the same by hand. The portable
 //! kernels that run instead give the same integers.
 use std::env;
 
 fn main() {
-    println!("cargo::rustc-check-cfg=cfg(interaug_no_dsp_asm)");
+    println!("cargo::rustc-check-cfg=cfg(interaug_no_arm_asm)");
     println!("cargo::rerun-if-changed=build.rs");
     println!("cargo::rerun-if-env-changed=CARGO_ENCODED_RUSTFLAGS");
     let flags = env::var("CARGO_ENCODED_RUSTFLAGS").unwrap_or_default();
@@ -19,6 +20,6 @@ fn main() {
             || f.contains("relocation-model=ropi-rwpi")
     });
     if r9_reserved {
-        println!("cargo::rustc-cfg=interaug_no_dsp_asm");
+        println!("cargo::rustc-cfg=interaug_no_arm_asm");
     }
 }

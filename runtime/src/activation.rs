@@ -155,7 +155,7 @@ pub(crate) const UNIFORM_STEPS: usize = (Y_SAT as usize >> 6) + 1;
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     )),
     allow(dead_code)
 )]

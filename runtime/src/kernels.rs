@@ -69,8 +69,8 @@ use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64};
 ///   `target-cpu=cortex-m33`), the MVE assembly on Cortex-M55, chosen by
 ///   `cfg` as before (an MCU build is for one core). A build whose flags
 ///   reserve `r9` (`+reserve-r9`, an `rwpi` relocation model), or that sets
-///   `--cfg interaug_no_dsp_asm`, leaves the DSP assembly out (its fused
-///   blocks name `r9`; `build.rs`) and runs the portable kernels.
+///   `--cfg interaug_no_arm_asm`, leaves the DSP and MVE assembly out
+///   (blocks of both name `r9`; `build.rs`) and runs the portable kernels.
 /// - Anything else runs [`KernelSet::Portable`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[non_exhaustive]
@@ -88,7 +88,8 @@ pub enum KernelSet {
     /// The Cortex-M4/M7 `SMLAD`/`SXTB16` assembly (Arm with the DSP
     /// extension, no MVE, `r9` not reserved; chosen at compile time).
     CortexMDsp,
-    /// The Cortex-M55 MVE (Helium) assembly (chosen at compile time).
+    /// The Cortex-M55 MVE (Helium) assembly (`r9` not reserved; chosen at
+    /// compile time).
     CortexMMve,
 }
 
@@ -180,13 +181,14 @@ const BUILD_SET: KernelSet = if cfg!(all(
     target_arch = "arm",
     target_feature = "dsp",
     not(target_feature = "neon"),
-    not(interaug_no_dsp_asm)
+    not(interaug_no_arm_asm)
 )) {
     KernelSet::CortexMDsp
 } else if cfg!(all(
     target_arch = "arm",
     target_feature = "mclass",
-    target_feature = "neon"
+    target_feature = "neon",
+    not(interaug_no_arm_asm)
 )) {
     KernelSet::CortexMMve
 } else {
@@ -205,7 +207,7 @@ mod cpu;
     target_arch = "arm",
     target_feature = "dsp",
     not(target_feature = "neon"),
-    not(interaug_no_dsp_asm)
+    not(interaug_no_arm_asm)
 ))]
 mod cortex_m;
 
@@ -216,7 +218,7 @@ mod cortex_m;
     target_arch = "arm",
     target_feature = "dsp",
     not(target_feature = "neon"),
-    not(interaug_no_dsp_asm)
+    not(interaug_no_arm_asm)
 ))]
 mod cortex_m_gates;
 
@@ -227,7 +229,8 @@ mod cortex_m_gates;
 #[cfg(all(
     target_arch = "arm",
     target_feature = "mclass",
-    target_feature = "neon"
+    target_feature = "neon",
+    not(interaug_no_arm_asm)
 ))]
 mod mve;
 
@@ -268,7 +271,7 @@ const CHANNEL_BLOCK: usize = if cfg!(all(
     target_arch = "arm",
     target_feature = "dsp",
     not(target_feature = "neon"),
-    not(interaug_no_dsp_asm)
+    not(interaug_no_arm_asm)
 )) {
     4
 } else {
@@ -315,7 +318,7 @@ pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     let (packed, out) = {
         let done = cortex_m::unpack_i8_groups(packed, out);
@@ -329,7 +332,8 @@ pub fn unpack_i8_row(packed: &[u8], out: &mut [i16]) {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     ))]
     let (packed, out) = {
         let done = mve::unpack_i8_groups(packed, out);
@@ -373,7 +377,8 @@ pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     ))]
     if mve::decode_i16_row(bytes, out) {
         return;
@@ -382,14 +387,14 @@ pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     cortex_m::decode_i16_row(bytes, out);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     )))]
     {
         let (pairs, _) = bytes.as_chunks::<2>();
@@ -445,7 +450,7 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     if cortex_m::dot_rows_w8(w, x, sums) {
         return true;
@@ -453,7 +458,8 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     ))]
     if mve::dot_rows_w8(w, x, sums) {
         return true;
@@ -482,7 +488,8 @@ pub fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
 pub const MVE: bool = cfg!(all(
     target_arch = "arm",
     target_feature = "mclass",
-    target_feature = "neon"
+    target_feature = "neon",
+    not(interaug_no_arm_asm)
 ));
 
 /// The requantization of one output channel over `i32` sums, where the
@@ -511,13 +518,15 @@ pub fn requantize_i32(
     #[cfg(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     ))]
     return mve::requantize_i32(sums, b, m, s, relu, out, stride);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     )))]
     {
         let _ = (sums, b, m, s, relu, out, stride);
@@ -533,7 +542,7 @@ pub const PAIRED_ROWS: bool = cfg!(all(
     target_arch = "arm",
     target_feature = "dsp",
     not(target_feature = "neon"),
-    not(interaug_no_dsp_asm)
+    not(interaug_no_arm_asm)
 ));
 
 /// Widens two packed `i8` rows of `d = min(row0.len(), row1.len())`
@@ -550,7 +559,7 @@ pub fn unpack_i8_rows2(row0: &[u8], row1: &[u8], out: &mut [i16]) -> bool {
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     if cortex_m::unpack_i8_rows2(row0, row1, d, out) {
         return true;
@@ -589,7 +598,7 @@ pub fn dot2_rows_w8_i32(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     if cortex_m::dot2_rows_w8(w2, x, d, sums0, sums1) {
         return true;
@@ -799,7 +808,7 @@ pub fn pair_requant_w8(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     if let Some(ok) = cortex_m::pair_requant_w8(rows2, d, x, n, q, relu, out, at, stride, w2) {
         return ok;
@@ -855,7 +864,7 @@ pub fn pairs_requant_w8(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     {
         // The whole batch in one block where every pair applies; the
@@ -1015,14 +1024,14 @@ pub fn pair_requant_w16(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     let first = cortex_m::pair_requant_w16(rows2, d, x, n, q, relu, out, at, stride).unwrap_or(0);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     )))]
     let first = 0;
     let w = |row: &[u8], k: usize| i64::from(read_le_i16(row, k));
@@ -1067,7 +1076,7 @@ pub fn pairs_requant_w16(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     {
         // The whole batch in one block where every pair applies; the
@@ -1105,7 +1114,7 @@ pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     if cortex_m::dot_rows_w16(w, x, sums) {
         return;
@@ -1136,13 +1145,15 @@ pub fn dot_rows_w16_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     ))]
     return mve::dot_rows_w16_i32(w, x, sums);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     )))]
     {
         let _ = (w, x, sums);
@@ -1159,13 +1170,15 @@ pub fn sigmoid_add_q11(a: &mut [i16], b: &[i16]) -> bool {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     ))]
     return mve::sigmoid_add_q11(a, b);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     )))]
     {
         let _ = (a, b);
@@ -1183,13 +1196,15 @@ pub fn tanh_gate_q11(c: &mut [i16], x: &[i16], r: &[i16]) -> bool {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     ))]
     return mve::tanh_gate_q11(c, x, r);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     )))]
     {
         let _ = (c, x, r);
@@ -1207,13 +1222,15 @@ pub fn state_update_q15(h: &mut [i16], u: &[i16], c: &[i16]) -> bool {
     #[cfg(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     ))]
     return mve::state_update_q15(h, u, c);
     #[cfg(not(all(
         target_arch = "arm",
         target_feature = "mclass",
-        target_feature = "neon"
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
     )))]
     {
         let _ = (h, u, c);
@@ -1462,7 +1479,7 @@ pub fn requant_block(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16])
     target_arch = "arm",
     target_feature = "dsp",
     not(target_feature = "neon"),
-    not(interaug_no_dsp_asm)
+    not(interaug_no_arm_asm)
 ))]
 use cortex_m_gates as gate_prefix;
 
@@ -1488,7 +1505,7 @@ mod gate_prefix {
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ),
     target_arch = "x86_64"
 )))]
@@ -1742,7 +1759,7 @@ trait Acc: Copy + Default {
         not(all(
             target_arch = "arm",
             target_feature = "dsp",
-            any(target_feature = "neon", not(interaug_no_dsp_asm))
+            any(target_feature = "neon", not(interaug_no_arm_asm))
         )),
         allow(dead_code)
     )]
@@ -1799,7 +1816,7 @@ impl Acc for i64 {
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     )),
     allow(unused_variables)
 )]
@@ -1817,7 +1834,7 @@ fn adjacency_row<T: Acc>(
         target_arch = "arm",
         target_feature = "dsp",
         not(target_feature = "neon"),
-        not(interaug_no_dsp_asm)
+        not(interaug_no_arm_asm)
     ))]
     if T::NARROW {
         if cortex_m::adjacency_row8(a_row, l1, h, d, frac_bits, out_row)
@@ -1835,7 +1852,7 @@ fn adjacency_row<T: Acc>(
             target_arch = "arm",
             target_feature = "dsp",
             not(target_feature = "neon"),
-            not(interaug_no_dsp_asm)
+            not(interaug_no_arm_asm)
         ))]
         if T::NARROW {
             if let Some(v) = cortex_m::adjacency_block4(a_row, h, d, c0) {
@@ -1848,7 +1865,8 @@ fn adjacency_row<T: Acc>(
         #[cfg(all(
             target_arch = "arm",
             target_feature = "mclass",
-            target_feature = "neon"
+            target_feature = "neon",
+            not(interaug_no_arm_asm)
         ))]
         if T::NARROW && mve::adjacency_block16(a_row, h, d, c0, frac_bits, out_block) {
             continue;
@@ -1856,7 +1874,8 @@ fn adjacency_row<T: Acc>(
         #[cfg(all(
             target_arch = "arm",
             target_feature = "mclass",
-            target_feature = "neon"
+            target_feature = "neon",
+            not(interaug_no_arm_asm)
         ))]
         if !T::NARROW && mve::adjacency_block16_wide(a_row, h, d, c0, frac_bits, out_block) {
             continue;

@@ -7,7 +7,7 @@
 //! Cortex-M33, where `firmware/run.sh m33` tests them), and not where `r9`
 //! is reserved: the fused blocks below name `r9`, which LLVM accepts even
 //! under `+reserve-r9` and would then overwrite, so the crate's `build.rs`
-//! sets `cfg(interaug_no_dsp_asm)` for such flags. Everywhere else the
+//! sets `cfg(interaug_no_arm_asm)` for such flags. Everywhere else the
 //! portable kernels of [`super`] run. Each function here computes
 //! **exactly the integer** of its portable twin (the golden digests on the
 //! QEMU boards check it end to end, `firmware/run.sh m4 m7`), so a blob

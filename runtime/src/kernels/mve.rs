@@ -4,7 +4,10 @@
 //!
 //! Built only for 32-bit Arm M-profile cores with MVE (`thumbv8m.main` with
 //! `-C target-cpu=cortex-m55`, which Rust reports as `target_feature =
-//! "neon"`); everywhere else the portable kernels of [`super`] run. Each
+//! "neon"`), and not where `r9` is reserved: several blocks name `r9`, so
+//! the crate's `build.rs` sets `cfg(interaug_no_arm_asm)` under
+//! `+reserve-r9` or an `rwpi` relocation model; everywhere else the
+//! portable kernels of [`super`] run. Each
 //! function here computes **exactly the integer** of its portable twin (the
 //! golden digests on QEMU's `mps3-an547` check it end to end, `firmware/run.sh
 //! m55`, and `firmware/src/bin/kernels.rs` each kernel against an `i64`
