@@ -215,7 +215,7 @@ def cpu_name():
 
 BUDGET_MIN = {  # training minutes per split (one torch thread each)
     "cmu25-small": {"random": 45, "cross-scale": 6, "cross": 5},
-    "cmu25-paper": {"random": 120, "cross-scale": 8, "cross": 6},
+    "cmu25-paper": {"random": 200, "cross-scale": 8, "cross": 6},
 }
 
 
@@ -240,16 +240,29 @@ def budget_for(name, split, override):
 #: what REPORT.md must say about a model's training beyond the table (sittings that ran an
 #: older recipe, for instance)
 TRAINING_NOTES = {
-    "cmu25-paper": ["The random-split model trained in four sittings: 60.0 minutes of wall-clock "
-                    "time (21 epochs, a 60-minute schedule) without the start-up and acceleration "
-                    "terms of `model.motion_loss` (W_START, W_ACC), then with them: 19.0 minutes "
-                    "of wall-clock time on a 160-minute schedule, 11.1 CPU minutes on a "
-                    "130-minute one, and CPU time up to the final 120-minute budget (the budget "
-                    "was cut to fit the session). A run from scratch uses the current recipe "
-                    "throughout and counts CPU time."],
+    "cmu25-paper": ["The random-split model trained in seven sittings: 60.0 minutes of "
+                    "wall-clock time (21 epochs, a 60-minute schedule) without the start-up and "
+                    "acceleration terms of `model.motion_loss` (W_START, W_ACC), then with them: "
+                    "19.0 minutes of wall-clock time on a 160-minute schedule, 11.1 CPU minutes "
+                    "on a 130-minute one, CPU time up to 120 minutes on a 120-minute one (33 "
+                    "epochs), 38.8 CPU minutes on a 200-minute one, CPU time up to 180 minutes on "
+                    "a 180-minute one (52 epochs), and the last 20 minutes of a 200-minute budget "
+                    "in the frozen-BatchNorm phase (`train.BN_FREEZE_SHARE`, its own cosine from "
+                    "`train.FREEZE_LR`). Each budget was cut to fit its session; a resumed run "
+                    "takes the learning rate of the new schedule at the time already used. At "
+                    "180 minutes, before the frozen-BatchNorm phase, the test clips gave E_r "
+                    "4.77, E_r of A 4.93, E_r of B 4.61, E_b 1.21 and JPD 7.87 mm (at 120 "
+                    "minutes 4.55, 4.08, 5.01, 1.21, 7.01): longer training alone moved A further "
+                    "from its targets. A run from scratch uses the current recipe throughout and "
+                    "counts CPU time."],
     "cmu25-small": ["The random-split model trained in two sittings: 20.3 minutes of wall-clock "
                     "time (on a machine shared with other jobs, so fewer steps than 20.3 CPU "
-                    "minutes), then CPU time of the training process up to the budget."],
+                    "minutes), then CPU time of the training process up to the budget. It was "
+                    "trained before the frozen-BatchNorm phase (`train.BN_FREEZE_SHARE`) was part "
+                    "of the recipe; for this model the phase matters little (A's E_r on the test "
+                    "clips, c_B from the target motions, is 2.32 mm with the saved running "
+                    "statistics and 2.22 mm with training-mode batch statistics), and a run from "
+                    "scratch includes it."],
 }
 
 

@@ -98,6 +98,18 @@ def _step(model, opt, ds, ids, templates, parents, by_template, rng):
 
 LR = 1e-3
 LR_END = 3e-5
+#: share of the budget at its end that trains with ST-GCN3's BatchNorm in inference mode
+#: (running statistics fixed, as the saved weights and every implementation use them).
+#: Before it, a batch holds one template (plus BN_OTHERS clips of each other one), so
+#: BatchNorm normalises with batch statistics that lean towards that template, and G-GRU2
+#: learns on a c_B that inference never produces. On cmu25-paper after 180 minutes, A's
+#: E_r on the test clips (c_B from the target motions) was 2.20 mm with training-mode
+#: batch statistics and 4.99 mm with the running statistics (the template's: 3.43 mm).
+#: Recomputing the running statistics over the training clips made it worse (5.71 mm):
+#: the network has to learn to work with fixed ones.
+BN_FREEZE_SHARE = 0.1
+#: peak learning rate of the frozen-BatchNorm phase (its own cosine to LR_END)
+FREEZE_LR = 3e-4
 #: share of the budget spent on the uniform scalings only (before the full mix)
 WARMUP_SHARE = 0.15
 
@@ -168,15 +180,29 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
     by_template = {}
     for i in train_idx:
         by_template.setdefault(ds["template"][i], []).append(i)
+    freeze_at = (1.0 - BN_FREEZE_SHARE) * budget_s
+
+    def lr_now():
+        if elapsed() < freeze_at:
+            return _lr(elapsed() / budget_s, lr)
+        return _lr((elapsed() - freeze_at) / max(budget_s - freeze_at, 1e-9), min(FREEZE_LR, lr))
+
     while elapsed() < budget_s:
         warm = elapsed() < WARMUP_SHARE * budget_s
+        frozen = elapsed() >= freeze_at
         # warm-up on the uniform scalings only: on the full mix the decoders first settle on
         # the template (most clips change one bone a little) and are slow to leave it
         model.train()
+        if frozen:
+            for m in model.stgcn3.modules():
+                if isinstance(m, torch.nn.BatchNorm1d):
+                    m.eval()
         tot, nb = 0.0, 0
         for ids in _batches(uniform_idx if warm else train_idx, ds, BATCH, rng):
+            if not frozen and elapsed() >= freeze_at:
+                break   # the frozen-BatchNorm phase starts with a new epoch
             for g in opt.param_groups:
-                g["lr"] = _lr(elapsed() / budget_s, lr)
+                g["lr"] = lr_now()
             tot += _step(model, opt, ds, ids, templates, parents, by_template, rng)
             nb += 1
             if time.time() - last_ck > checkpoint_every_s:
@@ -187,8 +213,9 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
         epoch += 1
         warm_epochs += warm
         history.append(tot / max(nb, 1))
-        log(f"[{cfg['name']}] {'warm-up ' if warm else ''}epoch {epoch} loss {history[-1]:.5f} "
-            f"lr {_lr(elapsed() / budget_s, lr):.1e} ({elapsed():.0f} / {budget_s:.0f} s); "
+        log(f"[{cfg['name']}] {'warm-up ' if warm else ''}{'frozen-BN ' if frozen else ''}"
+            f"epoch {epoch} loss {history[-1]:.5f} "
+            f"lr {lr_now():.1e} ({elapsed():.0f} / {budget_s:.0f} s); "
             f"{_probe(model, cfg, templates)}")
     save()
     model.eval()
