@@ -7,8 +7,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
+
+mod common;
+use common::{interaug, ok, refused};
 
 use interaug_exporter::bvh::{self, Bvh, Skeleton, CMU_UNIT_M};
 use interaug_exporter::files::{ModelDir, Traces, TRACES_FILE};
@@ -362,33 +364,6 @@ fn twist_is_kept_from_the_template() {
     assert_eq!(checked, 18 * out.frames.len(), "joints with one child bone");
     println!("rotation against template rotation × swing: max element error {worst:.2e}");
     assert!(worst < 1e-6, "rotation against the swing: {worst}");
-}
-
-fn interaug(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_interaug"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(out: &Output) -> String {
-    assert!(
-        out.status.success(),
-        "exit {:?}: {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout.clone()).unwrap()
-}
-
-fn refused(out: &Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(
-        err.starts_with("error: ") && !err.contains("panicked"),
-        "{err}"
-    );
-    err
 }
 
 fn tmp_dir(name: &str) -> PathBuf {
