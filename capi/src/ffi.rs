@@ -297,6 +297,17 @@ pub fn to_fixed(x: f32, frac: u8) -> i16 {
     v.clamp(-32768, 32767) as i16
 }
 
+/// The fraction bits of G-GRU1's condition, the format of the bone scales
+/// that the float start functions convert to; a value `to_fixed` cannot
+/// use is `INTERAUG_ERR_ARGUMENT`.
+fn scale_frac(slot: &ModelSlot) -> Result<u8, interaug_status> {
+    let frac = slot.model.tensors().ggru1.cond_frac;
+    if frac > 15 {
+        return Err(INTERAUG_ERR_ARGUMENT);
+    }
+    Ok(frac)
+}
+
 /// Millimetres per `i16` step at `frac` fraction bits of a metre: exact in
 /// `f32` (`125 · 2^(3 − frac)`), and so is its product with any `i16`.
 fn mm_per_step(frac: u8) -> f32 {
@@ -923,10 +934,7 @@ pub unsafe extern "C" fn interaug_playback_retarget(
         if count != bones {
             return Err(INTERAUG_ERR_BONE_SCALES);
         }
-        let frac = slot.model.tensors().ggru1.cond_frac;
-        if frac > 15 {
-            return Err(INTERAUG_ERR_ARGUMENT);
-        }
+        let frac = scale_frac(slot)?;
         let mut q = [0i16; MAX_JOINTS];
         for (i, d) in q.iter_mut().enumerate().take(count) {
             // SAFETY: `i < count`, readable for `count` values (the
@@ -978,11 +986,8 @@ pub unsafe extern "C" fn interaug_playback_retarget_uniform(
         if !scale.is_finite() {
             return Err(INTERAUG_ERR_ARGUMENT);
         }
+        let frac = scale_frac(slot)?;
         let m = &slot.model;
-        let frac = m.tensors().ggru1.cond_frac;
-        if frac > 15 {
-            return Err(INTERAUG_ERR_ARGUMENT);
-        }
         let tpl = m
             .template(template_index as usize)
             .ok_or(INTERAUG_ERR_TEMPLATE)?;
