@@ -13,8 +13,20 @@ fn memory_x(target: &str, features: &str) -> &'static str {
     // Rust reports the Cortex-M55's MVE as `neon` on an M-profile target.
     let mve = features.split(',').any(|f| f == "neon");
     if target.starts_with("thumbv8m") && mve {
-        // mps3-an547 (Cortex-M55): 512 KB ITCM for code, 512 KB DTCM.
-        "MEMORY\n{\n  FLASH : ORIGIN = 0x10000000, LENGTH = 512K\n  RAM : ORIGIN = 0x30000000, LENGTH = 512K\n}\n"
+        // mps3-an547 (Cortex-M55): 512 KB ITCM for code, 512 KB DTCM, and
+        // the blobs and cases files (`.interaug_blobs`, see `include_aligned!`)
+        // in the 8 MB QSPI flash, memory-mapped read-only at 0x28000000
+        // (0x38000000 is its secure alias, where the firmware runs): the
+        // runtime reads a blob in place, so it may live outside code memory,
+        // and cmu25-paper's (~1.06 MB) does not fit the ITCM.
+        concat!(
+            "MEMORY\n{\n  FLASH : ORIGIN = 0x10000000, LENGTH = 512K\n",
+            "  RAM : ORIGIN = 0x30000000, LENGTH = 512K\n",
+            "  QSPI : ORIGIN = 0x38000000, LENGTH = 8M\n}\n",
+            "SECTIONS\n{\n  .interaug_blobs : ALIGN(4)\n  {\n",
+            "    *(.interaug_blobs .interaug_blobs.*);\n    . = ALIGN(4);\n",
+            "  } > QSPI\n}\nINSERT AFTER .rodata;\n"
+        )
     } else if target.starts_with("thumbv8m") {
         // mps2-an505 (Cortex-M33, `-C target-cpu=cortex-m33`: DSP, no MVE):
         // 4 MB of ZBT SRAM at its secure alias for code, 4 MB of SSRAM2/3.
@@ -43,7 +55,14 @@ fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     let target = env::var("TARGET").unwrap_or_default();
     let features = env::var("CARGO_CFG_TARGET_FEATURE").unwrap_or_default();
-    fs::write(out.join("memory.x"), memory_x(&target, &features)).expect("write memory.x");
+    let memory = memory_x(&target, &features);
+    fs::write(out.join("memory.x"), memory).expect("write memory.x");
+    // Where the memory map has a region for them, `include_aligned!` puts
+    // the embedded files in their own section (`.interaug_blobs`).
+    println!("cargo:rustc-check-cfg=cfg(interaug_blob_section)");
+    if memory.contains(".interaug_blobs") {
+        println!("cargo:rustc-cfg=interaug_blob_section");
+    }
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed=build.rs");
 

@@ -108,10 +108,10 @@ step_m7() { ./qemu.sh mps2-an500 cortex-m7 "$elf/golden" | tee "$logs/m7-golden.
 step_playback() { ./qemu.sh mps2-an386 cortex-m4 "$elf/playback" | tee "$logs/m4-playback.log"; }
 
 step_m55() {
-    # 512 KB of code memory on this board: cmu25-small only. The kernels'
-    # test first (the MVE assembly against an i64 reference), then the
-    # golden cases.
-    "${fw_cargo[@]}" "${v8m55[@]}" build --release --bin golden --bin kernels --target thumbv8m.main-none-eabihf
+    # The kernels' test first (the MVE assembly against an i64 reference),
+    # then the golden cases of both models: code in the board's 512 KB ITCM,
+    # the blobs and cases files in its 8 MB QSPI flash (build.rs).
+    "${fw_cargo[@]}" "${v8m55[@]}" build --release --features paper --bin golden --bin kernels --target thumbv8m.main-none-eabihf
     ./qemu.sh mps3-an547 cortex-m55 "$elf55/kernels"
     ./qemu.sh mps3-an547 cortex-m55 "$elf55/golden" | tee "$logs/m55-golden.log"
 }

@@ -61,11 +61,18 @@ pub type FwWorkspace = interaug_runtime::Workspace<N16, N32>;
 pub struct Aligned<const N: usize>(pub [u8; N]);
 
 /// Embeds a file with 4-byte alignment as a `&'static [u8]`.
+///
+/// On a board whose code memory is too small for the blobs (`mps3-an547`:
+/// 512 KB of ITCM), `build.rs` sets `interaug_blob_section` and its memory
+/// map places the section `.interaug_blobs` in a read-only data region
+/// (there the QSPI flash); elsewhere the file is ordinary `.rodata` in
+/// flash. The runtime reads the blob where it lies, so nothing else changes.
 #[macro_export]
 macro_rules! include_aligned {
     ($path:expr) => {{
-        static DATA: &$crate::Aligned<{ include_bytes!($path).len() }> =
-            &$crate::Aligned(*include_bytes!($path));
+        #[cfg_attr(interaug_blob_section, link_section = ".interaug_blobs")]
+        static DATA: $crate::Aligned<{ include_bytes!($path).len() }> =
+            $crate::Aligned(*include_bytes!($path));
         DATA.0.as_slice()
     }};
 }
