@@ -283,6 +283,12 @@ struct AugmentArgs {
     /// Print the shard's motions (index, name, spec line) and exit.
     #[arg(long)]
     list: bool,
+    /// Remove --out's lock even if its holder may still run: only when that
+    /// run is known to be gone (a lock of a run that is gone from this host,
+    /// or whose heartbeat stopped 10 min ago, is taken over without it;
+    /// docs/AUGMENT.md, "One run per folder").
+    #[arg(long)]
+    break_lock: bool,
     /// The task: retarget (default) or generate.
     #[arg(long)]
     task: Option<String>,
@@ -323,6 +329,11 @@ enum AugmentCommand {
         /// The merged folder (new or empty).
         #[arg(long)]
         out: PathBuf,
+        /// Remove --out's lock even if its holder may still run (only when
+        /// that run is known to be gone; docs/AUGMENT.md, "One run per
+        /// folder").
+        #[arg(long)]
+        break_lock: bool,
     },
 }
 
@@ -438,8 +449,13 @@ fn run(cli: Cli) -> Result<(), Error> {
 
 fn augment(a: AugmentArgs) -> Result<(), Error> {
     use interaug_exporter::augment::{self, spec, Format, Shard, SpecInput};
-    if let Some(AugmentCommand::Merge { dirs, out }) = a.merge {
-        let s = augment::merge(&dirs, &out)?;
+    if let Some(AugmentCommand::Merge {
+        dirs,
+        out,
+        break_lock,
+    }) = a.merge
+    {
+        let s = augment::merge(&dirs, &out, break_lock)?;
         println!(
             "merged {} shards: {} motions, {} files into {}",
             s.shards,
@@ -542,6 +558,7 @@ fn augment(a: AugmentArgs) -> Result<(), Error> {
         jobs,
         shard,
         progress: true,
+        break_lock: a.break_lock,
     };
     if a.list {
         let plan = augment::plan(&o)?;

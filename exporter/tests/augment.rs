@@ -496,7 +496,11 @@ fn an_interrupted_run_resumes_and_ends_equal_to_an_uninterrupted_one() {
     // An untouched finished motion keeps its file (not written again).
     let kept = m_time(&out, &names, killed);
 
-    let stdout = ok(&Command::new(bin()).args(args(&out, "2")).output().unwrap());
+    // The killed run's lock is still there; its holder is gone from this
+    // host, so the rerun takes it over.
+    assert_eq!(out.join(".interaug-lock").exists(), killed);
+    let resumed = Command::new(bin()).args(args(&out, "2")).output().unwrap();
+    let stdout = ok(&resumed);
     assert!(
         stdout.contains(&format!(
             "20 motions in the spec, 20 in shard 0/1; {finished_before} already done, {} run",
@@ -504,6 +508,10 @@ fn an_interrupted_run_resumes_and_ends_equal_to_an_uninterrupted_one() {
         )),
         "{stdout}"
     );
+    if killed {
+        let stderr = String::from_utf8_lossy(&resumed.stderr);
+        assert!(stderr.contains("took over a stale lock"), "{stderr}");
+    }
     if let Some((path, t)) = kept {
         assert_eq!(std::fs::metadata(&path).unwrap().modified().unwrap(), t);
     }
@@ -1083,5 +1091,237 @@ fn the_slurm_and_indexed_job_recipes_run_as_written() {
     for k in npy {
         assert!(got[k] == want[k], "{k}");
     }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// The lock file of an output folder.
+const LOCK: &str = ".interaug-lock";
+
+fn host() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .unwrap()
+        .trim()
+        .to_owned()
+}
+
+/// A lock as another run writes it.
+fn foreign_lock(dir: &Path, host: &str, pid: u32) {
+    std::fs::create_dir_all(dir).unwrap();
+    let lock = serde_json::json!({
+        "command": "augment", "pid": pid, "host": host,
+        "started": "2026-12-01T10:00:00Z", "boot_id": null, "pid_start": null,
+        "token": "other",
+    });
+    std::fs::write(dir.join(LOCK), serde_json::to_vec(&lock).unwrap()).unwrap();
+}
+
+#[test]
+fn a_second_run_into_a_folder_is_refused_while_the_first_holds_its_lock() {
+    let tmp = tmp_dir("lock-concurrent");
+    let out = tmp.join("aug");
+    let o = out.to_str().unwrap().to_owned();
+    // Long enough to be running when the second command starts: 176
+    // motions on one thread.
+    let args = [
+        "augment",
+        blob(),
+        "--templates",
+        "all",
+        "--scale-range",
+        "0.75:1.25:0.05",
+        "--seeds",
+        "1..4",
+        "--jobs",
+        "1",
+        "--out",
+        &o,
+    ];
+    let mut first = Command::new(bin())
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while !out.join(LOCK).exists() {
+        assert!(first.try_wait().unwrap().is_none(), "the first run ended");
+        assert!(start.elapsed().as_secs() < 300, "no lock appeared");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let lock: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join(LOCK)).unwrap()).unwrap();
+    assert_eq!(lock["pid"], first.id());
+    assert_eq!(lock["host"], host().as_str());
+    // The same command, and a merge into the folder: refused, naming the
+    // folder and the holder.
+    let e = refused(&interaug(&args));
+    let running = first.try_wait().unwrap().is_none();
+    assert!(running, "the first run ended before the second was refused");
+    for w in [
+        o.as_str(),
+        "is being written by another run",
+        &format!("pid {} on host {}", first.id(), host()),
+        "started 20",
+        "which is running",
+        "--break-lock",
+    ] {
+        assert!(e.contains(w), "{e} lacks {w:?}");
+    }
+    // Killed (a crashed run, a Slurm task at its time limit): its lock
+    // stays, and the next run takes it over by itself, since its holder is
+    // gone from this host.
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(out.join(LOCK).exists());
+    let o2 = interaug(&args);
+    ok(&o2);
+    let stderr = String::from_utf8_lossy(&o2.stderr);
+    assert!(
+        stderr.contains("took over a stale lock")
+            && stderr.contains(&format!("pid {}", first.id()))
+            && stderr.contains("no longer running on this host"),
+        "{stderr}"
+    );
+    assert!(!out.join(LOCK).exists(), "a finished run left its lock");
+    assert_eq!(manifest(&out)["complete"], true);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn a_lock_from_another_host_is_refused_until_stale_or_broken() {
+    let tmp = tmp_dir("lock-host");
+    let run = |out: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "augment",
+            blob(),
+            "--templates",
+            "highfive",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        interaug(&a)
+    };
+    // Fresh: refused, the folder left as it was (only the lock).
+    let out = tmp.join("fresh");
+    foreign_lock(&out, "node-elsewhere-17", 4242);
+    let e = refused(&run(&out, &[]));
+    assert!(
+        e.contains("pid 4242 on host node-elsewhere-17, started 2026-12-01T10:00:00Z")
+            && e.contains("its heartbeat ")
+            && e.contains(" s ago"),
+        "{e}"
+    );
+    assert_eq!(files(&out).keys().collect::<Vec<_>>(), [LOCK]);
+    // --break-lock: runs, and leaves no lock.
+    let o = run(&out, &["--break-lock"]);
+    ok(&o);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("removed the lock (--break-lock)") && stderr.contains("node-elsewhere-17"),
+        "{stderr}"
+    );
+    assert!(!out.join(LOCK).exists());
+    assert_eq!(manifest(&out)["complete"], true);
+
+    // A heartbeat older than 10 minutes: a holder that is gone.
+    let out = tmp.join("stale");
+    foreign_lock(&out, "node-elsewhere-17", 4242);
+    let old = std::time::SystemTime::now() - std::time::Duration::from_secs(11 * 60);
+    std::fs::File::options()
+        .write(true)
+        .open(out.join(LOCK))
+        .unwrap()
+        .set_modified(old)
+        .unwrap();
+    let o = run(&out, &[]);
+    ok(&o);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("took over a stale lock")
+            && stderr.contains("heartbeat stopped 11 min ago"),
+        "{stderr}"
+    );
+    assert!(!out.join(LOCK).exists());
+
+    // The same for a merge into a folder.
+    let merged = tmp.join("merged");
+    foreign_lock(&merged, "node-elsewhere-17", 4242);
+    let fresh = tmp.join("fresh").display().to_string();
+    let m = |extra: &[&str]| {
+        let mut a = vec![
+            "augment",
+            "merge",
+            &fresh,
+            "--out",
+            merged.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        interaug(&a)
+    };
+    let e = refused(&m(&[]));
+    assert!(
+        e.contains(merged.to_str().unwrap()) && e.contains("pid 4242 on host node-elsewhere-17"),
+        "{e}"
+    );
+    ok(&m(&["--break-lock"]));
+    same_tree(&tmp.join("fresh"), &merged);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn a_run_leaves_no_lock_behind_also_after_an_error() {
+    let tmp = tmp_dir("lock-error");
+    let run = |out: &Path| {
+        interaug(&[
+            "augment",
+            blob(),
+            "--templates",
+            "highfive,pull",
+            "--scales",
+            "0.9,1.1",
+            "--format",
+            "csv",
+            "--jobs",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let out = tmp.join("aug");
+    ok(&run(&out));
+    assert!(!out.join(LOCK).exists());
+    // A write that fails half-way: one motion's CSV path is a folder.
+    let m = manifest(&out);
+    let name = m["motions"][2]["name"].as_str().unwrap().to_owned();
+    let csv = out.join("motions").join(format!("{name}.csv"));
+    std::fs::remove_file(&csv).unwrap();
+    std::fs::create_dir(&csv).unwrap();
+    // (Failed after the progress bar had started: the message ends stderr.)
+    let o = run(&out);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("\nerror: cannot write") && e.contains("is a folder") && !e.contains("panicked"),
+        "{e}"
+    );
+    assert!(!out.join(LOCK).exists(), "an error left the lock");
+    // Refused after the lock was taken: a folder of other files, and a new
+    // folder whose run fails: no lock, and the new folder is gone again.
+    let stray = tmp.join("stray");
+    std::fs::create_dir_all(&stray).unwrap();
+    std::fs::write(stray.join("notes.txt"), b"mine").unwrap();
+    let e = refused(&run(&stray));
+    assert!(e.contains("has no manifest.json"), "{e}");
+    assert_eq!(files(&stray).keys().collect::<Vec<_>>(), ["notes.txt"]);
+    let e = refused(&interaug(&[
+        "augment",
+        "merge",
+        tmp.join("nothing").to_str().unwrap(),
+        "--out",
+        tmp.join("new/merged").to_str().unwrap(),
+    ]));
+    assert!(e.contains("no manifest.json"), "{e}");
+    assert!(!tmp.join("new").exists());
     let _ = std::fs::remove_dir_all(&tmp);
 }

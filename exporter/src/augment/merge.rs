@@ -8,6 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::lock::{Lock, LOCK};
 use super::manifest::{crc_text, in_shard, Manifest, Record, FORMAT, MANIFEST};
 use super::spec::Shard;
 use crate::error::{Error, Result};
@@ -35,7 +36,7 @@ fn refuse(dir: &Path, reason: impl Into<String>) -> Error {
 
 /// Merges the shard folders `dirs` into `out` (new, or an empty folder),
 /// all of it or, on an error, nothing.
-pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeSummary> {
+pub fn merge(dirs: &[PathBuf], out: &Path, break_lock: bool) -> Result<MergeSummary> {
     let Some(first_dir) = dirs.first() else {
         return Err(Error::Spec {
             input: "augment merge".into(),
@@ -55,16 +56,23 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<MergeSummary> {
             ));
         }
     }
-    if out.exists() {
-        let empty = std::fs::read_dir(out)
-            .map(|mut rd| rd.next().is_none())
-            .unwrap_or(false);
-        if !out.is_dir() || !empty {
-            return Err(refuse(
-                out,
-                "exists and is not an empty folder; merge into a new folder",
-            ));
-        }
+    let not_empty = || {
+        refuse(
+            out,
+            "exists and is not an empty folder; merge into a new folder",
+        )
+    };
+    if out.exists() && !out.is_dir() {
+        return Err(not_empty());
+    }
+    // One writer at a time; the lock goes (and `out`, if it made it and
+    // nothing was merged) when `_lock` is dropped.
+    let _lock = Lock::acquire(out, "augment merge", break_lock)?;
+    let empty = std::fs::read_dir(out)
+        .map(|rd| rd.flatten().all(|e| e.file_name() == LOCK))
+        .unwrap_or(false);
+    if !empty {
+        return Err(not_empty());
     }
 
     let mut shards: Vec<(PathBuf, Manifest)> = Vec::with_capacity(dirs.len());

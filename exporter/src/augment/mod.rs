@@ -21,6 +21,7 @@
 //! anything else is computed again. `docs/AUGMENT.md` is the user's
 //! guide.
 
+pub mod lock;
 pub mod manifest;
 mod merge;
 pub mod spec;
@@ -117,6 +118,9 @@ pub struct Options {
     pub shard: Shard,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Remove the folder's lock even when its holder may still run
+    /// ([`lock`]).
+    pub break_lock: bool,
 }
 
 /// What [`run`] did.
@@ -690,6 +694,9 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         return Ok((Plan { spec, motions }, summary));
     }
 
+    // One run writes a folder at a time; the lock goes (after an error
+    // too) when `lock` is dropped.
+    let lock = lock::Lock::acquire(&o.out, "augment", o.break_lock)?;
     // The folder: new, empty, or this run's.
     let old = Manifest::read(&o.out)?;
     match &old {
@@ -714,7 +721,7 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         }
         None => {
             let stray = std::fs::read_dir(&o.out)
-                .map(|mut rd| rd.next().is_some())
+                .map(|rd| rd.flatten().any(|e| e.file_name() != lock::LOCK))
                 .unwrap_or(false);
             if stray {
                 return Err(Error::Augment {
@@ -778,6 +785,7 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         let done: Mutex<Vec<Record>> = Mutex::new(Vec::with_capacity(todo.len()));
         let result = pool.install(|| {
             todo.par_iter().try_for_each(|m| {
+                lock.check()?;
                 // One workspace per worker thread, reused for its motions.
                 let rec = WORKSPACE.with(|ws| one(&ctx, &mut ws.borrow_mut(), m))?;
                 if let Ok(mut d) = done.lock() {
@@ -797,6 +805,7 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         summary.ran = todo.len();
     }
     summary.seconds = started.elapsed().as_secs_f64();
+    lock.check()?;
     write_manifest(&o.out, &manifest_of(&records, true))?;
     // The manifest lists every record now.
     let done_dir = o.out.join(DONE);
@@ -804,6 +813,7 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         let _ = std::fs::remove_file(done_dir.join(format!("{}.json", r.name)));
     }
     let _ = std::fs::remove_dir(&done_dir);
+    drop(lock);
     let motions = Vec::new();
     Ok((Plan { spec, motions }, summary))
 }
