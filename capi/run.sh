@@ -11,7 +11,9 @@
 #   cheader   the header compiles as C99 and C++ with -Wall -Wextra -Werror (host gcc/g++)
 #   test      cargo test -p interaug-capi (host: the C functions from Rust)
 #   prepare   export both blobs and write the golden cases (host: the digests
-#             come from the runtime at run time, never from a file in git)
+#             come from the runtime at run time, never from a file in git);
+#             with INTERAUG_GOLDEN_FROM=DIR, copies them from firmware/run.sh's
+#             prepare output instead (the same commands, so the same files)
 #   lib       the staticlib for thumbv7em-none-eabihf, with the no-panic link check
 #   c         the C example linked against it (every exported function kept
 #             with -u, --gc-sections), and the canary that must fail to link
@@ -87,6 +89,22 @@ step_test() { "$host_cargo" test -p interaug-capi --release; }
 step_prepare() {
     "$host_cargo" build --release -p interaug-exporter --bin interaug --example golden_cases
     mkdir -p "$golden"
+    # INTERAUG_GOLDEN_FROM: a folder where firmware/run.sh prepare wrote the
+    # same four files from this tree (.ci/run sets it when its firmware step
+    # ran first): the same command lines, so the same bytes; copied, not
+    # exported a second time. The negative step re-derives the small cases.
+    if [ -n "${INTERAUG_GOLDEN_FROM:-}" ]; then
+        local f
+        for f in cmu25-small.postcard cmu25-small.cases cmu25-paper.postcard cmu25-paper.cases; do
+            if [ ! -s "$INTERAUG_GOLDEN_FROM/$f" ]; then
+                echo "prepare: INTERAUG_GOLDEN_FROM=$INTERAUG_GOLDEN_FROM has no $f" >&2
+                return 1
+            fi
+            cp "$INTERAUG_GOLDEN_FROM/$f" "$golden/$f"
+        done
+        echo "prepare: blobs and cases copied from $INTERAUG_GOLDEN_FROM"
+        return 0
+    fi
     local m limit
     for m in cmu25-small cmu25-paper; do
         limit=""
