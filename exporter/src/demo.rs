@@ -7,9 +7,9 @@
 //!    retargeting and adaptation for each scale of B — on the float path
 //!    and on the fixed-point runtime, and compare them (fixed against
 //!    float, both against the template and the requested bone lengths).
-//! 4. Write, per case, the motions (CSV, C3D and `.npy`, fixed and float), an
-//!    animated GIF and a contact sheet; for all cases, a plot of the error
-//!    over time and `report.json` with the table's numbers.
+//! 4. Write, per case, the motions (CSV, C3D, `.npy` and BVH, fixed and
+//!    float), an animated GIF and a contact sheet; for all cases, a plot of
+//!    the error over time and `report.json` with the table's numbers.
 
 use std::path::{Path, PathBuf};
 
@@ -81,6 +81,10 @@ pub struct CaseRow {
     pub b_scale_reached: [f64; 2],
     /// The folder with this case's files.
     pub dir: PathBuf,
+    /// Its files, relative to `dir`: the animation, the contact sheet and,
+    /// in `fixed/` and `float/`, the motion as CSV, C3D, `.npy` and BVH
+    /// (`A.bvh`, `B.bvh`).
+    pub files: Vec<String>,
 }
 
 /// The demo's result.
@@ -267,6 +271,16 @@ fn measure(md: &ModelDir, tpl: &Template, m: &Motions, dir: PathBuf) -> Result<C
             reached_scale(&fl.q_b, parents, &len_b)?,
             reached_scale(&fx.q_b, parents, &len_b)?,
         ],
+        files: case_files(&dir, m.task)
+            .iter()
+            .filter_map(|f| f.strip_prefix(&dir).ok())
+            .map(|f| {
+                f.components()
+                    .map(|c| c.as_os_str().to_string_lossy())
+                    .collect::<Vec<_>>()
+                    .join("/")
+            })
+            .collect(),
         dir,
     })
 }
@@ -292,10 +306,23 @@ fn case_files(dir: &Path, task: Task) -> Vec<PathBuf> {
         v.push(sub.join(CSV_FILE));
         v.push(sub.join(C3D_FILE));
         v.extend(motion_io::npy_dir_files(&sub, task != Task::Adapt));
+        v.extend(crate::bvh::pair_files(&sub));
     }
     v
 }
 
+/// What the BVH files of a case need: the skeleton, the parents, and the
+/// templates of each path (`(q_A, q_B)`: the blob's for the fixed-point
+/// files, as `interaug run --bvh` uses them; the model folder's for the
+/// float ones).
+struct BvhInputs<'a> {
+    skeleton: crate::bvh::Skeleton,
+    parents: Vec<i64>,
+    fixed: (Clip, Clip),
+    float: (&'a Clip, &'a Clip),
+}
+
+#[allow(clippy::too_many_arguments)]
 fn write_case_files(
     files: &mut OutputSet,
     md: &ModelDir,
@@ -304,14 +331,27 @@ fn write_case_files(
     m: &Motions,
     dir: &Path,
     gif_step: usize,
+    bvh: &BvhInputs<'_>,
 ) -> Result<()> {
     let fps = md.config.fps as f32;
     let names = &md.config.joint_names;
-    for (what, o) in [("fixed", &m.fixed), ("float", &m.float)] {
+    for (what, o, (tpl_a, tpl_b)) in [
+        ("fixed", &m.fixed, (&bvh.fixed.0, &bvh.fixed.1)),
+        ("float", &m.float, bvh.float),
+    ] {
         let sub = dir.join(what);
         motion_io::write_csv(files, &sub.join(CSV_FILE), &o.q_a, &o.q_b, names, fps)?;
         motion_io::write_c3d(files, &sub.join(C3D_FILE), &o.q_a, &o.q_b, names, fps)?;
         motion_io::write_npy_dir(files, &sub, o)?;
+        crate::bvh::write_pair(
+            files,
+            &sub,
+            &bvh.skeleton,
+            &bvh.parents,
+            o,
+            (tpl_a, tpl_b),
+            fps,
+        )?;
     }
     let template = Pair {
         a: &tpl.q_a,
@@ -660,11 +700,18 @@ pub fn run(o: &Options) -> Result<Report> {
         contact_name: contact_words(&md, contact),
         head,
     };
+    let parents = host::parents(&model);
+    let bvh = BvhInputs {
+        skeleton: crate::bvh::Skeleton::new(&parents, &md.config.joint_names)?,
+        parents,
+        fixed: host::template_clips(&model, &tpl.name)?,
+        float: (&tpl.q_a, &tpl.q_b),
+    };
     let mut rows = Vec::new();
     let mut p = bar("rendering", cases.len() + 1, "pictures");
     for m in &cases {
         let dir = o.out_dir.join(&m.name);
-        write_case_files(&mut files, &md, tpl, &skel, m, &dir, o.gif_step)?;
+        write_case_files(&mut files, &md, tpl, &skel, m, &dir, o.gif_step, &bvh)?;
         rows.push(measure(&md, tpl, m, dir)?);
         p.tick();
     }
@@ -774,7 +821,8 @@ mod tests {
                 "pull-adapt-b0.80"
             ]
         );
-        assert_eq!(case_files(Path::new("d"), Task::Retarget).len(), 12);
-        assert_eq!(case_files(Path::new("d"), Task::Adapt).len(), 10);
+        // GIF, sheet; per path CSV, C3D, q_A, q_B (b_s), A.bvh, B.bvh.
+        assert_eq!(case_files(Path::new("d"), Task::Retarget).len(), 16);
+        assert_eq!(case_files(Path::new("d"), Task::Adapt).len(), 14);
     }
 }

@@ -58,7 +58,7 @@ enum Command {
     /// Export the shipped model, run all three tasks in float and fixed
     /// point, print the comparison and write renderings and motions.
     #[command(
-        after_help = "Examples:\n  interaug demo\n  interaug demo --template stumble --scales 0.75,1.25 --out target/demo-stumble\n\nWrites into --out: the blob, report.json (the table's numbers), error_over_time.png and, per case, animation.gif, contact_sheet.png and {fixed,float}/{motion.csv,motion.c3d,q_A.npy,q_B.npy,b_s.npy} (docs/MOTION_FORMATS.md)."
+        after_help = "Examples:\n  interaug demo\n  interaug demo --template stumble --scales 0.75,1.25 --out target/demo-stumble\n\nWrites into --out: the blob, report.json (the table's numbers), error_over_time.png and, per case, animation.gif, contact_sheet.png and {fixed,float}/{motion.csv,motion.c3d,q_A.npy,q_B.npy,b_s.npy,A.bvh,B.bvh} (docs/MOTION_FORMATS.md; the BVH files as `run --bvh` writes them)."
     )]
     Demo {
         /// The model folder [default: fixtures/cmu25-small, from the current
@@ -694,7 +694,7 @@ fn demo(
     println!("  {:<44} the numbers above", "report.json");
     for c in &r.cases {
         println!(
-            "  {:<44} animation.gif, contact_sheet.png, {{fixed,float}}/{{motion.csv,motion.c3d,q_A.npy,q_B.npy{}}}",
+            "  {:<44} animation.gif, contact_sheet.png, {{fixed,float}}/{{motion.csv,motion.c3d,q_A.npy,q_B.npy{},A.bvh,B.bvh}}",
             format!("{}/", file_name(&c.dir)),
             if c.task == "adapt" { "" } else { ",b_s.npy" }
         );

@@ -689,6 +689,51 @@ fn demo_writes_what_it_names_and_its_numbers_match_its_files() {
         assert_eq!(rows.len(), fixed_a.frames() + fixed_b.frames());
         assert_eq!(rows[0].2[..], fixed_a.frame(0)[..]);
 
+        // Every file the report lists is there, the BVH pairs among them,
+        // and listed on stdout.
+        let listed: Vec<&str> = c["files"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_str().unwrap())
+            .collect();
+        for f in ["fixed/A.bvh", "fixed/B.bvh", "float/A.bvh", "float/B.bvh"] {
+            assert!(listed.contains(&f), "{name}: {listed:?}");
+        }
+        for f in &listed {
+            assert!(case.join(f).is_file(), "{name}/{f}");
+        }
+        assert!(stdout.contains("A.bvh,B.bvh"), "{stdout}");
+        for what in ["fixed", "float"] {
+            let text = std::fs::read_to_string(case.join(what).join("B.bvh")).unwrap();
+            let parsed = interaug_exporter::bvh::parse(&text).unwrap();
+            assert_eq!(parsed.frames.len(), fixed_b.frames(), "{name} {what}");
+            assert_eq!(parsed.joints.len(), 25, "{name} {what}");
+        }
+        // fixed/: the files `run --bvh` writes for the case from the blob.
+        let run_args: Option<Vec<&str>> = match c["task"].as_str().unwrap() {
+            "retarget" => Some(vec!["--task", "retarget", "--scale", "0.9"]),
+            "generate" => Some(vec!["--task", "generate", "--seed", "1"]),
+            _ => None,
+        };
+        if let Some(task) = run_args {
+            let bvh_dir = tmp.join(format!("run-bvh-{name}"));
+            let blob = out_dir.join("cmu25-small.postcard");
+            let cfg = dir.join("config.json");
+            let mut args = vec!["run", blob.to_str().unwrap(), "--template", "highfive"];
+            args.extend(task);
+            args.extend(["--config", cfg.to_str().unwrap()]);
+            args.extend(["--bvh", bvh_dir.to_str().unwrap()]);
+            ok(&interaug(&args));
+            for f in ["A.bvh", "B.bvh"] {
+                assert!(
+                    std::fs::read(bvh_dir.join(f)).unwrap()
+                        == std::fs::read(case.join("fixed").join(f)).unwrap(),
+                    "{name}: {f} differs from run --bvh's"
+                );
+            }
+        }
+
         // B's bone scale reached: recomputed from the files.
         let tpl = md.templates.get("highfive").unwrap();
         let base = metrics::bone_lengths(&tpl.q_b, 0, parents).unwrap();
