@@ -33,7 +33,6 @@ use interaug_exporter::files::ModelDir;
 use interaug_exporter::float::{FloatModel, Latents, Output};
 use interaug_exporter::progress::Progress;
 use interaug_exporter::safe_write::{self, OutputSet};
-use interaug_exporter::tensor::Clip;
 use interaug_exporter::{metrics, Error};
 
 /// The model `interaug demo` uses without `--model`.
@@ -163,8 +162,10 @@ enum Command {
         /// zero-length bones must be 1 (an error names any that is not).
         #[arg(long)]
         scales: Option<PathBuf>,
-        /// Safetensors with `q_B` (T × J × 3, T ≥ 1, f32 metres) for adapt,
-        /// within the blob's position range.
+        /// B's motion for adapt (T × J × 3, T ≥ 1, f32 metres, within the
+        /// blob's position range): a safetensors file with `q_B`, a `.npy`
+        /// file, a CSV in interaug's layout (B's rows), or a folder with
+        /// `q_B.npy` (docs/MOTION_FORMATS.md).
         #[arg(long)]
         motion_b: Option<PathBuf>,
         /// Output safetensors: `q_A`, `q_B` (T × J × 3), `b_s` (J − 1).
@@ -202,10 +203,11 @@ enum Command {
         json: bool,
     },
     /// Run many variations of the templates from a spec (templates × scales
-    /// × single-bone changes × seeds) on every core, write each motion and a
-    /// manifest.json; resumable, shardable over machines (docs/AUGMENT.md).
+    /// × single-bone changes × seeds, or A adapted to given B motions ×
+    /// seeds) on every core, write each motion and a manifest.json;
+    /// resumable, shardable over machines (docs/AUGMENT.md).
     #[command(
-        after_help = "Examples:\n  interaug augment target/small.postcard --templates all --scale-range 0.75:1.25:0.05 --seeds 1..4 --out aug\n  interaug augment target/small.postcard --spec spec.toml --config fixtures/cmu25-small/config.json --format npy,csv --out aug\n  interaug augment target/small.postcard --spec spec.toml --shard 2/8 --out aug/shard-2\n  interaug augment merge aug/shard-0 aug/shard-1 --out aug/all\n\nRerunning the same command resumes: finished motions are skipped. docs/AUGMENT.md has the spec format and the manifest."
+        after_help = "Examples:\n  interaug augment target/small.postcard --templates all --scale-range 0.75:1.25:0.05 --seeds 1..4 --out aug\n  interaug augment target/small.postcard --spec spec.toml --config fixtures/cmu25-small/config.json --format npy,csv --out aug\n  interaug augment target/small.postcard --spec spec.toml --shard 2/8 --out aug/shard-2\n  interaug augment target/small.postcard --task adapt --motion-b pull=b/pull-tall.npy,b/pull-keyed.csv --seeds zero,1..4 --out aug-adapt\n  interaug augment merge aug/shard-0 aug/shard-1 --out aug/all\n\nRerunning the same command resumes: finished motions are skipped. docs/AUGMENT.md has the spec format and the manifest."
     )]
     Augment(AugmentArgs),
     /// Run the fixed-point runtime on every trace case, compare with the
@@ -289,9 +291,15 @@ struct AugmentArgs {
     /// docs/AUGMENT.md, "One run per folder").
     #[arg(long)]
     break_lock: bool,
-    /// The task: retarget (default) or generate.
+    /// The task: retarget (default), generate, or adapt (with --motion-b or
+    /// the spec's [motion_b]).
     #[arg(long)]
     task: Option<String>,
+    /// Adapt: B motions of a template, TEMPLATE=FILE[,FILE…] (.safetensors
+    /// with q_B, .npy, interaug's .csv, or a folder with q_B.npy; from the
+    /// current folder); repeatable, replaces the spec's [motion_b].
+    #[arg(long)]
+    motion_b: Vec<String>,
     /// Templates, comma-separated, or `all`.
     #[arg(long, value_delimiter = ',')]
     templates: Vec<String>,
@@ -484,6 +492,7 @@ fn augment(a: AugmentArgs) -> Result<(), Error> {
         || !a.bone.is_empty()
         || !a.seeds.is_empty()
         || a.task.is_some()
+        || !a.motion_b.is_empty()
         || a.no_unchanged;
     if let Some(t) = &a.task {
         spec.task = Some(spec::task(t, "--task")?);
@@ -511,6 +520,13 @@ fn augment(a: AugmentArgs) -> Result<(), Error> {
     }
     if a.no_unchanged {
         spec.unchanged = Some(false);
+    }
+    if !a.motion_b.is_empty() {
+        let mut all = Vec::new();
+        for m in &a.motion_b {
+            all.extend(spec::motion_b_shorthand(m)?);
+        }
+        spec.motion_b = Some(all);
     }
     if !a.seeds.is_empty() {
         spec.seeds = Some(
@@ -882,10 +898,7 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
     };
     let q_b = match (task, &a.motion_b) {
         (Task::Adapt, Some(path)) => {
-            let (shape, v) = host::read_f32_tensors(path, &[("q_B", &[0, j, 3])])?
-                .pop()
-                .unwrap_or_default();
-            let clip = Clip::from_vec(shape.first().copied().unwrap_or(0), j, v)?;
+            let clip = motion_io::read_motion_b(path, j)?;
             host::check_positions(
                 &clip,
                 host::position_range(&model),

@@ -458,3 +458,278 @@ mod tests {
         assert!(unnamed.starts_with("character,frame,time_s,j0.x"));
     }
 }
+
+// --- reading a B motion ------------------------------------------------------
+
+fn motion_error(path: &Path, expected: impl Into<String>, found: impl Into<String>) -> Error {
+    Error::BadInput {
+        what: "B motion",
+        expected: format!("{}: {}", path.display(), expected.into()),
+        found: found.into(),
+    }
+}
+
+/// The `.npy` file a B motion folder holds (`run --npy`'s, `augment
+/// --format npy`'s).
+pub const MOTION_B_NPY: &str = "q_B.npy";
+
+/// Reads a B motion (`[T ≥ 1, J, 3]`, `f32` metres) for adaptation from
+/// `path`, by its kind:
+///
+/// - `.safetensors`: the tensor `q_B` (`interaug run --out`'s files);
+/// - `.npy`: one little-endian `f32` (or `f64`) array `[T, J, 3]`, C order;
+/// - `.csv`: B's rows (`character` `B`, frames `0 … T−1` in order) of the
+///   layout [`csv`] writes, `3 + 3 · J` columns;
+/// - a folder: its `q_B.npy` (`interaug run --npy`'s folders).
+///
+/// Every value must be finite; the shape is checked against `joints`.
+pub fn read_motion_b(path: &Path, joints: usize) -> Result<Clip> {
+    if path.is_dir() {
+        return read_motion_b(&path.join(MOTION_B_NPY), joints);
+    }
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match ext.as_str() {
+        "npy" => read_npy_motion(path, joints),
+        "csv" => read_csv_motion(path, joints),
+        "safetensors" => {
+            let (shape, v) = crate::host::read_f32_tensors(path, &[("q_B", &[0, joints, 3])])?
+                .pop()
+                .unwrap_or_default();
+            Clip::from_vec(shape.first().copied().unwrap_or(0), joints, v)
+        }
+        _ => Err(motion_error(
+            path,
+            "a .safetensors (q_B), .npy or .csv file, or a folder with q_B.npy",
+            if ext.is_empty() {
+                "no extension".to_owned()
+            } else {
+                format!(".{ext}")
+            },
+        )),
+    }
+}
+
+fn shape_text(joints: usize) -> String {
+    format!("[T ≥ 1, {joints}, 3]")
+}
+
+fn read_npy_motion(path: &Path, joints: usize) -> Result<Clip> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let bad = |what: &str| motion_error(path, "a NumPy .npy file", what.to_owned());
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(bad("no .npy magic bytes (0x93 'NUMPY')"));
+    }
+    let (len, start): (usize, usize) = match bytes[6] {
+        1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        v => return Err(bad(&format!(".npy format version {v}"))),
+    };
+    let header = bytes
+        .get(start..start.saturating_add(len))
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or_else(|| bad("a header cut short"))?;
+    let field = |key: &str| -> Option<&str> {
+        let at = header.find(&format!("'{key}'"))? + key.len() + 2;
+        let rest = header[at..].trim_start().strip_prefix(':')?.trim_start();
+        Some(rest)
+    };
+    let descr = field("descr")
+        .and_then(|r| r.strip_prefix('\''))
+        .and_then(|r| r.split('\'').next())
+        .ok_or_else(|| bad("no 'descr' in the header"))?;
+    let width = match descr {
+        "<f4" => 4,
+        "<f8" => 8,
+        other => {
+            return Err(motion_error(
+                path,
+                "little-endian float32 ('<f4') or float64 ('<f8') values",
+                format!("dtype {other:?}"),
+            ))
+        }
+    };
+    if field("fortran_order").is_some_and(|r| r.starts_with("True")) {
+        return Err(motion_error(path, "C order", "fortran_order True"));
+    }
+    let dims = field("shape")
+        .and_then(|r| r.strip_prefix('('))
+        .and_then(|r| r.split(')').next())
+        .ok_or_else(|| bad("no 'shape' in the header"))?;
+    let shape: Vec<usize> = dims
+        .split(',')
+        .map(str::trim)
+        .filter(|d| !d.is_empty())
+        .map(|d| d.parse::<usize>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| bad(&format!("shape ({dims})")))?;
+    if shape.len() != 3 || shape[0] == 0 || shape[1] != joints || shape[2] != 3 {
+        return Err(Error::InputShape {
+            path: path.to_owned(),
+            key: MOTION_B_NPY.trim_end_matches(".npy").to_owned(),
+            expected: shape_text(joints),
+            found: shape,
+        });
+    }
+    let n = shape[0] * joints * 3;
+    let data = bytes
+        .get(start + len..)
+        .filter(|d| d.len() == n * width)
+        .ok_or_else(|| {
+            motion_error(
+                path,
+                format!("{} bytes of data for shape {shape:?}", n * width),
+                format!("{} bytes", bytes.len().saturating_sub(start + len)),
+            )
+        })?;
+    let values: Vec<f32> = if width == 4 {
+        data.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    } else {
+        data.chunks_exact(8)
+            .map(|c| {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(c);
+                f64::from_le_bytes(b) as f32
+            })
+            .collect()
+    };
+    check_finite(path, &values, joints)?;
+    Clip::from_vec(shape[0], joints, values)
+}
+
+fn check_finite(path: &Path, values: &[f32], joints: usize) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(motion_error(
+            path,
+            "finite positions",
+            format!(
+                "{} at frame {}, joint {}",
+                values[i],
+                i / (3 * joints),
+                i % (3 * joints) / 3
+            ),
+        )),
+    }
+}
+
+fn read_csv_motion(path: &Path, joints: usize) -> Result<Clip> {
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let mut lines = text.lines().enumerate();
+    let columns = 3 + 3 * joints;
+    let header = lines.next().map(|(_, l)| l).unwrap_or("");
+    let head: Vec<&str> = header.split(',').collect();
+    if head.len() != columns || head[..3] != ["character", "frame", "time_s"] {
+        return Err(motion_error(
+            path,
+            format!(
+                "interaug's CSV layout: a header `character,frame,time_s` and x, y, z of {joints} joints ({columns} columns)"
+            ),
+            format!("a header of {} columns starting {:?}", head.len(), head.first().copied().unwrap_or("")),
+        ));
+    }
+    let mut values = Vec::new();
+    let mut frames = 0usize;
+    for (i, line) in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.first() != Some(&"B") {
+            continue;
+        }
+        let row = i + 1;
+        if f.len() != columns {
+            return Err(motion_error(
+                path,
+                format!("{columns} columns in every row"),
+                format!("{} in line {row}", f.len()),
+            ));
+        }
+        if f[1].trim().parse::<usize>().ok() != Some(frames) {
+            return Err(motion_error(
+                path,
+                format!("B's frames 0, 1, … in order (frame {frames} at line {row})"),
+                format!("frame {:?}", f[1]),
+            ));
+        }
+        for v in &f[3..] {
+            values.push(
+                v.trim()
+                    .parse::<f32>()
+                    .map_err(|_| motion_error(path, "numbers", format!("{v:?} in line {row}")))?,
+            );
+        }
+        frames += 1;
+    }
+    if frames == 0 {
+        return Err(Error::InputShape {
+            path: path.to_owned(),
+            key: "B rows".into(),
+            expected: shape_text(joints),
+            found: vec![0, joints, 3],
+        });
+    }
+    check_finite(path, &values, joints)?;
+    Clip::from_vec(frames, joints, values)
+}
+
+#[cfg(test)]
+mod read_tests {
+    use super::*;
+
+    #[test]
+    fn a_b_motion_reads_back_from_npy_and_csv() {
+        let d = std::env::temp_dir().join(format!("interaug-motion-b-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let q_a = Clip::from_vec(1, 2, vec![0.0; 6]).unwrap();
+        let q_b = Clip::from_vec(
+            2,
+            2,
+            vec![
+                0.1, -0.2, 0.3, 1.5, 2.25, -3.0, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2,
+            ],
+        )
+        .unwrap();
+        std::fs::write(d.join("q_B.npy"), npy(&[2, 2, 3], q_b.data()).unwrap()).unwrap();
+        std::fs::write(d.join("m.csv"), csv(&q_a, &q_b, &[], 30.0).unwrap()).unwrap();
+        for p in [d.join("q_B.npy"), d.clone(), d.join("m.csv")] {
+            let got = read_motion_b(&p, 2).unwrap();
+            assert_eq!(got.shape(), q_b.shape(), "{}", p.display());
+            assert_eq!(got.data(), q_b.data(), "{}", p.display());
+        }
+        let e = read_motion_b(&d.join("q_B.npy"), 3)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("[T ≥ 1, 3, 3]") && e.contains("[2, 2, 3]"),
+            "{e}"
+        );
+        let e = read_motion_b(&d.join("m.bvh"), 2).unwrap_err().to_string();
+        assert!(e.contains(".bvh") && e.contains("q_B.npy"), "{e}");
+        std::fs::write(
+            d.join("nan.npy"),
+            npy(&[1, 2, 3], &[0.0, f32::NAN, 0.0, 0.0, 0.0, 0.0]).unwrap(),
+        )
+        .unwrap();
+        let e = read_motion_b(&d.join("nan.npy"), 2)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("finite") && e.contains("frame 0, joint 0"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}

@@ -588,7 +588,8 @@ fn bad_specs_are_refused_before_anything_is_written() {
         (vec!["--templates", "pull", "--scale-range", "1.2:0.8:0.1"], &["needs lo ≤ hi and a step > 0"]),
         (vec!["--templates", "pull", "--seeds", "5..1"], &["ends before it starts"]),
         (vec!["--templates", "pull", "--task", "generate", "--scales", "1.1"], &["`scales` with task generate"]),
-        (vec!["--templates", "pull", "--task", "adapt"], &["augment runs retarget or generate"]),
+        (vec!["--templates", "pull", "--task", "adapt"], &["task adapt needs B motions", "--motion-b TEMPLATE=FILE"]),
+        (vec!["--templates", "pull", "--task", "walk"], &["\"walk\" is not retarget, generate or adapt"]),
         (vec!["--templates", "pull", "--shard", "3/3"], &["K is 0-based, from 0 to 2"]),
         (vec!["--templates", "pull", "--shard", "1"], &["is not K/N"]),
         (vec!["--templates", "pull", "--shard-from-env", "4"], &["neither JOB_COMPLETION_INDEX nor SLURM_ARRAY_TASK_ID is set"]),
@@ -1323,5 +1324,391 @@ fn a_run_leaves_no_lock_behind_also_after_an_error() {
     ]));
     assert!(e.contains("no manifest.json"), "{e}");
     assert!(!tmp.join("new").exists());
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// A motion's `(q_A, q_B, has b_s)` from its safetensors file.
+fn motion_file(path: &Path) -> (Vec<f32>, Vec<f32>, bool) {
+    let bytes = std::fs::read(path).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let has_b_s = st.names().contains(&"b_s");
+    (
+        safetensors_f32(path, "q_A").1,
+        safetensors_f32(path, "q_B").1,
+        has_b_s,
+    )
+}
+
+/// B motions made by `run` from the blob's templates (the template's
+/// frames, on the blob's position grid): highfive with B at 1.2 as
+/// safetensors and as CSV (the same motion), handshake at 0.8 as a
+/// folder of `.npy` files.
+fn b_motions(dir: &Path) {
+    let d = |p: &str| dir.join(p).display().to_string();
+    ok(&interaug(&[
+        "run",
+        blob(),
+        "--task",
+        "retarget",
+        "--template",
+        "highfive",
+        "--scale",
+        "1.2",
+        "--out",
+        &d("hi-tall.safetensors"),
+        "--csv",
+        &d("hi-tall.csv"),
+    ]));
+    ok(&interaug(&[
+        "run",
+        blob(),
+        "--task",
+        "retarget",
+        "--template",
+        "handshake",
+        "--scale",
+        "0.8",
+        "--npy",
+        &d("hs-short"),
+    ]));
+}
+
+const ADAPT_SPEC: &str = r#"
+task = "adapt"
+seeds = ["zero", 3]
+
+[motion_b]
+highfive = ["b/hi-tall.safetensors", { file = "b/hi-tall.csv", name = "hi-csv" }]
+handshake = "b/hs-short"
+"#;
+
+#[test]
+fn an_adapt_spec_runs_and_its_shards_merge_to_the_same_bits() {
+    use interaug_exporter::{host, metrics};
+    let tmp = tmp_dir("adapt");
+    std::fs::create_dir_all(tmp.join("b")).unwrap();
+    b_motions(&tmp.join("b"));
+    // Paths in a spec file are from its folder: run from elsewhere.
+    let spec_dir = tmp.join("specs");
+    std::fs::create_dir_all(spec_dir.join("b")).unwrap();
+    for f in ["hi-tall.safetensors", "hi-tall.csv"] {
+        std::fs::copy(tmp.join("b").join(f), spec_dir.join("b").join(f)).unwrap();
+    }
+    std::fs::create_dir_all(spec_dir.join("b/hs-short")).unwrap();
+    std::fs::copy(
+        tmp.join("b/hs-short/q_B.npy"),
+        spec_dir.join("b/hs-short/q_B.npy"),
+    )
+    .unwrap();
+    let spec = spec_dir.join("adapt.toml");
+    std::fs::write(&spec, ADAPT_SPEC).unwrap();
+    let spec = spec.display().to_string();
+    let cfg = config();
+
+    let listed = list(&["--spec", &spec]);
+    let names: Vec<&str> = listed.iter().map(|(_, n, _)| n.as_str()).collect();
+    // The templates with B motions, in the blob's order; each B motion ×
+    // each seed.
+    assert_eq!(
+        names,
+        [
+            "handshake-adapt-hs-short-zero",
+            "handshake-adapt-hs-short-seed3",
+            "highfive-adapt-hi-tall-zero",
+            "highfive-adapt-hi-tall-seed3",
+            "highfive-adapt-hi-csv-zero",
+            "highfive-adapt-hi-csv-seed3"
+        ]
+    );
+    assert_eq!(
+        listed[3].2,
+        "highfive, adapt, B motion hi-tall (b/hi-tall.safetensors), seed 3"
+    );
+
+    let run = |out: &Path, extra: &[&str]| {
+        let mut cmd = Command::new(bin());
+        cmd.args(["augment", blob(), "--spec", &spec, "--config", &cfg])
+            .args([
+                "--format",
+                "safetensors,npy,csv,bvh",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .args(extra)
+            .env_remove("JOB_COMPLETION_INDEX")
+            .env_remove("SLURM_ARRAY_TASK_ID");
+        cmd
+    };
+    let whole = tmp.join("whole");
+    let stdout = ok(&run(&whole, &["--jobs", "2"]).output().unwrap());
+    assert!(
+        stdout.contains("6 motions in the spec, 6 in shard 0/1; 0 already done, 6 run"),
+        "{stdout}"
+    );
+
+    // Each motion: B is the given motion, bit for bit, and A is what
+    // `interaug run --task adapt` gives for that B and seed, bit for bit.
+    let m = manifest(&whole);
+    let bytes = std::fs::read(blob()).unwrap();
+    let model = host::load(&bytes, Path::new(blob())).unwrap();
+    let pairs: Vec<[usize; 2]> = model
+        .config()
+        .contact_pairs
+        .chunks_exact(2)
+        .map(|p| [usize::from(p[0]), usize::from(p[1])])
+        .collect();
+    let files_of = |b: &str| match b {
+        "hs-short" => tmp.join("b/hs-short"),
+        "hi-tall" => tmp.join("b/hi-tall.safetensors"),
+        _ => tmp.join("b/hi-tall.csv"),
+    };
+    let mut q_a_by_b: BTreeMap<(String, Option<u64>), Vec<f32>> = BTreeMap::new();
+    for r in m["motions"].as_array().unwrap() {
+        let name = r["name"].as_str().unwrap();
+        let b = r["motion_b"].as_str().unwrap();
+        let template = r["template"].as_str().unwrap();
+        let seed = r["seed"].as_u64();
+        assert_eq!(r["task"], "adapt");
+        assert!(r["e_b_b_mm"].is_null(), "{name}");
+        let (q_a, q_b, has_b_s) = motion_file(&whole.join(format!("motions/{name}.safetensors")));
+        assert!(!has_b_s, "{name}");
+        let given = match b {
+            "hs-short" => read_npy_f32(&tmp.join("b/hs-short/q_B.npy")),
+            _ => safetensors_f32(&tmp.join("b/hi-tall.safetensors"), "q_B").1,
+        };
+        assert!(q_b == given, "{name}: B is not the given motion");
+        let single = tmp.join(format!("run-{name}.safetensors"));
+        let motion_b = files_of(b).display().to_string();
+        let mut args = vec![
+            "run",
+            blob(),
+            "--task",
+            "adapt",
+            "--template",
+            template,
+            "--motion-b",
+            &motion_b,
+            "--out",
+            single.to_str().unwrap(),
+        ];
+        let seed_text = seed.map(|s| s.to_string());
+        if let Some(s) = &seed_text {
+            args.extend(["--seed", s]);
+        }
+        ok(&interaug(&args));
+        let (want_a, want_b, _) = motion_file(&single);
+        assert!(
+            q_a == want_a && q_b == want_b,
+            "{name}: not run --task adapt's motion"
+        );
+        // The same B as CSV or as safetensors: the same A.
+        let key = (template.to_owned(), seed);
+        if let Some(prev) = q_a_by_b.get(&key) {
+            assert!(prev == &q_a, "{name}");
+        }
+        q_a_by_b.insert(key, q_a.clone());
+        // JPD against the template, from the files.
+        let (tpl_a, tpl_b) = host::template_clips(&model, template).unwrap();
+        let clip =
+            |v: Vec<f32>| interaug_exporter::tensor::Clip::from_vec(v.len() / 75, 25, v).unwrap();
+        let jpd = 1e3 * metrics::jpd(&clip(q_a), &clip(q_b), &tpl_a, &tpl_b, &pairs).unwrap();
+        assert!(
+            (r["jpd_mm"].as_f64().unwrap() - jpd).abs() < 1e-9,
+            "{name}: {jpd}"
+        );
+        assert!(jpd > 0.0, "{name}");
+        assert!(whole.join(format!("motions/{name}/B.bvh")).is_file());
+        assert!(!whole.join(format!("motions/{name}/b_s.npy")).exists());
+    }
+
+    // Two shards merged: the unsharded folder, byte for byte.
+    let s0 = tmp.join("s0");
+    let s1 = tmp.join("s1");
+    ok(&run(&s0, &["--shard", "0/2", "--jobs", "1"])
+        .output()
+        .unwrap());
+    ok(&run(&s1, &["--shard-from-env", "2", "--jobs", "1"])
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .output()
+        .unwrap());
+    let merged = tmp.join("merged");
+    ok(&interaug(&[
+        "augment",
+        "merge",
+        s1.to_str().unwrap(),
+        s0.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]));
+    same_tree(&whole, &merged);
+    // Rerun: resumes with nothing to do.
+    let stdout = ok(&run(&whole, &[]).output().unwrap());
+    assert!(stdout.contains("6 already done, 0 run"), "{stdout}");
+    // A B motion that changed since: another run, refused.
+    let before = files(&whole);
+    let npy = spec_dir.join("b/hs-short/q_B.npy");
+    let mut v = read_npy_f32(&npy);
+    v[0] += 0.125;
+    std::fs::write(
+        &npy,
+        interaug_exporter::motion_io::npy(&[76, 25, 3], &v).unwrap(),
+    )
+    .unwrap();
+    let e = refused(&run(&whole, &[]).output().unwrap());
+    assert!(e.contains("differs in spec") && e.contains("crc32"), "{e}");
+    assert!(files(&whole) == before);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+fn read_npy_f32(path: &Path) -> Vec<f32> {
+    let clip = interaug_exporter::motion_io::read_motion_b(path, 25).unwrap();
+    clip.data().to_vec()
+}
+
+#[test]
+fn bad_adapt_inputs_are_refused_before_anything_is_written() {
+    use interaug_exporter::motion_io::npy;
+    let tmp = tmp_dir("adapt-bad");
+    b_motions(&tmp);
+    let p = |f: &str| tmp.join(f).display().to_string();
+    let good = std::fs::read(tmp.join("hs-short/q_B.npy")).unwrap();
+    let mut v = read_npy_f32(&tmp.join("hs-short/q_B.npy"));
+    std::fs::write(
+        tmp.join("shape.npy"),
+        npy(&[76, 25, 2], &v[..76 * 50]).unwrap(),
+    )
+    .unwrap();
+    v[3 * 7 + 1] = 100.0;
+    std::fs::write(tmp.join("far.npy"), npy(&[76, 25, 3], &v).unwrap()).unwrap();
+    std::fs::write(tmp.join("m.bvh"), b"HIERARCHY").unwrap();
+    let out = tmp.join("out");
+    let o = out.display().to_string();
+    let hs = format!("handshake={}", p("hs-short"));
+    let cases: Vec<(Vec<String>, Vec<String>)> = vec![
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--motion-b".into(),
+                format!("handshake={}", p("nope.npy")),
+            ],
+            vec![format!("cannot read {}", p("nope.npy"))],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--motion-b".into(),
+                format!("handshake={}", p("shape.npy")),
+            ],
+            vec!["has shape [76, 25, 2], expected [T ≥ 1, 25, 3]".into()],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--motion-b".into(),
+                format!("highfive={}", p("hs-short")),
+            ],
+            vec![
+                "the 58 frames of template highfive".into(),
+                "76 frames".into(),
+            ],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--motion-b".into(),
+                format!("handshake={}", p("far.npy")),
+            ],
+            vec![
+                "frame 0, joint 7, y".into(),
+                "= 100 is outside the blob's position range".into(),
+            ],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--motion-b".into(),
+                format!("handshake={}", p("m.bvh")),
+            ],
+            vec![".bvh".into(), "a folder with q_B.npy".into()],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--motion-b".into(),
+                format!("hug={}", p("hs-short")),
+            ],
+            vec!["unknown template `hug`".into()],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--templates".into(),
+                "pull".into(),
+                "--motion-b".into(),
+                hs.clone(),
+            ],
+            vec!["no B motion for template pull".into()],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--scales".into(),
+                "1.1".into(),
+                "--motion-b".into(),
+                hs.clone(),
+            ],
+            vec!["`scales` with task adapt".into()],
+        ),
+        (
+            vec![
+                "--templates".into(),
+                "handshake".into(),
+                "--motion-b".into(),
+                hs.clone(),
+            ],
+            vec!["`motion_b` with task retarget".into()],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--motion-b".into(),
+                format!("handshake={o}/b.npy"),
+            ],
+            vec!["an input".into()],
+        ),
+        (
+            vec![
+                "--task".into(),
+                "adapt".into(),
+                "--motion-b".into(),
+                "handshake".into(),
+            ],
+            vec!["is not TEMPLATE=FILE".into()],
+        ),
+    ];
+    for (args, wanted) in cases {
+        let e = refused(&interaug(
+            &[
+                &["augment", blob(), "--out", &o][..],
+                &args.iter().map(String::as_str).collect::<Vec<_>>(),
+            ]
+            .concat(),
+        ));
+        for w in &wanted {
+            assert!(e.contains(w.as_str()), "{args:?}: {e} lacks {w:?}");
+        }
+        assert!(!out.exists(), "{args:?} wrote {o}");
+    }
+    // Nothing read was changed either.
+    assert!(std::fs::read(tmp.join("hs-short/q_B.npy")).unwrap() == good);
     let _ = std::fs::remove_dir_all(&tmp);
 }

@@ -92,7 +92,7 @@ pub struct Record {
     pub spec_line: String,
     /// The template.
     pub template: String,
-    /// `retarget` or `generate`.
+    /// `retarget`, `generate` or `adapt`.
     pub task: String,
     /// B's uniform scale (retarget).
     pub scale: Option<f32>,
@@ -100,15 +100,20 @@ pub struct Record {
     pub bone: Option<BoneFactor>,
     /// The sampler seed; `null`: zero latents.
     pub seed: Option<u64>,
+    /// The B motion's name (adapt); not written for the other tasks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion_b: Option<String>,
     /// `B_s` as used (retarget: the input rounded to the blob's format;
-    /// generate: MLP2's).
+    /// generate: MLP2's; adapt, which has none: the given B motion's mean
+    /// bone lengths ÷ the template's, [`crate::bvh::measured_scales`]).
     pub b_s: Vec<f32>,
     /// Mean of `B_s` over the bones with length.
     pub b_scale_mean: f64,
     /// Frames (A and B).
     pub frames: usize,
-    /// `E_b` of B against the template's bone lengths × `B_s`, mm.
-    pub e_b_b_mm: f64,
+    /// `E_b` of B against the template's bone lengths × `B_s`, mm; `null`
+    /// for adapt (B is the given motion, not the network's).
+    pub e_b_b_mm: Option<f64>,
     /// `E_b` of A against A's template bone lengths, mm.
     pub e_b_a_mm: f64,
     /// `JPD` against the template over the contact pairs, mm.

@@ -3,7 +3,8 @@
 //!
 //! ```text
 //! spec (TOML/JSON or flags) ─ resolve against the blob ─► Spec ─ expand ─► [Motion; n]
-//!   ─ shard K/N (index % N == K) ─ skip the finished ─► rayon workers (a workspace each)
+//!   ─ (adapt: read and check the B motions) ─ shard K/N (index % N == K)
+//!   ─ lock the folder ─ skip the finished ─► rayon workers (a workspace each)
 //!   ─ runtime (or the float path) ─► files + a done record per motion (one OutputSet)
 //!   ─► manifest.json (complete)
 //! ```
@@ -12,6 +13,7 @@
 //! - [`manifest`]: the `manifest.json` schema.
 //! - [`run`]: one run (or one shard) into a folder, resumable.
 //! - [`merge`]: shards' folders into one, equal to an unsharded run.
+//! - [`lock`]: one run (or merge) writes a folder at a time.
 //!
 //! Output folder: `manifest.json`, `motions/<name>.<ext>` (`.npy`:
 //! `motions/<name>/q_A.npy` …) and, while a run is unfinished,
@@ -176,6 +178,8 @@ struct Context<'m, 'b> {
     formats: Vec<Format>,
     /// The BVH skeleton (with `--format bvh`).
     skeleton: Option<crate::bvh::Skeleton>,
+    /// The B motions (adapt) and their names, as [`Spec::motion_b`].
+    motions_b: Vec<(String, Clip)>,
 }
 
 impl Context<'_, '_> {
@@ -271,6 +275,43 @@ fn check_motions(
     Ok(())
 }
 
+/// Reads and checks every B motion of an adapt spec (before anything is
+/// written): `[T, J, 3]` with the template's frame count `T`, finite, in
+/// the blob's position range. Fills in each one's frames and CRC-32.
+fn load_motions_b(
+    spec: &mut Spec,
+    templates: &[(String, TemplateData)],
+    joints: usize,
+    range: host::FixedRange,
+    names: &[String],
+) -> Result<Vec<(String, Clip)>> {
+    let mut out = Vec::with_capacity(spec.motion_b.len());
+    for m in &mut spec.motion_b {
+        let clip = motion_io::read_motion_b(&m.path, joints)?;
+        let frames = templates
+            .iter()
+            .find(|(n, _)| *n == m.template)
+            .map_or(0, |(_, t)| t.q_a.frames());
+        if clip.frames() != frames {
+            return Err(Error::BadInput {
+                what: "B motion",
+                expected: format!(
+                    "{}: the {frames} frames of template {} (A is adapted over the template's frames)",
+                    m.path.display(),
+                    m.template
+                ),
+                found: format!("{} frames", clip.frames()),
+            });
+        }
+        host::check_positions(&clip, range, &m.path.display().to_string(), "q_B", names)?;
+        let bytes: Vec<u8> = clip.data().iter().flat_map(|v| v.to_le_bytes()).collect();
+        m.frames = frames;
+        m.crc32 = crc_text(interaug_runtime::format::crc32(&bytes));
+        out.push((m.name.clone(), clip));
+    }
+    Ok(out)
+}
+
 /// Removes the temporaries an interrupted run left (`.<name>.tmp-…`) in
 /// the output folder, `motions/` (and its `.npy` folders) and `done/`.
 fn remove_stale_temporaries(out: &Path) {
@@ -360,6 +401,21 @@ fn write_manifest(out: &Path, m: &Manifest) -> Result<()> {
 fn one(ctx: &Context<'_, '_>, ws: &mut Option<Box<HostWorkspace>>, m: &Motion) -> Result<Record> {
     let tpl = ctx.template(&m.template)?;
     let b_s = motion_b_s(m, &tpl.bones);
+    let q_b = match m.motion_b {
+        Some(k) => {
+            Some(
+                ctx.motions_b
+                    .get(k)
+                    .map(|(_, clip)| clip)
+                    .ok_or_else(|| Error::BadInput {
+                        what: "B motion",
+                        expected: format!("B motion {k} of the spec"),
+                        found: format!("{} B motions", ctx.motions_b.len()),
+                    })?,
+            )
+        }
+        None => None,
+    };
     let out: RunOutput = match &ctx.engine {
         Engine::Fixed(model) => {
             let ws = ws.get_or_insert_with(host::workspace);
@@ -370,7 +426,7 @@ fn one(ctx: &Context<'_, '_>, ws: &mut Option<Box<HostWorkspace>>, m: &Motion) -
                 m.task,
                 &m.template,
                 b_s.as_deref(),
-                None,
+                q_b,
                 &latents,
             )?
         }
@@ -380,8 +436,9 @@ fn one(ctx: &Context<'_, '_>, ws: &mut Option<Box<HostWorkspace>>, m: &Motion) -
                 Some(s) => crate::float::Latents::seeded(s, &dir.config),
                 None => crate::float::Latents::zero(&dir.config),
             };
-            let o = match (m.task, &b_s) {
-                (Task::Retarget, Some(b_s)) => fm.retarget(t, b_s, &latents, 0)?,
+            let o = match (m.task, &b_s, q_b) {
+                (Task::Retarget, Some(b_s), _) => fm.retarget(t, b_s, &latents, 0)?,
+                (Task::Adapt, _, Some(q_b)) => fm.adapt(t, q_b, &latents, 0)?,
                 _ => fm.generate(t, &latents, 0)?,
             };
             RunOutput {
@@ -392,9 +449,19 @@ fn one(ctx: &Context<'_, '_>, ws: &mut Option<Box<HostWorkspace>>, m: &Motion) -
             }
         }
     };
-    let used = out.b_s.clone().unwrap_or_default();
+    // Adapt has no B_s: B's measured bone scales stand in (B's BVH
+    // offsets), and B's E_b, of a motion the network did not make, is none.
+    let (used, e_b_b) = match &out.b_s {
+        Some(b) => (
+            b.clone(),
+            Some(metrics::e_b(&out.q_b, &ctx.parents, &tpl.len_b, b)?),
+        ),
+        None => (
+            crate::bvh::measured_scales(&out.q_b, &tpl.q_b, &ctx.parents)?,
+            None,
+        ),
+    };
     let ones = vec![1.0f32; tpl.len_a.len()];
-    let e_b_b = metrics::e_b(&out.q_b, &ctx.parents, &tpl.len_b, &used)?;
     let e_b_a = metrics::e_b(&out.q_a, &ctx.parents, &tpl.len_a, &ones)?;
     let jpd = metrics::jpd(&out.q_a, &out.q_b, &tpl.q_a, &tpl.q_b, &ctx.pairs)?;
 
@@ -461,10 +528,14 @@ fn one(ctx: &Context<'_, '_>, ws: &mut Option<Box<HostWorkspace>>, m: &Motion) -
         scale: m.scale,
         bone: m.bone.clone(),
         seed: m.seed,
+        motion_b: m
+            .motion_b
+            .and_then(|k| ctx.motions_b.get(k))
+            .map(|(name, _)| name.clone()),
         b_scale_mean: tpl.bones.asked(&used),
         b_s: used,
         frames: out.q_a.frames(),
-        e_b_b_mm: 1e3 * e_b_b,
+        e_b_b_mm: e_b_b.map(|e| 1e3 * e),
         e_b_a_mm: 1e3 * e_b_a,
         jpd_mm: 1e3 * jpd,
         files,
@@ -535,6 +606,9 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
     if let Some(d) = &o.float {
         inputs.extend(crate::files::model_files(d));
     }
+    for m in o.spec.motion_b.iter().flatten() {
+        inputs.push((format!("B motion {}", m.file), m.path.clone()));
+    }
     if !plan_only {
         let resolved = safe_write::resolve(&o.out);
         if let Some((what, p)) = inputs
@@ -577,7 +651,7 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         .iter()
         .map(|t| t.name.to_owned())
         .collect();
-    let spec = o
+    let mut spec = o
         .spec
         .resolve(&o.spec_input, &blob_templates, &names, j.saturating_sub(1))?;
     let motions = spec.expand()?;
@@ -623,6 +697,13 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
             },
         ));
     }
+    let motions_b = load_motions_b(
+        &mut spec,
+        &templates,
+        j,
+        host::position_range(&model),
+        &names,
+    )?;
     let engine = match &float {
         Some(dir) => Engine::Float(Box::new(FloatModel::new(&dir.config, &dir.weights)), dir),
         None => Engine::Fixed(&model),
@@ -642,6 +723,7 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         fps: model.config().fps,
         out: o.out.clone(),
         formats: o.formats.clone(),
+        motions_b,
     };
     check_motions(
         &spec,
@@ -720,8 +802,16 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
             }
         }
         None => {
+            // The lock, and a temporary of a run killed before its first
+            // manifest was in place, are no strangers.
             let stray = std::fs::read_dir(&o.out)
-                .map(|rd| rd.flatten().any(|e| e.file_name() != lock::LOCK))
+                .map(|rd| {
+                    rd.flatten().any(|e| {
+                        let n = e.file_name();
+                        let n = n.to_string_lossy();
+                        n != lock::LOCK && !(n.starts_with('.') && n.contains(".tmp-"))
+                    })
+                })
                 .unwrap_or(false);
             if stray {
                 return Err(Error::Augment {
@@ -758,13 +848,14 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
             motions,
         }
     };
-    for d in [o.out.clone(), o.out.join(MOTIONS), o.out.join(DONE)] {
+    if !todo.is_empty() || old.as_ref().is_none_or(|m| !m.complete) {
+        // The run's identity is on disk before anything else of it, so a
+        // run killed from here on leaves a folder that resumes.
+        write_manifest(&o.out, &manifest_of(&records, false))?;
+    }
+    for d in [o.out.join(MOTIONS), o.out.join(DONE)] {
         std::fs::create_dir_all(&d)
             .map_err(|e| safe_write::write_error(&d, format!("cannot create the folder: {e}")))?;
-    }
-    if !todo.is_empty() || old.as_ref().is_none_or(|m| !m.complete) {
-        // The run's identity is on disk before its first motion.
-        write_manifest(&o.out, &manifest_of(&records, false))?;
     }
 
     let started = Instant::now();

@@ -10,6 +10,7 @@
 //! ```text
 //! retarget: templates × scales × (unchanged + bone changes) × seeds
 //! generate: templates × seeds
+//! adapt:    templates × their B motions × seeds
 //! ```
 //!
 //! in that nesting order (the last axis varies fastest). A motion's index in
@@ -57,6 +58,22 @@ pub struct BoneInput {
     pub factors: Vec<Item>,
 }
 
+/// A B motion of a template as written (`[motion_b]`, `--motion-b`): adapt
+/// runs A against it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MotionBInput {
+    /// The template it belongs to.
+    pub template: String,
+    /// The file as written.
+    pub file: String,
+    /// Where it is read: `file`, relative to the spec file's folder for a
+    /// spec file, to the current folder on the command line.
+    pub path: std::path::PathBuf,
+    /// Its name in the motions' names (default: the file's stem, or a
+    /// folder's name).
+    pub name: Option<String>,
+}
+
 /// A spec as written, before it is checked against a blob. `None` is a field
 /// not given.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -74,10 +91,20 @@ pub struct SpecInput {
     pub unchanged: Option<bool>,
     /// Seeds (integers, `a..b` ranges, `zero`).
     pub seeds: Option<Vec<Item>>,
+    /// B motions per template (adapt).
+    pub motion_b: Option<Vec<MotionBInput>>,
 }
 
 /// The fields a spec file may have.
-const FIELDS: [&str; 6] = ["task", "templates", "scales", "bones", "unchanged", "seeds"];
+const FIELDS: [&str; 7] = [
+    "task",
+    "templates",
+    "scales",
+    "bones",
+    "unchanged",
+    "seeds",
+    "motion_b",
+];
 
 fn spec_error(input: &str, reason: impl Into<String>) -> Error {
     Error::Spec {
@@ -137,7 +164,13 @@ impl SpecInput {
             "toml" => false,
             _ => text.trim_start().starts_with('{'),
         };
-        Self::parse(&text, json, &path.display().to_string())
+        let mut s = Self::parse(&text, json, &path.display().to_string())?;
+        // A spec file's B motions are where the file says, from its folder.
+        let base = path.parent().unwrap_or(std::path::Path::new(""));
+        for m in s.motion_b.iter_mut().flatten() {
+            m.path = base.join(&m.file);
+        }
+        Ok(s)
     }
 
     /// The spec of a JSON value (a TOML file read into JSON).
@@ -219,6 +252,9 @@ impl SpecInput {
             }
             s.bones = Some(bones);
         }
+        if let Some(v) = map.get("motion_b") {
+            s.motion_b = Some(motion_b_table(v, input)?);
+        }
         Ok(s)
     }
 
@@ -228,18 +264,113 @@ impl SpecInput {
     }
 }
 
-/// `retarget` or `generate` (the tasks `augment` runs).
+/// The `[motion_b]` table: per template a file, a `{ file, name }` table,
+/// or a list of them.
+fn motion_b_table(v: &serde_json::Value, input: &str) -> Result<Vec<MotionBInput>> {
+    use serde_json::Value;
+    let shape = "`motion_b` is a table of templates, each a file, a { file = …, name = … } table or a list of them: [motion_b] pull = [\"b/pull-tall.npy\"]";
+    let Value::Object(map) = v else {
+        return Err(spec_error(input, shape));
+    };
+    let mut out = Vec::new();
+    for (template, entry) in map {
+        let list = match entry {
+            Value::Array(a) => a.clone(),
+            one => vec![one.clone()],
+        };
+        if list.is_empty() {
+            return Err(spec_error(input, format!("`motion_b.{template}` is empty")));
+        }
+        for (i, e) in list.iter().enumerate() {
+            let (file, name) = match e {
+                Value::String(f) => (f.clone(), None),
+                Value::Object(o) => {
+                    if let Some(k) = o.keys().find(|k| *k != "file" && *k != "name") {
+                        return Err(spec_error(
+                            input,
+                            format!("`motion_b.{template}[{i}]`: unknown field `{k}`; a B motion has file, name"),
+                        ));
+                    }
+                    let file = o.get("file").and_then(Value::as_str).ok_or_else(|| {
+                        spec_error(
+                            input,
+                            format!("`motion_b.{template}[{i}]` has no `file` text"),
+                        )
+                    })?;
+                    let name = match o.get("name") {
+                        None => None,
+                        Some(Value::String(n)) => Some(n.clone()),
+                        Some(other) => {
+                            return Err(spec_error(
+                                input,
+                                format!("`motion_b.{template}[{i}]`: name {other} is not a text"),
+                            ))
+                        }
+                    };
+                    (file.to_owned(), name)
+                }
+                other => {
+                    return Err(spec_error(
+                        input,
+                        format!("`motion_b.{template}[{i}]`: {other} is not a file name; {shape}"),
+                    ))
+                }
+            };
+            if file.trim().is_empty() {
+                return Err(spec_error(
+                    input,
+                    format!("`motion_b.{template}[{i}]`: an empty file name"),
+                ));
+            }
+            out.push(MotionBInput {
+                template: template.clone(),
+                path: std::path::PathBuf::from(&file),
+                file,
+                name,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// A `--motion-b TEMPLATE=FILE[,FILE…]` shorthand (files from the current
+/// folder).
+pub fn motion_b_shorthand(text: &str) -> Result<Vec<MotionBInput>> {
+    let Some((template, files)) = text.split_once('=') else {
+        return Err(spec_error(
+            "--motion-b",
+            format!("{text:?} is not TEMPLATE=FILE[,FILE…] (e.g. pull=b/pull-tall.npy)"),
+        ));
+    };
+    files
+        .split(',')
+        .map(|f| {
+            let f = f.trim();
+            if f.is_empty() {
+                return Err(spec_error(
+                    "--motion-b",
+                    format!("{text:?} has an empty file name"),
+                ));
+            }
+            Ok(MotionBInput {
+                template: template.trim().to_owned(),
+                file: f.to_owned(),
+                path: std::path::PathBuf::from(f),
+                name: None,
+            })
+        })
+        .collect()
+}
+
+/// `retarget`, `generate` or `adapt` (the tasks `augment` runs).
 pub fn task(name: &str, input: &str) -> Result<Task> {
     match name {
         "retarget" => Ok(Task::Retarget),
         "generate" => Ok(Task::Generate),
-        "adapt" => Err(spec_error(
-            input,
-            "`task` adapt needs a B motion per variation; augment runs retarget or generate",
-        )),
+        "adapt" => Ok(Task::Adapt),
         other => Err(spec_error(
             input,
-            format!("`task` {other:?} is not retarget or generate"),
+            format!("`task` {other:?} is not retarget, generate or adapt"),
         )),
     }
 }
@@ -434,6 +565,29 @@ pub struct Spec {
     pub unchanged: bool,
     /// Seeds; `null` is zero latents.
     pub seeds: Vec<Option<u64>>,
+    /// The B motions (adapt), by template in `templates`' order, then in
+    /// the spec's order; not written for the other tasks.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub motion_b: Vec<MotionB>,
+}
+
+/// A B motion of the normalized spec (adapt).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MotionB {
+    /// The template A is adapted in.
+    pub template: String,
+    /// Its name in the motions' names.
+    pub name: String,
+    /// The file as written in the spec.
+    pub file: String,
+    /// Its frames (the template's), once read.
+    pub frames: usize,
+    /// The CRC-32 of its positions as read (`f32` little-endian bytes,
+    /// `0x…`), once read: a resumed run or a shard must read the same B.
+    pub crc32: String,
+    /// Where it is read from.
+    #[serde(skip)]
+    pub path: std::path::PathBuf,
 }
 
 /// One bone change of one motion.
@@ -466,6 +620,8 @@ pub struct Motion {
     pub bone: Option<BoneFactor>,
     /// The seed; `None` is zero latents.
     pub seed: Option<u64>,
+    /// The B motion (adapt): its index in [`Spec::motion_b`].
+    pub motion_b: Option<usize>,
 }
 
 /// Only characters every file system takes: letters, digits, `.`, `_`,
@@ -499,7 +655,35 @@ impl SpecInput {
         bones: usize,
     ) -> Result<Spec> {
         let task = self.task.unwrap_or(Task::Retarget);
+        if self.motion_b.is_some() {
+            if task != Task::Adapt {
+                return Err(spec_error(
+                    input,
+                    format!(
+                        "`motion_b` with task {}: B motions are for task adapt",
+                        task.name()
+                    ),
+                ));
+            }
+            if let Some(m) = self
+                .motion_b
+                .iter()
+                .flatten()
+                .find(|m| !all_templates.contains(&m.template))
+            {
+                return Err(Error::UnknownTemplate {
+                    name: m.template.clone(),
+                    available: all_templates.join(", "),
+                });
+            }
+        }
         let templates = match &self.templates {
+            // Adapt: the templates that have B motions, in the blob's order.
+            None if task == Task::Adapt && self.motion_b.is_some() => all_templates
+                .iter()
+                .filter(|t| self.motion_b.iter().flatten().any(|m| &m.template == *t))
+                .cloned()
+                .collect(),
             None => {
                 return Err(spec_error(
                     input,
@@ -561,7 +745,11 @@ impl SpecInput {
                 bones: Vec::new(),
                 unchanged: true,
                 seeds,
+                motion_b: Vec::new(),
             });
+        }
+        if task == Task::Adapt {
+            return self.resolve_adapt(input, templates, seeds);
         }
         let scales = match &self.scales {
             None => vec![1.0],
@@ -621,6 +809,83 @@ impl SpecInput {
             bones: changes,
             unchanged,
             seeds,
+            motion_b: Vec::new(),
+        })
+    }
+
+    /// [`resolve`](Self::resolve) of an adapt spec: every template has B
+    /// motions, named uniquely within it.
+    fn resolve_adapt(
+        &self,
+        input: &str,
+        templates: Vec<String>,
+        seeds: Vec<Option<u64>>,
+    ) -> Result<Spec> {
+        for (given, what) in [
+            (self.scales.is_some(), "`scales`"),
+            (self.bones.is_some(), "`bones`"),
+            (self.unchanged.is_some(), "`unchanged`"),
+        ] {
+            if given {
+                return Err(spec_error(
+                    input,
+                    format!("{what} with task adapt: B's motion is given (`motion_b`); leave it out or use task retarget"),
+                ));
+            }
+        }
+        let Some(given) = &self.motion_b else {
+            return Err(spec_error(
+                input,
+                "task adapt needs B motions: a `[motion_b]` table (template = [files]) in the spec, or --motion-b TEMPLATE=FILE",
+            ));
+        };
+        let mut motion_b: Vec<MotionB> = Vec::new();
+        for t in &templates {
+            let mine: Vec<&MotionBInput> = given.iter().filter(|m| &m.template == t).collect();
+            if mine.is_empty() {
+                return Err(spec_error(
+                    input,
+                    format!("`motion_b` has no B motion for template {t}"),
+                ));
+            }
+            let first = motion_b.len();
+            for m in mine {
+                let path = std::path::Path::new(&m.file);
+                let default = if m.path.is_dir() {
+                    path.file_name()
+                } else {
+                    path.file_stem()
+                };
+                let name = file_safe(&m.name.clone().unwrap_or_else(|| {
+                    default.map_or(String::new(), |n| n.to_string_lossy().into_owned())
+                }));
+                if let Some(other) = motion_b[first..].iter().find(|o| o.name == name) {
+                    return Err(spec_error(
+                        input,
+                        format!(
+                            "`motion_b`: two B motions of {t} are called {name} ({} and {}); name one: {{ file = \"{}\", name = \"…\" }}",
+                            other.file, m.file, m.file
+                        ),
+                    ));
+                }
+                motion_b.push(MotionB {
+                    template: t.clone(),
+                    name,
+                    file: m.file.clone(),
+                    frames: 0,
+                    crc32: String::new(),
+                    path: m.path.clone(),
+                });
+            }
+        }
+        Ok(Spec {
+            task: Task::Adapt.name().to_owned(),
+            templates,
+            scales: Vec::new(),
+            bones: Vec::new(),
+            unchanged: true,
+            seeds,
+            motion_b,
         })
     }
 }
@@ -683,10 +948,10 @@ fn short(v: f32) -> String {
 impl Spec {
     /// The task.
     pub fn task(&self) -> Task {
-        if self.task == "generate" {
-            Task::Generate
-        } else {
-            Task::Retarget
+        match self.task.as_str() {
+            "generate" => Task::Generate,
+            "adapt" => Task::Adapt,
+            _ => Task::Retarget,
         }
     }
 
@@ -698,13 +963,13 @@ impl Spec {
                 self.scales
                     .len()
                     .saturating_mul(changes + usize::from(self.unchanged))
+                    .saturating_mul(self.templates.len())
             }
-            _ => 1,
+            // Each B motion belongs to one of the templates.
+            Task::Adapt => self.motion_b.len(),
+            Task::Generate => self.templates.len(),
         };
-        self.templates
-            .len()
-            .saturating_mul(per_template)
-            .saturating_mul(self.seeds.len())
+        per_template.saturating_mul(self.seeds.len())
     }
 
     /// The motions in order ([module docs](self)); every name unique.
@@ -721,36 +986,44 @@ impl Spec {
         }
         let task = self.task();
         let mut out = Vec::with_capacity(n);
-        let mut push =
-            |template: &str, scale: Option<f32>, bone: Option<BoneFactor>, seed: Option<u64>| {
-                let seed_name = seed.map_or("zero".to_owned(), |s| format!("seed{s}"));
-                let seed_line = seed.map_or("zero latents".to_owned(), |s| format!("seed {s}"));
-                let mut name = format!("{}-{}", file_safe(template), task.name());
-                let mut line = format!("{template}, {}", task.name());
-                if let Some(s) = scale {
-                    name.push_str(&format!("-b{}", short(s)));
-                    line.push_str(&format!(", scale {}", short(s)));
-                }
-                if let Some(b) = &bone {
-                    let label = b.joint.clone().unwrap_or_else(|| format!("bone{}", b.bone));
-                    name.push_str(&format!("-{}x{}", file_safe(&label), short(b.factor)));
-                    line.push_str(&format!(", {label} × {}", short(b.factor)));
-                }
-                name.push('-');
-                name.push_str(&seed_name);
-                line.push_str(", ");
-                line.push_str(&seed_line);
-                out.push(Motion {
-                    index: out.len(),
-                    name,
-                    line,
-                    template: template.to_owned(),
-                    task,
-                    scale,
-                    bone,
-                    seed,
-                });
-            };
+        let mut push = |template: &str,
+                        scale: Option<f32>,
+                        bone: Option<BoneFactor>,
+                        b: Option<(usize, &MotionB)>,
+                        seed: Option<u64>| {
+            let seed_name = seed.map_or("zero".to_owned(), |s| format!("seed{s}"));
+            let seed_line = seed.map_or("zero latents".to_owned(), |s| format!("seed {s}"));
+            let mut name = format!("{}-{}", file_safe(template), task.name());
+            let mut line = format!("{template}, {}", task.name());
+            if let Some(s) = scale {
+                name.push_str(&format!("-b{}", short(s)));
+                line.push_str(&format!(", scale {}", short(s)));
+            }
+            if let Some(b) = &bone {
+                let label = b.joint.clone().unwrap_or_else(|| format!("bone{}", b.bone));
+                name.push_str(&format!("-{}x{}", file_safe(&label), short(b.factor)));
+                line.push_str(&format!(", {label} × {}", short(b.factor)));
+            }
+            if let Some((_, m)) = b {
+                name.push_str(&format!("-{}", m.name));
+                line.push_str(&format!(", B motion {} ({})", m.name, m.file));
+            }
+            name.push('-');
+            name.push_str(&seed_name);
+            line.push_str(", ");
+            line.push_str(&seed_line);
+            out.push(Motion {
+                index: out.len(),
+                name,
+                line,
+                template: template.to_owned(),
+                task,
+                scale,
+                bone,
+                seed,
+                motion_b: b.map(|(k, _)| k),
+            });
+        };
         for t in &self.templates {
             match task {
                 Task::Retarget => {
@@ -770,14 +1043,24 @@ impl Spec {
                         }
                         for v in variants {
                             for &seed in &self.seeds {
-                                push(t, Some(s), v.clone(), seed);
+                                push(t, Some(s), v.clone(), None, seed);
                             }
                         }
                     }
                 }
-                _ => {
+                Task::Adapt => {
+                    for (k, m) in self.motion_b.iter().enumerate() {
+                        if &m.template != t {
+                            continue;
+                        }
+                        for &seed in &self.seeds {
+                            push(t, None, None, Some((k, m)), seed);
+                        }
+                    }
+                }
+                Task::Generate => {
                     for &seed in &self.seeds {
-                        push(t, None, None, seed);
+                        push(t, None, None, None, seed);
                     }
                 }
             }
@@ -1055,6 +1338,52 @@ mod tests {
         assert_eq!(a, b);
         assert_eq!(a.scales, [0.8, 0.9, 1.0, 1.1]);
         assert_eq!(a.seeds, [Some(1), Some(2), None]);
+    }
+
+    #[test]
+    fn adapt_specs_expand_by_b_motion() {
+        let toml = r#"
+            task = "adapt"
+            seeds = ["zero", 2]
+            [motion_b]
+            pull = ["b/x.npy", { file = "c/x.csv", name = "keyed" }]
+            handshake = "b/h.safetensors"
+        "#;
+        let s = SpecInput::parse(toml, false, "a.toml").unwrap();
+        let all = ["handshake", "highfive", "pull"].map(String::from).to_vec();
+        let spec = s.resolve("a.toml", &all, &[], 3).unwrap();
+        // The templates with B motions, in the blob's order.
+        assert_eq!(spec.templates, ["handshake", "pull"]);
+        let m = spec.expand().unwrap();
+        let n: Vec<&str> = m.iter().map(|x| x.name.as_str()).collect();
+        assert_eq!(
+            n,
+            [
+                "handshake-adapt-h-zero",
+                "handshake-adapt-h-seed2",
+                "pull-adapt-x-zero",
+                "pull-adapt-x-seed2",
+                "pull-adapt-keyed-zero",
+                "pull-adapt-keyed-seed2"
+            ]
+        );
+        assert_eq!(m[5].motion_b, Some(2));
+        assert_eq!(spec.motion_b[2].file, "c/x.csv");
+        let msg = |text: &str| {
+            SpecInput::parse(text, false, "a.toml")
+                .and_then(|s| s.resolve("a.toml", &all, &[], 3))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(msg("task = \"adapt\"\ntemplates = [\"pull\"]").contains("needs B motions"));
+        let two = "task = \"adapt\"\n[motion_b]\npull = [\"b/x.npy\", \"c/x.csv\"]";
+        assert!(
+            msg(two).contains("two B motions of pull are called x"),
+            "{}",
+            msg(two)
+        );
+        let e = msg("task = \"adapt\"\n[motion_b]\npull = [{ path = \"x.npy\" }]");
+        assert!(e.contains("unknown field `path`"), "{e}");
     }
 
     #[test]
