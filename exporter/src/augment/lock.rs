@@ -17,13 +17,13 @@
 //!
 //! - **held**, refused with the holder's pid, host and start time, unless
 //!   it is stale:
-//! - **stale** when its holder is gone: on the same host (same host name
-//!   and boot id), the process with its pid and start tick is not running
-//!   (a crashed or killed run; checked through `/proc`); the host was
-//!   restarted (another boot id); or, for a holder on another machine (or
-//!   where `/proc` is missing), its heartbeat is older than
-//!   [`STALE_AFTER`] (the machine crashed, the task was killed). A stale
-//!   lock is taken over, with a note on stderr.
+//! - **stale** when its holder is gone: on the same host (same host name,
+//!   boot id and pid namespace), the process with its pid and start tick is
+//!   not running (a crashed or killed run; checked through `/proc`); or,
+//!   for a holder elsewhere (another host, boot or pid namespace, or where
+//!   `/proc` is missing), its heartbeat is older than [`STALE_AFTER`] (the
+//!   machine crashed or restarted, the task was killed). A stale lock is
+//!   taken over, with a note on stderr.
 //! - `--break-lock` removes any lock, held or not: for a holder that is
 //!   known to be gone before its heartbeat ages.
 
@@ -55,11 +55,16 @@ pub struct Holder {
     pub host: String,
     /// When it started, UTC (`2026-12-22T08:12:03Z`).
     pub started: String,
-    /// The host's boot id (Linux), to tell a restarted host.
+    /// The host's boot id (Linux): a process of another boot (or of
+    /// another machine of the same name) cannot be looked up.
     pub boot_id: Option<String>,
     /// The process's start time in clock ticks since boot (Linux), to tell
     /// a pid used again by another process.
     pub pid_start: Option<u64>,
+    /// Its pid namespace (Linux, `pid:[…]`): containers on one host that
+    /// share a host name and boot id see other pids.
+    #[serde(default)]
+    pub pid_ns: Option<String>,
     /// Unique per lock taken, so a run recognises its own lock.
     pub token: String,
 }
@@ -91,6 +96,12 @@ pub fn host_name() -> String {
 
 fn boot_id() -> Option<String> {
     read_trimmed("/proc/sys/kernel/random/boot_id")
+}
+
+fn pid_ns() -> Option<String> {
+    std::fs::read_link("/proc/self/ns/pid")
+        .ok()
+        .map(|p| p.to_string_lossy().into_owned())
 }
 
 /// Field 22 of `/proc/<pid>/stat`, the process's start time in clock
@@ -170,10 +181,10 @@ fn judge(path: &Path, text: &[u8]) -> Found {
     };
     let same_host = h.host == host_name();
     let here = boot_id();
-    if same_host && here.is_some() && h.boot_id.is_some() {
-        if h.boot_id != here {
-            return Found::Stale(format!("held by {h}, but this host was restarted since"));
-        }
+    let ns = pid_ns();
+    // Its process can be looked up only from the same host, boot and pid
+    // namespace (another boot id may be another machine of the same name).
+    if same_host && here.is_some() && h.boot_id == here && ns.is_some() && h.pid_ns == ns {
         return match pid_start(h.pid) {
             Some(start) if h.pid_start.is_none_or(|s| s == start) => {
                 Found::Held(format!("held by {h}, which is running"))
@@ -226,6 +237,7 @@ impl Lock {
             started: utc(secs),
             boot_id: boot_id(),
             pid_start: pid_start(pid),
+            pid_ns: pid_ns(),
             token: format!(
                 "{pid}-{n}-{}",
                 SystemTime::now()
@@ -412,6 +424,42 @@ mod tests {
         assert_eq!(utc(0), "1970-01-01T00:00:00Z");
         assert_eq!(utc(951_782_400), "2000-02-29T00:00:00Z");
         assert_eq!(utc(1_798_014_723), "2026-12-23T08:32:03Z");
+    }
+
+    #[test]
+    fn a_gone_process_is_stale_only_where_it_can_be_looked_up() {
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let pid = child.id();
+        child.wait().unwrap();
+        let d = std::env::temp_dir().join(format!("interaug-lock-judge-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let path = d.join(LOCK);
+        let holder = |boot: Option<String>| Holder {
+            command: "augment".into(),
+            pid,
+            host: host_name(),
+            started: utc(0),
+            boot_id: boot,
+            pid_start: Some(1),
+            pid_ns: pid_ns(),
+            token: "t".into(),
+        };
+        let judged = |h: &Holder| {
+            let text = serde_json::to_vec(h).unwrap();
+            std::fs::write(&path, &text).unwrap();
+            judge(&path, &text)
+        };
+        // Here: the pid runs no more (or is another process now).
+        match judged(&holder(boot_id())) {
+            Found::Stale(why) => assert!(why.contains("no longer running"), "{why}"),
+            Found::Held(why) => panic!("{why}"),
+        }
+        // Another boot of a host of this name: only its heartbeat tells.
+        match judged(&holder(Some("another-boot".into()))) {
+            Found::Held(why) => assert!(why.contains("heartbeat"), "{why}"),
+            Found::Stale(why) => panic!("{why}"),
+        }
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
