@@ -292,12 +292,12 @@ struct AugmentArgs {
     #[arg(long)]
     break_lock: bool,
     /// The task: retarget (default), generate, or adapt (with --motion-b or
-    /// the spec's [motion_b]).
+    /// the spec's `[motion_b]`).
     #[arg(long)]
     task: Option<String>,
     /// Adapt: B motions of a template, TEMPLATE=FILE[,FILE…] (.safetensors
     /// with q_B, .npy, interaug's .csv, or a folder with q_B.npy; from the
-    /// current folder); repeatable, replaces the spec's [motion_b].
+    /// current folder); repeatable, replaces the spec's `[motion_b]`.
     #[arg(long)]
     motion_b: Vec<String>,
     /// Templates, comma-separated, or `all`.
