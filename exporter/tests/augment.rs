@@ -594,6 +594,7 @@ fn bad_specs_are_refused_before_anything_is_written() {
         (vec!["--templates", "pull", "--shard", "1"], &["is not K/N"]),
         (vec!["--templates", "pull", "--shard-from-env", "4"], &["neither JOB_COMPLETION_INDEX nor SLURM_ARRAY_TASK_ID is set"]),
         (vec!["--templates", "pull", "--format", "fbx"], &["\"fbx\" is not npy, csv, c3d, bvh or safetensors"]),
+        (vec!["--templates", "pull", "--format", "npy,csv,npy"], &["--format: npy is given twice"]),
         (vec!["--templates", "pull", "--jobs", "0"], &["--jobs: expected at least 1"]),
     ];
     for (args, wanted) in cases {
@@ -1519,6 +1520,35 @@ fn an_adapt_spec_runs_and_its_shards_merge_to_the_same_bits() {
         assert!(jpd > 0.0, "{name}");
         assert!(whole.join(format!("motions/{name}/B.bvh")).is_file());
         assert!(!whole.join(format!("motions/{name}/b_s.npy")).exists());
+    }
+
+    // The float path: A within the runtime's bounds of the fixed point
+    // (docs/QUANT.md: E_r ≤ 0.3 mm, every joint ≤ 2 mm), not its bits.
+    let float = tmp.join("float");
+    let fixture_dir = fixture().display().to_string();
+    ok(&run(&float, &["--float", &fixture_dir]).output().unwrap());
+    for r in m["motions"].as_array().unwrap() {
+        let name = r["name"].as_str().unwrap();
+        let file = format!("motions/{name}.safetensors");
+        let (fl, _, _) = motion_file(&float.join(&file));
+        let (fx, _, _) = motion_file(&whole.join(&file));
+        assert_eq!(fl.len(), fx.len());
+        let d: Vec<f64> = fl
+            .chunks_exact(3)
+            .zip(fx.chunks_exact(3))
+            .map(|(p, q)| {
+                (0..3)
+                    .map(|i| (f64::from(p[i]) - f64::from(q[i])).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        let mean = 1e3 * d.iter().sum::<f64>() / d.len() as f64;
+        let max = 1e3 * d.iter().copied().fold(0.0, f64::max);
+        assert!(
+            mean <= 0.3 && max <= 2.0 && max > 0.0,
+            "{name}: E_r {mean} mm, max {max} mm"
+        );
     }
 
     // Two shards merged: the unsharded folder, byte for byte.

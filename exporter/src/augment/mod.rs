@@ -599,6 +599,17 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
             reason: "no format given".into(),
         });
     }
+    if let Some((_, f)) = o
+        .formats
+        .iter()
+        .enumerate()
+        .find(|(i, f)| o.formats[..*i].contains(f))
+    {
+        return Err(Error::Spec {
+            input: "--format".into(),
+            reason: format!("{} is given twice", f.name()),
+        });
+    }
     // No output may be an input.
     let mut inputs: Vec<(String, PathBuf)> = vec![("the blob".into(), o.blob.clone())];
     inputs.extend(o.spec_file.iter().map(|p| ("--spec".to_owned(), p.clone())));
