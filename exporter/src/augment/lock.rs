@@ -312,6 +312,11 @@ impl Lock {
                 // Removed meanwhile: try again.
                 continue;
             };
+            if found == text {
+                // Ours after all (an NFS link whose reply was lost and
+                // retried answers "exists").
+                return Ok(());
+            }
             let why = match judge(&self.path, &found) {
                 Found::Held(why) if !break_lock => {
                     return Err(lock_error(
