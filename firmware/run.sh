@@ -3,12 +3,17 @@
 # "Running on a microcontroller"; firmware/README.md for each step).
 #
 # usage: firmware/run.sh [step...]
-# steps (default: all but nopanic, in this order):
-#   prepare   export the blobs and write the golden cases (host side)
-#   negative  a cases file with one wrong digest must make the firmware fail
+# A step `a+b` runs `a` and `b` at the same time (a lane `a,b` runs them in order),
+# each lane's output shown when all have ended; INTERAUG_FW_JOBS=1 runs them one
+# after the other instead.
+# steps (default: all but nopanic, two lanes at a time where they do not depend on
+# each other: see `default_steps` at the end):
+#   prepare   export the blobs and write the golden cases (host side): prepare_small
+#             then prepare_paper (each skipped when its inputs are unchanged)
 #   build     check GUIDE.md's snippets against src/bin/guide.rs; build golden/paced/
 #             bench/kernels/playback/stepbench/guide/unaligned (M4/M7 ELF) and the
 #             no-panic link check
+#   negative  the `golden` ELF with one wrong digest in its cases must fail (exit 1)
 #   kernels   the kernels' on-target test (assembly vs an i64 reference) on M4 and M7
 #   m4 m7     run the golden cases on mps2-an386 (Cortex-M4F) / mps2-an500 (Cortex-M7)
 #   playback  the golden cases through the step API (Playback, sliced) on the M4
@@ -63,16 +68,37 @@ mkdir -p "$logs"
 # (all 44 cases of cmu25-small run everywhere).
 PAPER_PER_TASK=${INTERAUG_PAPER_PER_TASK:-1}
 
-step_prepare() {
-    (cd .. && "$host_cargo" build --release -p interaug-exporter --bin interaug --example golden_cases)
+# The host's side of one model: its blob (`interaug export`, the default
+# policy) and its golden cases. Both are a function of the two host binaries,
+# the model folder and the case limit only, so they are written again only
+# when one of those changed (a SHA-256 of all of them, kept beside the files
+# in golden/$m.inputs; INTERAUG_FW_REEXPORT=1 writes them anyway). The
+# export of cmu25-paper calibrates on 44 cases of the float model, which is
+# most of this step's time.
+prepare_model() {
+    local m=$1 limit=${2:-} key
     mkdir -p golden
-    local m limit
-    for m in cmu25-small cmu25-paper; do
-        limit=""
-        [ "$m" = cmu25-paper ] && limit=$PAPER_PER_TASK
-        ../target/release/interaug export "../fixtures/$m" -o "golden/$m.postcard" | tail -1
-        ../target/release/examples/golden_cases "../fixtures/$m" "golden/$m.postcard" "golden/$m.cases" $limit
-    done
+    key=$( (sha256sum ../target/release/interaug ../target/release/examples/golden_cases \
+        $(find "../fixtures/$m" -type f | LC_ALL=C sort) | cut -d' ' -f1; echo "limit=$limit") | sha256sum | cut -d' ' -f1)
+    if [ -z "${INTERAUG_FW_REEXPORT:-}" ] && [ -s "golden/$m.postcard" ] && [ -s "golden/$m.cases" ] \
+        && [ "$(cat "golden/$m.inputs" 2>/dev/null)" = "$key" ]; then
+        echo "golden/$m.*: up to date (binaries, ../fixtures/$m and the case limit unchanged)"
+        return 0
+    fi
+    rm -f "golden/$m.inputs"
+    ../target/release/interaug export "../fixtures/$m" -o "golden/$m.postcard" | tail -1
+    ../target/release/examples/golden_cases "../fixtures/$m" "golden/$m.postcard" "golden/$m.cases" $limit
+    echo "$key" >"golden/$m.inputs"
+}
+step_prepare_small() {
+    (cd .. && "$host_cargo" build --release -p interaug-exporter --bin interaug --example golden_cases)
+    prepare_model cmu25-small
+}
+# Needs prepare_small first (the host binaries).
+step_prepare_paper() { prepare_model cmu25-paper "$PAPER_PER_TASK"; }
+step_prepare() {
+    step_prepare_small
+    step_prepare_paper
 }
 
 step_build() {
@@ -113,7 +139,11 @@ step_m55() {
     # the blobs and cases files in its 8 MB QSPI flash (build.rs).
     "${fw_cargo[@]}" "${v8m55[@]}" build --release --features paper --bin golden --bin kernels --target thumbv8m.main-none-eabihf
     ./qemu.sh mps3-an547 cortex-m55 "$elf55/kernels"
-    ./qemu.sh mps3-an547 cortex-m55 "$elf55/golden" | tee "$logs/m55-golden.log"
+    # The longest run of all (QEMU emulates MVE slowly: about 140 s of one
+    # core for cmu25-small's cases and 40 s for cmu25-paper's), so its hang
+    # limit is twice the default, for a core shared with another lane.
+    INTERAUG_QEMU_TIMEOUT=${INTERAUG_QEMU_TIMEOUT:-1200} \
+        ./qemu.sh mps3-an547 cortex-m55 "$elf55/golden" | tee "$logs/m55-golden.log"
 }
 
 step_m33() {
@@ -192,25 +222,37 @@ step_unaligned() {
 step_nopanic() { ./qemu.sh mps2-an386 cortex-m4 "$elf/nopanic"; }
 
 step_negative() {
-    # One flipped digest bit in the last case: the firmware must exit 1. Built
-    # in the same target folder (only this crate recompiles), copied aside;
-    # the `build` step after it rebuilds the real ELF.
-    local d=target/golden-tampered rc=0
+    # One flipped digest bit: the firmware must exit 1, with one mismatch.
+    # No rebuild: a copy of the `golden` ELF of the `build` step with a
+    # cmu25-small cases file of one case per task (the last case's digest,
+    # its last byte, one bit flipped) written over the start of the embedded
+    # one; the reader stops after the count in its header, so these 3 cases
+    # run, then cmu25-paper's.
+    local d=target/golden-tampered tampered=target/golden-tampered.elf rc=0
     mkdir -p "$d"
-    cp golden/cmu25-small.postcard "$d/"
     ../target/release/examples/golden_cases ../fixtures/cmu25-small golden/cmu25-small.postcard "$d/cmu25-small.cases" 1
-    python3 - "$d/cmu25-small.cases" <<'PY'
+    python3 - "$elf/golden" golden/cmu25-small.cases "$d/cmu25-small.cases" "$tampered" <<'PY'
 import sys
-p = sys.argv[1]
-b = bytearray(open(p, "rb").read())
-b[-1] ^= 0x01   # the last byte of the last case's digest
-open(p, "wb").write(b)
+elf, full, short, out = sys.argv[1:]
+b = bytearray(open(elf, "rb").read())
+full = open(full, "rb").read()
+short = bytearray(open(short, "rb").read())
+at = b.find(full)
+if at < 0 or b.find(full, at + 1) >= 0:
+    sys.exit(f"negative control: {elf} does not hold golden/cmu25-small.cases exactly once (run the build step)")
+if len(short) > len(full):
+    sys.exit("negative control: the short cases file is longer than the embedded one")
+short[-1] ^= 0x01   # the last byte of the last case's digest
+b[at:at + len(short)] = short
+open(out, "wb").write(b)
 PY
-    INTERAUG_GOLDEN_DIR="$d" "${fw_cargo[@]}" build --release --bin golden
-    cp "$elf/golden" target/golden-tampered.elf
-    ./qemu.sh mps2-an386 cortex-m4 target/golden-tampered.elf || rc=$?
+    ./qemu.sh mps2-an386 cortex-m4 "$tampered" | tee "$logs/negative.log" || rc=$?
     if [ "$rc" -ne 1 ]; then
         echo "negative control: expected exit 1 for a wrong digest, got $rc" >&2
+        return 1
+    fi
+    if command -v defmt-print >/dev/null 2>&1 && [ "$(grep -c MISMATCH "$logs/negative.log")" -ne 1 ]; then
+        echo "negative control: expected exactly one MISMATCH in the log" >&2
         return 1
     fi
     echo "negative control: a wrong digest fails the firmware (exit 1), as it must"
@@ -221,11 +263,53 @@ step_size() {
     arm-none-eabi-size "$elf/golden" "$elf/paced" "$elf55/golden" 2>/dev/null || arm-none-eabi-size "$elf/golden" "$elf/paced"
 }
 
-steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(prepare negative build kernels m4 m7 playback guide unaligned m55 m33 r9 paced stack size)
-for s in "${steps[@]}"; do
-    echo "=== firmware/run.sh: $s ==="
+# Runs the steps of a lane (`a,b,...`) in order, each timed.
+run_lane() {
+    local s start
+    for s in ${1//,/ }; do
+        echo "=== firmware/run.sh: $s ==="
+        start=$(date +%s)
+        "step_$s"
+        echo "=== firmware/run.sh: $s ok ($(( $(date +%s) - start )) s) ==="
+    done
+}
+
+# Runs the lanes of `a,b+c,d` at the same time, each in a subshell whose
+# output goes to a file, shown in order once all have ended; fails if one
+# failed (after showing every lane).
+run_group() {
+    local group=$1 lanes i rc failed=0 start pids=()
+    IFS=+ read -r -a lanes <<<"$group"
     start=$(date +%s)
-    "step_$s"
-    echo "=== firmware/run.sh: $s ok ($(( $(date +%s) - start )) s) ==="
+    echo "=== firmware/run.sh: ${lanes[*]} at the same time (the output of each when all have ended) ==="
+    for i in "${!lanes[@]}"; do
+        (run_lane "${lanes[$i]}") >"$logs/lane-$i.out" 2>&1 &
+        pids+=($!)
+    done
+    for i in "${!lanes[@]}"; do
+        rc=0
+        wait "${pids[$i]}" || rc=$?
+        echo "--- lane ${lanes[$i]} (exit $rc):"
+        cat "$logs/lane-$i.out"
+        [ "$rc" -eq 0 ] || failed=1
+    done
+    [ "$failed" -eq 0 ] || { echo "=== firmware/run.sh: $group FAILED ===" >&2; return 1; }
+    echo "=== firmware/run.sh: $group ok ($(( $(date +%s) - start )) s) ==="
+}
+
+# What can overlap: the export of cmu25-paper with the r9 build (cmu25-small
+# only); the M33 build (its own target folder) with `build`; the M55 build
+# and runs with the QEMU runs of the M4/M7 ELFs. QEMU and the final (fat LTO)
+# link of each cross build use one core each.
+default_steps=(prepare_small prepare_paper+r9 build+m33
+    m55+negative,kernels,m4,m7,playback,guide,unaligned,paced stack size)
+steps=("$@")
+[ ${#steps[@]} -eq 0 ] && steps=("${default_steps[@]}")
+jobs=${INTERAUG_FW_JOBS:-$(nproc 2>/dev/null || echo 1)}
+for s in "${steps[@]}"; do
+    if [[ "$s" == *+* ]] && [ "$jobs" -gt 1 ]; then
+        run_group "$s"
+    else
+        run_lane "${s//+/,}"
+    fi
 done
