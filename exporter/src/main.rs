@@ -22,6 +22,20 @@
 //!
 //! Each command's body is one function below; `main` only dispatches.
 
+/// What a command prints goes through `say!`, never `println!`, which
+/// panics when standard output fails. A reader that stops early (`interaug
+/// inspect blob | head`) closes the pipe: from then on the text is dropped,
+/// the command finishes its work (its files are written as usual) and exits
+/// as it would have. Any other failure (a full disk behind `> file`) drops
+/// the text too, and once the command is done it exits 1 naming the error,
+/// so a script never takes a cut-off listing for a whole one.
+/// `say!(inline ...)` prints without the newline.
+macro_rules! say {
+    () => { say(format_args!(""), true) };
+    (inline $($arg:tt)*) => { say(format_args!($($arg)*), false) };
+    ($($arg:tt)*) => { say(format_args!($($arg)*), true) };
+}
+
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -366,13 +380,58 @@ impl TaskArg {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) => match stdout_error() {
+            None => ExitCode::SUCCESS,
+            Some(e) => {
+                eprintln!("error: writing to standard output: {e}");
+                ExitCode::FAILURE
+            }
+        },
         Err(e) => {
             // The message already carries its source's text.
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// The first error writing to standard output other than a closed pipe.
+static STDOUT_ERROR: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+/// Set once writing to standard output failed: nothing more is written.
+static STDOUT_CLOSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// The body of [`say!`].
+fn say(args: std::fmt::Arguments<'_>, newline: bool) {
+    use std::io::Write;
+    use std::sync::atomic::Ordering;
+    if STDOUT_CLOSED.load(Ordering::Relaxed) {
+        return;
+    }
+    let mut out = std::io::stdout().lock();
+    let r = out
+        .write_fmt(args)
+        .and_then(|()| {
+            if newline {
+                out.write_all(b"\n")
+            } else {
+                Ok(())
+            }
+        })
+        .and_then(|()| out.flush());
+    if let Err(e) = r {
+        STDOUT_CLOSED.store(true, Ordering::Relaxed);
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            let mut first = STDOUT_ERROR.lock().unwrap_or_else(|p| p.into_inner());
+            first.get_or_insert_with(|| e.to_string());
+        }
+    }
+}
+
+fn stdout_error() -> Option<String> {
+    STDOUT_ERROR
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .clone()
 }
 
 fn run(cli: Cli) -> Result<(), Error> {
@@ -464,14 +523,14 @@ fn augment(a: AugmentArgs) -> Result<(), Error> {
     }) = a.merge
     {
         let s = augment::merge(&dirs, &out, break_lock)?;
-        println!(
+        say!(
             "merged {} shards: {} motions, {} files into {}",
             s.shards,
             s.motions,
             s.files,
             out.display()
         );
-        println!("wrote {}", s.manifest.display());
+        say!("wrote {}", s.manifest.display());
         return Ok(());
     }
     let Some(blob) = a.blob else {
@@ -579,9 +638,9 @@ fn augment(a: AugmentArgs) -> Result<(), Error> {
     if a.list {
         let plan = augment::plan(&o)?;
         for m in &plan.motions {
-            println!("{}\t{}\t{}", m.index, m.name, m.line);
+            say!("{}\t{}\t{}", m.index, m.name, m.line);
         }
-        println!(
+        say!(
             "{} motions in shard {shard} of the spec's {}",
             plan.motions.len(),
             plan.spec.count()
@@ -589,7 +648,7 @@ fn augment(a: AugmentArgs) -> Result<(), Error> {
         return Ok(());
     }
     let s = augment::run(&o)?;
-    println!(
+    say!(
         "augment: {} motions in the spec, {} in shard {shard}; {} already done, {} run on {} {}",
         s.total,
         s.in_shard,
@@ -599,14 +658,14 @@ fn augment(a: AugmentArgs) -> Result<(), Error> {
         if s.jobs == 1 { "thread" } else { "threads" }
     );
     if s.ran > 0 {
-        println!(
+        say!(
             "{} motions in {:.2} s: {:.2} motions/s",
             s.ran,
             s.seconds,
             s.ran as f64 / s.seconds.max(1e-9)
         );
     }
-    println!("wrote {}", s.manifest.display());
+    say!("wrote {}", s.manifest.display());
     Ok(())
 }
 
@@ -656,18 +715,18 @@ fn demo(
             .collect::<Vec<_>>()
             .join(", ")
     };
-    println!(
+    say!(
         "interaug demo: model {}, template {template}, B scales {}, generation seed {seed}",
         model_dir.display(),
         shown(&scales)
     );
-    println!(
+    say!(
         "output folder: {}",
         std::path::absolute(&out)
             .unwrap_or_else(|_| out.clone())
             .display()
     );
-    println!(
+    say!(
         "fixed-point kernels: {}",
         interaug_runtime::kernels::active()
     );
@@ -680,7 +739,7 @@ fn demo(
         gif_step,
         progress: true,
     })?;
-    println!(
+    say!(
         "exported {}: {} bytes flash, {} bytes workspace RAM; 16-bit layers: {}",
         r.blob.display(),
         r.flash_bytes,
@@ -688,34 +747,34 @@ fn demo(
         r.int16.join(", ")
     );
     if let Some((n, w)) = &r.golden {
-        println!(
+        say!(
             "golden traces ({n} cases, fixed point against float): worst E_r {:.3} mm, max joint error {:.3} mm, ΔE_b {:.3} mm, ΔJPD {:.3} mm, B_s {:.1e}",
             w.e_r_mm, w.max_err_mm, w.delta_e_b_mm, w.delta_jpd_mm, w.b_s_max_abs
         );
     }
-    println!();
-    print!("{}", demo::table(&r));
-    println!();
-    println!("E_r A, E_r B, max: fixed point against float, mean and largest joint position difference (mm).");
-    println!("E_b B: B's bone lengths against the template's × B_s (mm). JPD: contact-pair distances against the template's (mm).");
-    println!("B scale: asked (mean B_s) and reached (mean bone length ÷ template length, over all frames), both over the bones with length; zero-length bones keep scale 1.");
-    println!("Key contact pair: {}.", r.contact.1);
-    println!();
-    println!("files in {}:", r.out_dir.display());
-    println!("  {:<44} the blob (runtime/FORMAT.md)", file_name(&r.blob));
-    println!(
+    say!();
+    say!(inline "{}", demo::table(&r));
+    say!();
+    say!("E_r A, E_r B, max: fixed point against float, mean and largest joint position difference (mm).");
+    say!("E_b B: B's bone lengths against the template's × B_s (mm). JPD: contact-pair distances against the template's (mm).");
+    say!("B scale: asked (mean B_s) and reached (mean bone length ÷ template length, over all frames), both over the bones with length; zero-length bones keep scale 1.");
+    say!("Key contact pair: {}.", r.contact.1);
+    say!();
+    say!("files in {}:", r.out_dir.display());
+    say!("  {:<44} the blob (runtime/FORMAT.md)", file_name(&r.blob));
+    say!(
         "  {:<44} error over time per task, and the contact distance",
         file_name(&r.plot)
     );
-    println!("  {:<44} the numbers above", "report.json");
+    say!("  {:<44} the numbers above", "report.json");
     for c in &r.cases {
-        println!(
+        say!(
             "  {:<44} animation.gif, contact_sheet.png, {{fixed,float}}/{{motion.csv,motion.c3d,q_A.npy,q_B.npy{},A.bvh,B.bvh}}",
             format!("{}/", file_name(&c.dir)),
             if c.task == "adapt" { "" } else { ",b_s.npy" }
         );
     }
-    println!("done in {:.1} s", r.seconds);
+    say!("done in {:.1} s", r.seconds);
     Ok(())
 }
 
@@ -760,12 +819,12 @@ fn export(dir: &Path, out: &Path, traces: Option<&Path>, int16: &[String]) -> Re
             quant::BOUNDS
         );
     }
-    print!("{}", e.quantized.table());
+    say!(inline "{}", e.quantized.table());
     let mut files = OutputSet::new();
     export::write_blob(&mut files, out, &e.blob)?;
     files.commit()?;
     let s = e.quantized.sizes();
-    println!(
+    say!(
         "wrote {} ({} bytes flash); workspace {} bytes RAM ({} i16 + {} i32 words)",
         out.display(),
         e.blob.len(),
@@ -925,9 +984,9 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
         (_, None) => None,
     };
     if let Some(b_s) = &b_s {
-        println!("{}", asked_line(&bones, b_s));
+        say!("{}", asked_line(&bones, b_s));
     }
-    println!("kernels: {}", interaug_runtime::kernels::active());
+    say!("kernels: {}", interaug_runtime::kernels::active());
     let mut ws = host::workspace();
     let out = host::run(
         &model,
@@ -1000,7 +1059,7 @@ fn run_blob(a: RunArgs) -> Result<(), Error> {
     }
     files.commit()?;
     for line in wrote {
-        println!("{line}");
+        say!("{line}");
     }
     Ok(())
 }
@@ -1039,15 +1098,15 @@ fn inspect(path: &std::path::Path, json: bool) -> Result<(), Error> {
     let model = host::load(&bytes, path)?;
     let r = host::inspect(&model);
     if json {
-        println!("{}", json_string(&r)?);
+        say!("{}", json_string(&r)?);
         return Ok(());
     }
-    println!(
+    say!(
         "{}: interaug blob, format version {}",
         path.display(),
         r.format_version
     );
-    println!(
+    say!(
         "J = {}, d_h = {}, d_z = {}, d_c = {}, k_t = {}, strides {:?}, {} fps, positions Q{}",
         r.joints,
         r.hidden,
@@ -1058,12 +1117,15 @@ fn inspect(path: &std::path::Path, json: bool) -> Result<(), Error> {
         r.fps,
         r.pos_frac
     );
-    println!(
+    say!(
         "{:<32} {:>8} {:>12} {:>9}",
-        "tensor", "dtype", "shape", "bytes"
+        "tensor",
+        "dtype",
+        "shape",
+        "bytes"
     );
     for t in &r.tensors {
-        println!(
+        say!(
             "{:<32} {:>8} {:>12} {:>9}",
             t.name,
             t.dtype,
@@ -1071,14 +1133,16 @@ fn inspect(path: &std::path::Path, json: bool) -> Result<(), Error> {
             t.bytes
         );
     }
-    println!("templates:");
+    say!("templates:");
     for t in &r.templates {
-        println!(
+        say!(
             "  {:<16} {:>5} frames {:>9} bytes",
-            t.name, t.frames, t.bytes
+            t.name,
+            t.frames,
+            t.bytes
         );
     }
-    println!(
+    say!(
         "flash: {} bytes ({} weights, {} templates); workspace RAM: {} bytes ({} i16 + {} i32 words)",
         r.flash_bytes,
         r.weight_bytes,
@@ -1092,7 +1156,7 @@ fn inspect(path: &std::path::Path, json: bool) -> Result<(), Error> {
     } else {
         "this build's target features"
     };
-    println!("kernels on this machine: {} ({how})", r.kernels);
+    say!("kernels on this machine: {} ({how})", r.kernels);
     Ok(())
 }
 
@@ -1158,7 +1222,7 @@ fn verify(
     )?;
     let failed = bounds.missed(&r.worst);
     if json {
-        println!(
+        say!(
             "{}",
             json_string(&VerifyJson {
                 report: &r,
@@ -1168,12 +1232,18 @@ fn verify(
             })?
         );
     } else {
-        println!(
+        say!(
             "{:<44} {:>8} {:>8} {:>10} {:>12} {:>12} {:>11}",
-            "case", "task", "e_r_mm", "max_err_mm", "delta_e_b_mm", "delta_jpd_mm", "b_s_max_abs"
+            "case",
+            "task",
+            "e_r_mm",
+            "max_err_mm",
+            "delta_e_b_mm",
+            "delta_jpd_mm",
+            "b_s_max_abs"
         );
         for c in &r.cases {
-            println!(
+            say!(
                 "{:<44} {:>8} {:>8.4} {:>10.4} {:>12.4} {:>12.4} {:>11.2e}",
                 c.name,
                 c.task,
@@ -1185,11 +1255,17 @@ fn verify(
             );
         }
         let w = &r.worst;
-        println!(
+        say!(
             "{:<44} {:>8} {:>8.4} {:>10.4} {:>12.4} {:>12.4} {:>11.2e}",
-            "worst", "", w.e_r_mm, w.max_err_mm, w.delta_e_b_mm, w.delta_jpd_mm, w.b_s_max_abs
+            "worst",
+            "",
+            w.e_r_mm,
+            w.max_err_mm,
+            w.delta_e_b_mm,
+            w.delta_jpd_mm,
+            w.b_s_max_abs
         );
-        println!(
+        say!(
             "{:<44} {:>8} {:>8} {:>10} {:>12} {:>12} {:>11}",
             "bound",
             "",
@@ -1200,9 +1276,9 @@ fn verify(
             bounds.b_s_max_abs
         );
         if failed.is_empty() {
-            println!("PASS: every bound met on all {} cases", r.cases.len());
+            say!("PASS: every bound met on all {} cases", r.cases.len());
         } else {
-            println!("FAIL: {}", failed.join("; "));
+            say!("FAIL: {}", failed.join("; "));
         }
     }
     if failed.is_empty() {
@@ -1255,18 +1331,23 @@ fn float(
     };
     let run_s = started.elapsed().as_secs_f64();
 
-    println!(
+    say!(
         "model {} (J = {}, d_h = {}, d_z = {}, d_c = {}), loaded in {:.3} s",
-        config.name, config.joints, config.hidden, config.skeleton_latent, config.condition, load_s
+        config.name,
+        config.joints,
+        config.hidden,
+        config.skeleton_latent,
+        config.condition,
+        load_s
     );
-    println!(
+    say!(
         "task {:?}, template {template} ({} frames at {} fps), latents {}",
         task,
         tpl.frames(),
         config.fps,
         seed.map_or("zero".to_string(), |s| format!("seed {s}"))
     );
-    println!("ran in {run_s:.3} s");
+    say!("ran in {run_s:.3} s");
     summarize(&model, tpl, &out)
 }
 
@@ -1312,23 +1393,23 @@ fn summarize(
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (_, &v)| {
                 (lo.min(v), hi.max(v))
             });
-        println!(
+        say!(
             "B_s over the {} bones with length: min {lo:.4}, mean {:.4}, max {hi:.4}",
             bones.len() - bones.zero_length().len(),
             bones.asked(b_s)
         );
         let lengths = metrics::bone_lengths(&tpl.q_b, 0, parents)?;
         let e_b = metrics::e_b(&out.q_b, parents, &lengths, b_s)?;
-        println!(
+        say!(
             "E_b(q_b) against template lengths × B_s: {:.2} mm",
             e_b * 1e3
         );
     }
-    println!(
+    say!(
         "E_r(q_b, template q_b): {:.2} mm",
         metrics::e_r(&out.q_b, &tpl.q_b)? * 1e3
     );
-    println!(
+    say!(
         "E_r(q_a, template q_a): {:.2} mm",
         metrics::e_r(&out.q_a, &tpl.q_a)? * 1e3
     );
@@ -1340,7 +1421,7 @@ fn summarize(
             &tpl.q_b,
             &model.config.contact_pairs,
         )?;
-        println!(
+        say!(
             "JPD against the template ({} contact pairs): {:.2} mm",
             model.config.contact_pairs.len(),
             jpd * 1e3
@@ -1348,7 +1429,7 @@ fn summarize(
     }
     let c = out.c_b.data();
     let c_mean = c.iter().map(|&v| f64::from(v)).sum::<f64>() / c.len().max(1) as f64;
-    println!(
+    say!(
         "c_B: [{}, {}], mean {c_mean:.4}",
         out.c_b.rows(),
         out.c_b.cols()

@@ -36,6 +36,7 @@ fn export_inspect_verify_run() {
         interaug_runtime::format::FORMAT_VERSION
     );
     assert_eq!(inspect["joints"], 25);
+    stdout_closed_or_full(&["inspect", b]);
     assert_eq!(
         inspect["flash_bytes"].as_u64().unwrap(),
         std::fs::metadata(&blob).unwrap().len()
@@ -1217,4 +1218,34 @@ fn messages_name_what_they_are_about() {
         "{e}"
     );
     let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// A command whose standard output fails: a reader that closed the pipe
+/// before the first line (`interaug inspect blob | head -0`) is no error
+/// (exit 0, no panic); a full disk is (exit 1, named).
+fn stdout_closed_or_full(args: &[&str]) {
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = std::process::Command::new(common::bin())
+        .args(args)
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {err}", out.status);
+    assert!(!err.contains("panicked"), "{err}");
+    if Path::new("/dev/full").exists() {
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
+        let out = std::process::Command::new(common::bin())
+            .args(args)
+            .stdout(full)
+            .output()
+            .unwrap();
+        let err = common::refused(&out);
+        assert!(err.contains("writing to standard output"), "{err}");
+    }
 }
