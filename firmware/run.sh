@@ -86,8 +86,19 @@ prepare_model() {
         return 0
     fi
     rm -f "golden/$m.inputs"
-    ../target/release/interaug export "../fixtures/$m" -o "golden/$m.postcard" | tail -1
-    ../target/release/examples/golden_cases "../fixtures/$m" "golden/$m.postcard" "golden/$m.cases" $limit
+    ../target/release/interaug export "../fixtures/$m" -o "golden/$m.postcard.new" | tail -1
+    ../target/release/examples/golden_cases "../fixtures/$m" "golden/$m.postcard.new" "golden/$m.cases.new" $limit
+    # Files with the same bytes keep their time stamps, so the firmware
+    # builds (build.rs watches them) do not start again for nothing.
+    local f
+    for f in "golden/$m.postcard" "golden/$m.cases"; do
+        if cmp -s "$f.new" "$f"; then
+            rm "$f.new"
+            echo "$f: the same bytes as before"
+        else
+            mv "$f.new" "$f"
+        fi
+    done
     echo "$key" >"golden/$m.inputs"
 }
 step_prepare_small() {
