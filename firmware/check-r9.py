@@ -7,7 +7,7 @@ For a build with `-C target-feature=+reserve-r9` (run.sh step `r9`): LLVM
 then never allocates r9, so an instruction that names it (a read, a write,
 or a save in a prologue because something clobbers it) can only come from
 inline assembly that uses r9 by name, as the fused Cortex-M4/M7 blocks of
-runtime/src/kernels/cortex_m.rs do. The runtime's build script leaves
+runtime/src/kernels/cortex_m/asm.rs do. The runtime's build script leaves
 those kernels out of such a build (`cfg(interaug_no_arm_asm)`); this check
 shows that it did. Exit 0 when no instruction names r9, 1 otherwise.
 """

@@ -1,6 +1,6 @@
 //! Sets `cfg(interaug_no_arm_asm)`, which keeps the Arm assembly (the
-//! Cortex-M4/M7/M33 DSP kernels of `src/kernels/cortex_m.rs` and
-//! `cortex_m_gates.rs`, the Cortex-M55 MVE kernels of `mve.rs`) out of the
+//! Cortex-M4/M7/M33 DSP kernels of `src/kernels/cortex_m/`, the
+//! Cortex-M55 MVE kernels of `src/kernels/mve/`) out of the
 //! build, when the target flags reserve `r9`: blocks of both name `r9`,
 //! which `-C target-feature=+reserve-r9` and the RWPI relocation models
 //! keep for the platform (`docs/GUIDE.md`, "r9"). Rust has no `cfg` for
@@ -11,6 +11,9 @@ use std::env;
 
 fn main() {
     println!("cargo::rustc-check-cfg=cfg(interaug_no_arm_asm)");
+    // `--cfg interaug_force_redo` (by hand only): the Cortex-M4/M7 i16
+    // passes take their Q-flag redo path every time (`kernels/cortex_m/asm.rs`).
+    println!("cargo::rustc-check-cfg=cfg(interaug_force_redo)");
     println!("cargo::rerun-if-changed=build.rs");
     println!("cargo::rerun-if-env-changed=CARGO_ENCODED_RUSTFLAGS");
     let flags = env::var("CARGO_ENCODED_RUSTFLAGS").unwrap_or_default();

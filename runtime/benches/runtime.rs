@@ -21,7 +21,8 @@ use interaug_runtime::format::{
     self, Adjacency, Affine, Block, ConfigRecord, GGru, Linear, Mlp2, Sizes, StGcn, Template,
     Tensors, GATE_FRAC, H_FRAC, LINEAR_CHUNK,
 };
-use interaug_runtime::kernels::{dot_w8, matmul_adjacency, pack_i8_row, unpack_i8_row};
+use interaug_runtime::kernels::parts::dot_w8;
+use interaug_runtime::kernels::{matmul_adjacency, pack_i8_row, unpack_i8_row};
 use interaug_runtime::layers::linear_range;
 use interaug_runtime::sampler::{mix, GAMMA};
 use interaug_runtime::{Character, Latents, Model, Workspace};

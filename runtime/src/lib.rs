@@ -42,21 +42,24 @@
 //! chosen at compile time. Every set gives the same integers;
 //! [`kernels::active`] names the one that runs ([`kernels::KernelSet`]).
 //!
-//! The crate uses no `alloc`. Its only `unsafe` code is in six kernel
-//! modules, each audited in its documentation: the inline assembly of the
-//! Cortex-M4/M7 kernels (`kernels/cortex_m.rs` and the G-GRU gates'
-//! `kernels/cortex_m_gates.rs`, built only for Arm with the DSP extension
-//! and without MVE), the inline MVE assembly of the
-//! Cortex-M55 kernels (`kernels/mve.rs`, built only for M-profile Arm with
-//! MVE), the AVX2 intrinsics of the x86-64 kernels (`kernels/avx2.rs`) and
-//! the AVX-512 VNNI loads of `kernels/x86.rs` (both in every x86-64 build
-//! as `#[target_feature]` functions, run only where `kernels/cpu.rs` found
-//! the features), and that module's `XGETBV`. The kernels read only the
-//! slices they are given and write only the output slices they are given,
-//! never the blob, and compute the same integers as the portable kernels
-//! every other target runs.
+//! The crate uses no `alloc`. Its only `unsafe` code is in the target
+//! folders of `kernels/` (`kernels` module docs, "Where the target paths
+//! are"), each block with its `// SAFETY:` audit beside it
+//! (`clippy::undocumented_unsafe_blocks` is denied): the inline assembly
+//! of the Cortex-M4/M7 kernels (`kernels/cortex_m/asm.rs` and the G-GRU
+//! gates' `kernels/cortex_m/gates.rs`, built only for Arm with the DSP
+//! extension and without MVE), the inline MVE assembly of the Cortex-M55
+//! kernels (`kernels/mve/asm.rs`, built only for M-profile Arm with MVE),
+//! the AVX2 intrinsics of the x86-64 kernels (`kernels/x86/avx2.rs`) and
+//! the AVX-512 VNNI loads of `kernels/x86/vnni.rs` (both in every x86-64
+//! build as `#[target_feature]` functions, run only where
+//! `kernels/x86/cpu.rs` found the features), and that module's `XGETBV`.
+//! The kernels read only the slices they are given and write only the
+//! output slices they are given, never the blob, and compute the same
+//! integers as the portable kernels every other target runs.
 #![no_std]
 #![deny(missing_docs)]
+#![deny(clippy::undocumented_unsafe_blocks)]
 
 pub mod activation;
 pub mod digest;

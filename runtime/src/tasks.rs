@@ -19,10 +19,10 @@
 //!
 //! # Accumulator widths (no overflow for any width the format allows)
 //!
-//! - `i8` layers: [`crate::kernels::dot_w8`], `i32` partial sums of 256
+//! - `i8` layers: [`crate::kernels::parts::dot_w8`], `i32` partial sums of 256
 //!   products (`< 2³¹`), widened to `i64`: exact for any `d_in`.
 //! - `i16` layers: each product `≤ 2³⁰` in `i32`, summed in `i64`
-//!   ([`crate::kernels::dot_w16`]): exact for `d_in < 2³³` (the format
+//!   ([`crate::kernels::parts::dot_w16`]): exact for `d_in < 2³³` (the format
 //!   allows 1024).
 //! - The head's last layer by chunks of [`LINEAR_CHUNK`] inputs: each
 //!   chunk's exact sum added into an `i64` per output

@@ -8,7 +8,7 @@
 //! boundaries and above the 256-term chunk, 0 to 30 rows, and slices
 //! starting at odd `i16` / byte offsets (the unaligned fall-backs).
 //! The G-GRU gates (`gate_sigmoid`, `gate_tanh`, `gru_update`: on M4/M7
-//! the assembly of `kernels::cortex_m_gates`) are held to the portable
+//! the assembly of `kernels/cortex_m/gates.rs`) are held to the portable
 //! activations on every input of each activation (`gates`).
 //! Exit 0 if every case matches, 1 at the first mismatch (printed).
 #![no_std]
@@ -18,12 +18,14 @@ use cortex_m_rt::entry;
 use interaug_firmware::board::{exit, write0};
 use interaug_runtime::activation::{sigmoid_q11, tanh_q11};
 use interaug_runtime::fixed::{saturate_i16, Requant};
-use interaug_runtime::kernels::{
+use interaug_runtime::kernels::parts::{
     decode_i16_row, dot2_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32,
-    gate_sigmoid, gate_tanh, gru_update, matmul_adjacency, pack_i8_row, pair_requant_w16,
-    pair_requant_w8, pairs_requant_w16, pairs_requant_w8, requantize_i32, sigmoid_add_q11,
-    state_update_q15, tanh_gate_q11, unpack_i8_row, unpack_i8_rows2, FastRequant, WideRequant,
-    I8_CHUNK, PAIRS_MAX,
+    pair_requant_w16, pair_requant_w8, pairs_requant_w16, pairs_requant_w8, requantize_i32,
+    sigmoid_add_q11, state_update_q15, tanh_gate_q11, unpack_i8_rows2, FastRequant, WideRequant,
+    PAIRS_MAX,
+};
+use interaug_runtime::kernels::{
+    gate_sigmoid, gate_tanh, gru_update, matmul_adjacency, pack_i8_row, unpack_i8_row, I8_CHUNK,
 };
 use interaug_runtime::sampler::{mix, GAMMA};
 
@@ -283,7 +285,7 @@ fn update_ref(h: i16, u: i16, c: i16) -> i16 {
 }
 
 /// The dispatching G-GRU gates (`gate_sigmoid`, `gate_tanh`, `gru_update`:
-/// the assembly of `kernels::cortex_m_gates` on M4/M7, MVE on the M55)
+/// the assembly of `kernels/cortex_m/gates.rs` on M4/M7, MVE on the M55)
 /// against the portable activations, element by element: every
 /// saturated sum of the sigmoid (with `b = 0`, and as a random split, in
 /// runs of 251 at offsets 0 to 3), every tanh pre-activation (`r = 0`,

@@ -1,4 +1,4 @@
-//! Which x86-64 kernel set runs ([`super::KernelSet`]), and the proofs
+//! Which x86-64 kernel set runs ([`crate::kernels::KernelSet`]), and the proofs
 //! ([`Avx2`], [`Vnni`]) that the kernels of `kernels::avx2` and
 //! `kernels::x86` take before they run `#[target_feature]` code: with
 //! `kernels::avx2`, `kernels::x86`, `kernels::cortex_m`,
@@ -52,7 +52,7 @@
 use core::arch::x86_64::{__cpuid, __cpuid_count, _xgetbv};
 use core::sync::atomic::{AtomicU8, Ordering};
 
-use super::KernelSet;
+use crate::kernels::KernelSet;
 
 /// The set the build's target features enable, without asking the CPU:
 /// [`KernelSet::Portable`] for the default `x86-64` target.
@@ -91,7 +91,7 @@ static BEST: AtomicU8 = AtomicU8::new(0);
 
 /// The set in force now (chosen on the first call).
 #[inline]
-pub(super) fn in_force() -> KernelSet {
+pub(crate) fn in_force() -> KernelSet {
     match IN_FORCE.load(Ordering::Relaxed) {
         0 => choose(),
         r => ORDER[usize::from(r - 1) % ORDER.len()],
@@ -112,7 +112,7 @@ fn choose() -> KernelSet {
 /// The best set this build runs on this CPU: the build's own set where
 /// its target features enable one, else what [`detect`] finds (asked once,
 /// then cached).
-pub(super) fn best() -> KernelSet {
+pub(crate) fn best() -> KernelSet {
     if rank(BUILT) > rank(KernelSet::Portable) {
         return BUILT;
     }
@@ -127,13 +127,13 @@ pub(super) fn best() -> KernelSet {
 }
 
 /// Whether this CPU runs `set` (an x86-64 set no better than [`best`]).
-pub(super) fn runs(set: KernelSet) -> bool {
+pub(crate) fn runs(set: KernelSet) -> bool {
     rank(set) > 0 && rank(set) <= rank(best())
 }
 
 /// Puts `set` in force if this CPU runs it ([`runs`]); `None` puts the
 /// [`best`] set back. Returns whether it did.
-pub(super) fn force(set: Option<KernelSet>) -> bool {
+pub(crate) fn force(set: Option<KernelSet>) -> bool {
     let set = set.unwrap_or_else(best);
     if !runs(set) {
         return false;
@@ -188,23 +188,23 @@ fn detect() -> KernelSet {
 /// [`KernelSet::Avx2`] or [`KernelSet::Avx512Vnni`], which this CPU runs
 /// (the module's invariant). Only this module makes one ([`avx2`]).
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Avx2(());
+pub(crate) struct Avx2(());
 
 /// Proof that the AVX-512 VNNI kernels may run: the set in force is
 /// [`KernelSet::Avx512Vnni`], which this CPU runs. Only this module makes
 /// one ([`vnni`]).
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Vnni(());
+pub(crate) struct Vnni(());
 
 /// An [`Avx2`] if the set in force takes the AVX2 kernels.
 #[inline]
-pub(super) fn avx2() -> Option<Avx2> {
+pub(crate) fn avx2() -> Option<Avx2> {
     (rank(in_force()) >= rank(KernelSet::Avx2)).then_some(Avx2(()))
 }
 
 /// A [`Vnni`] if the set in force takes the AVX-512 VNNI kernels.
 #[inline]
-pub(super) fn vnni() -> Option<Vnni> {
+pub(crate) fn vnni() -> Option<Vnni> {
     (in_force() == KernelSet::Avx512Vnni).then_some(Vnni(()))
 }
 

@@ -58,7 +58,7 @@
 //! `SMLAD` adds two signed 16 × 16 products to a 32-bit accumulator modulo
 //! `2³²` (it sets the sticky Q flag on overflow and otherwise changes
 //! nothing): the same integer as the portable `i32` `wrapping_add` chunk of
-//! [`super::dot_w8`]. Rows longer than [`super::I8_CHUNK`] are left to the
+//! [`super::super::portable::dot_w8`]. Rows longer than [`super::super::portable::I8_CHUNK`] are left to the
 //! portable path, so the `i32` partial sum covers the same products in
 //! both.
 
@@ -66,7 +66,7 @@
 
 use core::arch::asm;
 
-use super::I8_CHUNK;
+use crate::kernels::portable::{FastRequant, WideRequant, I8_CHUNK};
 
 /// One group of four inputs of [`dot3`]: one `LDRD` of weights, three of activations, six `SMLAD`s.
 macro_rules! group_3x1 {
@@ -169,7 +169,7 @@ fn aligned<T>(p: *const T) -> bool {
 
 /// `sums[r] = Σₖ w[k] · x[r][k]` (the `i32` chunk sum, `d ≤ 256`) for
 /// `r < min(rows of x, sums.len())`, with `x` `[rows, d]` row-major and
-/// `d = w.len()`: [`super::dot_rows_w8_i32`] with three joints per pass (`LDRD` of the widened weights once per four
+/// `d = w.len()`: [`super::super::portable::dot_rows_w8_i32`] with three joints per pass (`LDRD` of the widened weights once per four
 /// inputs, reused by three `LDRD`s of activations and six `SMLAD`s: 10
 /// instructions per 12 MACs in the loop body).
 ///
@@ -566,7 +566,7 @@ pub(super) fn unpack_i8_rows2(row0: &[u8], row1: &[u8], d: usize, out: &mut [i16
 /// Four channels of one output row of the adjacency product:
 /// `Σⱼ a_row[j] · h[j · d + c]` for `c = c0 .. c0 + 4`, `j < a_row.len()`,
 /// each in a 32-bit sum modulo `2³²` (`SMLABB`/`SMLABT`): the same
-/// integers as the portable `i32` path of [`super::matmul_adjacency`],
+/// integers as the portable `i32` path of [`super::super::portable::matmul_adjacency`],
 /// which calls this only for rows whose sums cannot overflow. `h` is
 /// `[joints, d]`; per joint one `LDRSH` of `a`, one `LDRD` of the four
 /// channels and four multiply-accumulates. Returns `None` (nothing done)
@@ -623,7 +623,7 @@ pub(super) fn adjacency_block4(a_row: &[i16], h: &[i16], d: usize, c0: usize) ->
 const UNROLL_W16: usize = 4;
 
 /// `sums[r] = Σₖ w[k] · x[r][k]` for any `i16` weights, exact in `i64`:
-/// [`super::dot_rows_w16`] with two joints per pass and `SMLALD` (two
+/// [`super::super::portable::dot_rows_w16`] with two joints per pass and `SMLALD` (two
 /// 16 × 16 products into a 64-bit accumulator, exact modulo `2⁶⁴` like the
 /// portable `i64` sum).
 ///
@@ -748,7 +748,7 @@ fn wide(lo: u32, hi: u32) -> i64 {
     ((u64::from(hi) << 32) | u64::from(lo)) as i64
 }
 
-/// [`super::unpack_i8_row`] with `SXTB16`: each packed group (one word)
+/// [`super::super::portable::unpack_i8_row`] with `SXTB16`: each packed group (one word)
 /// becomes the two natural-order `i16` pairs in three instructions and one
 /// `STRD`. Widens the `4 · ⌊min(len) / 4⌋` weights of whole groups and
 /// returns that count (0, having written nothing, if `out` is not 4-byte
@@ -791,7 +791,7 @@ pub(super) fn unpack_i8_groups(packed: &[u8], out: &mut [i16]) -> usize {
     4 * groups
 }
 
-/// [`super::decode_i16_row`] on Cortex-M4/M7: two weights per `LDR` /
+/// [`super::super::portable::decode_i16_row`] on Cortex-M4/M7: two weights per `LDR` /
 /// `STR` word (either possibly unaligned, which Armv7-M performs for
 /// normal memory, see [`unpack_i8_groups`]), an odd last one by
 /// `LDRH`/`STRH`. Returns the weights written, `min(bytes.len() / 2,
@@ -924,7 +924,7 @@ struct PairArgs {
     /// 68: the next pair's requantizers (`more` of them, read in order:
     /// six words each, `bias`, `m`, `hs` of rows 0 and 1, the
     /// `#[repr(C)]` layout of `[FastRequant; 2]`).
-    next: *const [super::FastRequant; 2],
+    next: *const [FastRequant; 2],
     /// 72: the output of row 0 of the current pair's first joint.
     out_pair: *mut i16,
     /// 76: joint 1 of `x`, where each pair starts (`xp`'s first value).
@@ -1179,7 +1179,7 @@ unsafe fn pair3<const S: usize>(args: &mut PairArgs, relu: bool) {
     }
 }
 
-/// [`super::pair_requant_w8`] on Cortex-M4/M7: [`pairs_requant_w8`] of
+/// [`super::super::portable::pair_requant_w8`] on Cortex-M4/M7: [`pairs_requant_w8`] of
 /// one pair.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn pair_requant_w8(
@@ -1187,7 +1187,7 @@ pub(super) fn pair_requant_w8(
     d: usize,
     x: &[i16],
     n: usize,
-    q: [super::FastRequant; 2],
+    q: [FastRequant; 2],
     relu: bool,
     out: &mut [i16],
     at: usize,
@@ -1197,7 +1197,7 @@ pub(super) fn pair_requant_w8(
     pairs_requant_w8(rows2, d, x, n, &[q], relu, out, at, stride, scratch).map(|p| p == 1)
 }
 
-/// [`super::pairs_requant_w8`] on Cortex-M4/M7, all pairs (at most
+/// [`super::super::portable::pairs_requant_w8`] on Cortex-M4/M7, all pairs (at most
 /// [`PAIRS_MAX`]) in one [`pair3`] block: per pair the widening, the
 /// triples of joints (0.67 instructions per MAC in the loop), the one or
 /// two joints left one at a time (0.75 per MAC), requantization and
@@ -1217,7 +1217,7 @@ pub(super) fn pairs_requant_w8(
     d: usize,
     x: &[i16],
     n: usize,
-    q: &[[super::FastRequant; 2]],
+    q: &[[FastRequant; 2]],
     relu: bool,
     out: &mut [i16],
     at: usize,
@@ -1311,7 +1311,7 @@ struct Pair16Args {
     /// 68: the next pair's requantizers (`more` of them, read in order:
     /// six words each, `bias`, `m`, `hs` of rows 0 and 1, the
     /// `#[repr(C)]` layout of `[WideRequant; 2]`).
-    next: *const [super::WideRequant; 2],
+    next: *const [WideRequant; 2],
     /// 72: the output of row 0, joint 0, of the current pair of rows.
     out_pair: *mut i16,
     /// 76: two-joint passes left in the current run of them.
@@ -1337,8 +1337,8 @@ struct Pair16Q {
 }
 
 impl Pair16Q {
-    fn new(q: [super::WideRequant; 2]) -> Self {
-        let word = |r: super::WideRequant| [r.m as u32, 1 << (r.hs - 1), r.hs, 32 - r.hs];
+    fn new(q: [WideRequant; 2]) -> Self {
+        let word = |r: WideRequant| [r.m as u32, 1 << (r.hs - 1), r.hs, 32 - r.hs];
         Self {
             bias: [q[0].bias, q[1].bias],
             q0: word(q[0]),
@@ -1351,7 +1351,7 @@ impl Pair16Q {
 /// [`pair16_asm`], `$q` the row's offset in the arguments block (`lr`):
 /// `UMULL` of the low word, `SMULL` of the high word (`⌊v · m / 2³²⌋` in
 /// 64 bits), the rounding constant, the 64-bit right shift by `hs` (its
-/// low word, exact by [`super::WideRequant::fits`]) and the saturation.
+/// low word, exact by [`super::super::portable::WideRequant::fits`]) and the saturation.
 macro_rules! requant16_wide2 {
     ($a:literal, $b:literal, $c:literal, $d:literal, $q:literal, $sat:literal, $bits:literal) => {
         concat!(
@@ -1478,6 +1478,27 @@ macro_rules! requant16_wide2 {
     };
 }
 
+/// The worst case of [`pair16`], for counting it: built with `--cfg
+/// interaug_force_redo` (e.g. `RUSTFLAGS="--cfg interaug_force_redo"`, or
+/// the firmware's `rustflags`), every four-joint pass sets the Q bit of the
+/// flags it has just read (`ORR` after the `MRS`), so every pass takes the
+/// redo path as if one of its sums had left `i32`. The redo is exact (the
+/// 64-bit form computes every output from scratch), so the outputs are the
+/// same bits, only slower: `BENCHMARKS.md` counts it. Without the cfg the
+/// line is empty.
+#[cfg(interaug_force_redo)]
+macro_rules! force_redo {
+    () => {
+        "orr r10, r10, #0x8000000"
+    };
+}
+#[cfg(not(interaug_force_redo))]
+macro_rules! force_redo {
+    () => {
+        ""
+    };
+}
+
 /// The body of [`pair16`] for one saturation instruction (see
 /// [`pair3_asm`]). Per pair of rows:
 ///
@@ -1560,6 +1581,7 @@ macro_rules! pair16_asm {
             // Back to row 0's start; r7 is at joint 1's start.
             "sub r6, r6, #{s}",
             "mrs r10, APSR",
+            force_redo!(),
             "tst r10, #0x8000000",
             "bne 24f",
             "ldrd r10, r11, [lr, #24]",
@@ -1834,7 +1856,7 @@ macro_rules! pair16_asm {
 /// 0 or 1, `n ≥ 2`, 4-byte aligned with `stride` even, `count` and
 /// `single` the same in `per_pair`, `next` readable for `more` pairs of
 /// requantizers (`hs` in `1 ..= 31`), and no other live reference to the
-/// memory written. (The requantizers must [fit](super::WideRequant::fits)
+/// memory written. (The requantizers must [fit](super::super::portable::WideRequant::fits)
 /// for the result to be exact; that is not a memory-safety condition.)
 #[inline]
 unsafe fn pair16<const D: usize>(args: &mut Pair16Args, relu: bool) {
@@ -1853,7 +1875,7 @@ unsafe fn pair16<const D: usize>(args: &mut Pair16Args, relu: bool) {
     }
 }
 
-/// [`super::pair_requant_w16`] on Cortex-M4/M7: [`pairs_requant_w16`] of
+/// [`super::super::portable::pair_requant_w16`] on Cortex-M4/M7: [`pairs_requant_w16`] of
 /// one pair.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn pair_requant_w16(
@@ -1861,7 +1883,7 @@ pub(super) fn pair_requant_w16(
     d: usize,
     x: &[i16],
     n: usize,
-    q: [super::WideRequant; 2],
+    q: [WideRequant; 2],
     relu: bool,
     out: &mut [i16],
     at: usize,
@@ -1870,7 +1892,7 @@ pub(super) fn pair_requant_w16(
     pairs_requant_w16(rows2, d, x, n, &[q], relu, out, at, stride).map(|_| n)
 }
 
-/// [`super::pairs_requant_w16`] on Cortex-M4/M7, up to [`PAIRS_MAX`]
+/// [`super::super::portable::pairs_requant_w16`] on Cortex-M4/M7, up to [`PAIRS_MAX`]
 /// pairs of rows in one [`pair16`] block, two joints per pass and an odd
 /// last one alone: returns how many pairs it did (all of `q`, or the
 /// first [`PAIRS_MAX`]), or `None` (nothing written) unless `d` is 10 or
@@ -1885,7 +1907,7 @@ pub(super) fn pairs_requant_w16(
     d: usize,
     x: &[i16],
     n: usize,
-    q: &[[super::WideRequant; 2]],
+    q: &[[WideRequant; 2]],
     relu: bool,
     out: &mut [i16],
     at: usize,
@@ -1971,7 +1993,7 @@ struct AdjArgs {
 /// `⌊s / 2^f⌋ + bit f − 1 of s`, and clamping `t` to 17 bits first keeps
 /// every saturated result and the `+ 1` from overflowing) and the four
 /// outputs stored with one `STRD`. The same integers as the portable
-/// `i32` path of [`super::matmul_adjacency`] (rows with `Σ|a| < 2¹⁶`).
+/// `i32` path of [`super::super::portable::matmul_adjacency`] (rows with `Σ|a| < 2¹⁶`).
 /// Returns `false`, having written nothing, unless `a_row` is non-empty,
 /// `d` is a positive multiple of four, `h` holds `a_row.len()` rows of `d`,
 /// `out_row` `d` outputs, both 4-byte aligned, and `frac_bits` is in
@@ -2376,7 +2398,7 @@ unsafe fn adj8_d(args: &mut Adj8Args, d: usize, form: Adj8Out) -> bool {
 
 /// One whole output row of the adjacency product, eight channels per pass
 /// ([`adj8`]): the same integers as the portable `i32` path of
-/// [`super::matmul_adjacency`] (rows with `l1 = Σ|a| < 2¹⁶`, so every sum
+/// [`super::super::portable::matmul_adjacency`] (rows with `l1 = Σ|a| < 2¹⁶`, so every sum
 /// is exact in `i32`). Where also `l1 · 2¹⁵ + 2^(f − 1) < 2³¹` (then
 /// `s + 2^(f − 1)` is exact in `i32` for every sum `s`), the accumulators
 /// start at `2^(f − 1)` and each output is `SSAT16(s' >> f)`: `⌊(s +
@@ -2515,7 +2537,7 @@ pub(super) fn adjacency_row8_wide(
         } else {
             for ((y, &l), &u) in out.iter_mut().zip(&sl).zip(&sh) {
                 let v = (i64::from(u) << 8) + i64::from(l);
-                *y = super::saturate_i16_i64(super::round_shift_i64(v, frac_bits));
+                *y = crate::fixed::saturate_i16_i64(crate::fixed::round_shift_i64(v, frac_bits));
             }
         }
     }

@@ -4,7 +4,7 @@
 //!
 //! Built into every x86-64 build, as `#[target_feature(enable = "avx2")]`
 //! functions whatever the build's own target features, and run only
-//! while `kernels::cpu` has [`KernelSet::Avx2`](super::KernelSet::Avx2)
+//! while `kernels::cpu` has [`KernelSet::Avx2`](crate::kernels::KernelSet::Avx2)
 //! or `Avx512Vnni` in force: chosen at run time in a default build (the
 //! CPU asked once), at compile time in a build that enables AVX2 (`-C
 //! target-cpu=native` on an AMD Zen 3 or any recent Intel core). With
@@ -17,7 +17,7 @@
 //! weights times any `i16` activations is below `2²⁴` in magnitude), the
 //! lane sums and the final reduction are wrapping `i32` adds, so any order
 //! gives the same `i32` as the portable chunk sum (whose bound,
-//! [`super::I8_CHUNK`] products, keeps it exact).
+//! [`super::super::portable::I8_CHUNK`] products, keeps it exact).
 //!
 //! # The audit
 //!
@@ -48,9 +48,9 @@ use core::arch::x86_64::{
 };
 
 use super::cpu::Avx2;
-use super::{BlockRequant, QuadRequant, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS};
 use crate::activation::{TANH_TABLE, TANH_TABLE_LEN, Y_SAT};
 use crate::fixed::Q15_MAX;
+use crate::kernels::portable::{BlockRequant, QuadRequant, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS};
 
 /// `i16` words per vector.
 const LANES16: usize = 16;
@@ -64,7 +64,7 @@ const PASS_ROWS: usize = 2;
 /// product fit the 16 vector registers with none spilled (4 × 3 spills).
 const QUAD_JOINTS: usize = 5;
 
-/// [`super::dot4_packed_rows_w8_i32`]: the four packed rows against every
+/// [`super::super::portable::dot4_packed_rows_w8_i32`]: the four packed rows against every
 /// joint, [`PASS_ROWS`] rows × [`QUAD_JOINTS`] joints per pass: the four
 /// rows widened once into `wide` (`4 · d` words, [`widen_row`]), then per
 /// 16 inputs two weight and five activation loads for ten `VPMADDWD`s. Returns `false`, having written nothing,
@@ -228,11 +228,11 @@ const W16_CHUNK: usize = 256;
 /// accumulators, the two weight vectors and one activation vector.
 const W16_JOINTS: usize = 4;
 
-/// [`super::dot_rows_w16`] (any `i16` weights, exact `i64` sums):
+/// [`super::super::portable::dot_rows_w16`] (any `i16` weights, exact `i64` sums):
 /// `sums[r] = Σₖ w[k] · x[r][k]` for `r < min(x.len() / d, sums.len())`,
 /// `d = w.len()`. Per chunk of up to [`W16_CHUNK`] inputs each weight is
 /// split as `w = 256 · hi + lo` (`hi = w >> 8` in `-128 ..= 127`, `lo = w
-/// & 255` in `0 ..= 255`, as [`super::SplitBlock`] does): a `VPMADDWD`
+/// & 255` in `0 ..= 255`, as [`super::super::portable::SplitBlock`] does): a `VPMADDWD`
 /// pair of either part with two `i16` activations is below `2²⁴` in
 /// magnitude (exact), 16 of them per `i32` lane stay below `2²⁸`, and
 /// each chunk's lanes are widened to `i64` and joined as `256 · Σhi +
@@ -355,7 +355,7 @@ fn w16_pass<const NJ: usize>(
 /// sums share each broadcast coefficient.
 const ADJ_PASS: usize = 32;
 
-/// One output row of [`super::matmul_adjacency`] whose coefficients have
+/// One output row of [`super::super::portable::matmul_adjacency`] whose coefficients have
 /// `Σⱼ |a_row[j]| < 2¹⁶` (so every partial sum of `a · h` is below `2³¹` in
 /// magnitude and `i32` lanes are exact): `out_row[c] = sat16(round(Σⱼ
 /// a_row[j] · h[j][c] / 2^frac_bits))`, round half up as `Acc::output`
@@ -440,7 +440,7 @@ fn adjacency_pass<const NV: usize>(
     }
 }
 
-/// [`super::SplitBlock::dot`]: per input pair one broadcast of the two
+/// [`super::super::portable::SplitBlock::dot`]: per input pair one broadcast of the two
 /// activations and four `VPMADDWD`s (16 outputs × the `hi` and `lo`
 /// parts), then `256 · hi + lo` in `i64` lanes. `x` holds at most
 /// `2 · SPLIT_PAIRS` inputs (a missing last one counts as 0).
@@ -502,7 +502,7 @@ static TABLE: [u16; TANH_TABLE_LEN] = TANH_TABLE;
 /// Elements per activation vector (`i32` lanes).
 const LANES32: usize = 8;
 
-/// [`super::gate_sigmoid`] on whole groups of 8; returns how many it did.
+/// [`super::super::portable::gate_sigmoid`] on whole groups of 8; returns how many it did.
 #[inline]
 pub(super) fn gate_sigmoid(_: Avx2, a: &mut [i16], b: &[i16]) -> usize {
     // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
@@ -524,7 +524,7 @@ fn sigmoid_groups(a: &mut [i16], b: &[i16]) -> usize {
     n
 }
 
-/// [`super::gate_tanh`] on whole groups of 8; returns how many it did.
+/// [`super::super::portable::gate_tanh`] on whole groups of 8; returns how many it did.
 #[inline]
 pub(super) fn gate_tanh(_: Avx2, c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
     // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
@@ -551,7 +551,7 @@ fn tanh_groups(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
     n
 }
 
-/// [`super::gru_update`] on whole groups of 8; returns how many it did.
+/// [`super::super::portable::gru_update`] on whole groups of 8; returns how many it did.
 /// Exact in `i32` lanes: with `P = u · h = 2¹⁵ · Ph + Pl` (`0 ≤ Pl <
 /// 2¹⁵`) and `Q = (32768 − u) · c` (`|Q| ≤ 2³⁰`), `⌊(8P + Q + 2¹⁷) /
 /// 2¹⁸⌋ = Ph + ⌊(8 · Pl + Q + 2¹⁷) / 2¹⁸⌋`, whose numerator is below
@@ -707,7 +707,7 @@ fn pack8(v: __m256i) -> __m128i {
     _mm_packs_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v))
 }
 
-/// [`super::requant_block`]: eight outputs per pass, in the arithmetic of
+/// [`super::super::portable::requant_block`]: eight outputs per pass, in the arithmetic of
 /// [`requant_quads`]. The `i64` sums plus the biases are narrowed to `i32`
 /// lanes (their low words) and widened back; if any differs from its
 /// `i64` value the block is left to the caller (`false`, nothing stored).
@@ -778,7 +778,7 @@ fn requant_block16(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -
     true
 }
 
-/// [`super::requant_quads`]: two joints (8 outputs) per pass. The biased
+/// [`super::super::portable::requant_quads`]: two joints (8 outputs) per pass. The biased
 /// sums wrap in `i32` lanes and a pair with a wrapped one (same signs in,
 /// another sign out) is left to the caller; the products are `VPMULDQ`
 /// of the even and the odd lanes, whose high words (`v · m + half) >> 32`
@@ -807,8 +807,10 @@ fn requant_pairs(
     stride: usize,
 ) -> usize {
     let dup4 = |a: [i32; QUAD]| [a[0], a[1], a[2], a[3], a[0], a[1], a[2], a[3]];
-    // SAFETY (the four array loads): 8 × 4 bytes of an 8-element array.
-    let load = |a: &[i32; 8]| unsafe { _mm256_loadu_si256(a.as_ptr().cast::<__m256i>()) };
+    let load = |a: &[i32; 8]| {
+        // SAFETY: 8 × 4 bytes of an 8-element array (the four array loads).
+        unsafe { _mm256_loadu_si256(a.as_ptr().cast::<__m256i>()) }
+    };
     let bias = load(&dup4(q.bias));
     let mult = load(&dup4(q.mult));
     let mult_odd = _mm256_srli_epi64::<32>(mult);

@@ -5,13 +5,13 @@
 //! Built into every x86-64 build as `#[target_feature(enable =
 //! "avx512f,avx512bw,avx512vnni")]` functions, and run only while
 //! `kernels::cpu` has
-//! [`KernelSet::Avx512Vnni`](super::KernelSet::Avx512Vnni) in force:
+//! [`KernelSet::Avx512Vnni`](crate::kernels::KernelSet::Avx512Vnni) in force:
 //! chosen at run time in a default build (the CPU asked once), at compile
 //! time in a build that enables these features (`-C target-cpu=native` on
 //! such a machine, or `-C target-feature=+avx512f,+avx512bw,+avx512vnni`).
 //! Each entry point takes a [`Vnni`] proof and makes one call into
 //! `#[target_feature]` code. The result is **exactly the integer** of the
-//! portable `i32` chunk sum ([`super::dot_rows_w8_i32`]): `VPDPWSSD` adds
+//! portable `i32` chunk sum ([`super::super::portable::dot_rows_w8_i32`]): `VPDPWSSD` adds
 //! pairs of signed 16 × 16 products to 32-bit lanes modulo `2³²` (the
 //! non-saturating form), and the lanes are summed with wrapping adds, so
 //! any order gives the same `i32`.
@@ -40,12 +40,12 @@ use core::arch::x86_64::{
 };
 
 use super::cpu::Vnni;
-use super::I8_CHUNK;
+use crate::kernels::portable::I8_CHUNK;
 
 /// `i16` words per vector.
 const LANES16: usize = 32;
 
-/// [`super::dot_rows_w8_i32`] with four joints per pass: each vector of
+/// [`super::super::portable::dot_rows_w8_i32`] with four joints per pass: each vector of
 /// widened weights is loaded once for four `VPDPWSSD`s. Returns `false`,
 /// having written nothing, unless `d = w.len()` is a positive multiple of
 /// 32 and at most [`I8_CHUNK`].
@@ -163,7 +163,7 @@ fn dot1(w: &[i16], xr: &[i16]) -> i32 {
     _mm512_reduce_add_epi32(acc)
 }
 
-/// [`super::unpack_i8_row`] for the whole 32-weight blocks of a row: 32
+/// [`super::super::portable::unpack_i8_row`] for the whole 32-weight blocks of a row: 32
 /// packed bytes sign-extended (`VPMOVSXBW`) and put back in natural order
 /// within each group of four (`VPERMW`, the blob's order `0, 2, 1, 3` is
 /// its own inverse). Returns how many weights it widened (a multiple of

@@ -1,6 +1,6 @@
 //! Hand-written Cortex-M4/M7 G-GRU gate kernels (DSP extension, no MVE):
-//! the two sigmoid gates ([`super::gate_sigmoid`]), the tanh candidate
-//! gate ([`super::gate_tanh`]) and the state update ([`super::gru_update`]),
+//! the two sigmoid gates ([`super::super::portable::gate_sigmoid`]), the tanh candidate
+//! gate ([`super::super::portable::gate_tanh`]) and the state update ([`super::super::portable::gru_update`]),
 //! two elements per loop pass (one word of each input, one `PKHBT` and one
 //! word store of the output). With `kernels::cortex_m`, `kernels::mve`,
 //! `kernels::avx2` and `kernels::x86`, one of the modules of the runtime

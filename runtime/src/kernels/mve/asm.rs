@@ -51,18 +51,18 @@
 //!
 //! `VMLADAVA.S16` adds the eight signed 16 × 16 products of two vectors to a
 //! 32-bit accumulator modulo `2³²`: the same integer as the portable `i32`
-//! `wrapping_add` chunk of [`super::dot_w8`] (rows of at most
-//! [`super::I8_CHUNK`] inputs only). `VMLALDAVA.S16` does the same into a
-//! 64-bit accumulator: the portable `i64` sum of [`super::dot_w16`]. The
-//! requantization is [`super::requantize_i32`]'s own derivation.
+//! `wrapping_add` chunk of [`super::super::portable::dot_w8`] (rows of at most
+//! [`super::super::portable::I8_CHUNK`] inputs only). `VMLALDAVA.S16` does the same into a
+//! 64-bit accumulator: the portable `i64` sum of [`super::super::portable::dot_w16`]. The
+//! requantization is [`super::super::portable::requantize_i32`]'s own derivation.
 
 #![allow(unsafe_code)]
 
 use core::arch::asm;
 use core::mem::MaybeUninit;
 
-use super::I8_CHUNK;
 use crate::activation::{TANH_TABLE, TANH_TABLE_LEN};
+use crate::kernels::portable::I8_CHUNK;
 
 /// Joints per pass of [`dot_rows_w8`]: five accumulators are the even
 /// registers `r0, r2, r4, r8, r10` (`VMLADAVA` takes only even ones; `r6`
@@ -73,7 +73,7 @@ const JOINTS_W8: usize = 5;
 
 /// `sums[r] = Σₖ w[k] · x[r][k]` (the `i32` chunk sum modulo `2³²`) for
 /// `r < min(rows of x, sums.len())`, with `x` `[rows, d]` row-major and
-/// `d = w.len()`: [`super::dot_rows_w8_i32`] with five joints per pass,
+/// `d = w.len()`: [`super::super::portable::dot_rows_w8_i32`] with five joints per pass,
 /// each vector of eight widened weights (`VLDRH`) shared by five `VLDRH`s
 /// of activations and five `VMLADAVA`s: 12 instructions per 40 MACs with
 /// the loop. Left-over joints (`rows mod 5`) take one at a time.
@@ -189,7 +189,7 @@ fn dot1_w8(w: &[i16], x0: &[i16]) -> i32 {
 
 /// `out[k · stride] = clamp(⌊((sums[k] + b) · m + 2^(s−1)) / 2^s⌋, lo,
 /// 32767)` for `k < sums.len()`, `lo = 0` with `relu` and `-32768`
-/// otherwise: [`super::requantize_i32`] four sums per vector.
+/// otherwise: [`super::super::portable::requantize_i32`] four sums per vector.
 ///
 /// With `h = s − 32`: for `h = 0` the value is `VRMULH(v, m)` (the high
 /// word of `v · m + 2³¹`); for `h ≥ 1`, `2^(s−1)` is a multiple of `2³²`,
@@ -302,7 +302,7 @@ const JOINTS_W16: usize = 3;
 
 /// `sums[r] = Σₖ w[k] · x[r][k]` for any `i16` weights, for `r <
 /// min(rows of x, sums.len())`, `x` `[rows, d]`, `d = w.len()`: the exact
-/// `i64` sums of [`super::dot_rows_w16`] (`VMLALDAVA`, eight 16 × 16
+/// `i64` sums of [`super::super::portable::dot_rows_w16`] (`VMLALDAVA`, eight 16 × 16
 /// products into a 64-bit accumulator modulo `2⁶⁴`), returned as `i32`
 /// when every one of them fits: for `d ≤ 32` with the row held in
 /// registers ([`short_rows_w16_i32`]), otherwise three joints per pass
@@ -580,7 +580,7 @@ pub(super) const ADJ_BLOCK: usize = 16;
 /// Sixteen channels of one output row of the adjacency product:
 /// `out[i] = sat16(round(Σⱼ a_row[j] · h[j · d + c0 + i] / 2^frac_bits))`
 /// for `i < 16`, `j < a_row.len()`, each sum in 32 bits modulo `2³²`: the
-/// portable `i32` path of [`super::matmul_adjacency`] (which calls this
+/// portable `i32` path of [`super::super::portable::matmul_adjacency`] (which calls this
 /// only for rows whose sums cannot overflow). Per joint one `LDRSH` of
 /// `a`, four widening `VLDRH.S32` of the sixteen channels and four `VMLA`
 /// (vector plus vector times scalar): 11 instructions per 16 MACs with the
@@ -677,7 +677,7 @@ pub(super) fn adjacency_block16(
     true
 }
 
-/// [`super::unpack_i8_row`] for the whole groups of four: each `VLDRB.S16`
+/// [`super::super::portable::unpack_i8_row`] for the whole groups of four: each `VLDRB.S16`
 /// widens two packed groups (eight bytes, in the blob's order `w[4g],
 /// w[4g+2], w[4g+1], w[4g+3]`) and one scattering `VSTRH.16` (halfword
 /// offsets `0, 2, 1, 3, 4, 6, 5, 7`) puts them in natural order. Widens
@@ -718,7 +718,7 @@ pub(super) fn unpack_i8_groups(packed: &[u8], out: &mut [i16]) -> usize {
     n
 }
 
-/// [`super::decode_i16_row`]: `out[k]` from bytes `2k, 2k + 1` of `bytes`
+/// [`super::super::portable::decode_i16_row`]: `out[k]` from bytes `2k, 2k + 1` of `bytes`
 /// (little endian, the core's byte order), for `k < min(bytes.len() / 2,
 /// out.len())`, sixteen bytes per `VLDRB`/`VSTRB` (no alignment needed).
 /// Returns whether it did it (`false`, having written nothing, for an

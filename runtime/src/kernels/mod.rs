@@ -1,0 +1,1152 @@
+//! The integer kernels: one entry point per operation the model needs,
+//! the packed `i8` weight layout, and the choice of each target's fast
+//! paths.
+//!
+//! # One contract per operation
+//!
+//! As in CMSIS-NN (one function per operator, `arm_fully_connected_s8`,
+//! with the target paths inside it), each operation is **one** public
+//! function, and its portable body is its specification:
+//!
+//! | operation | entry point |
+//! |---|---|
+//! | a linear layer over all joints, `i8` or `i16` weights, with its requantization | [`linear`] |
+//! | partial sums of a linear layer over a range of inputs (the G-GRU head's last layer) | [`linear_partial`] |
+//! | the adjacency product `A·H` | [`matmul_adjacency`] |
+//! | the sigmoid gates `r`, `u` | [`gate_sigmoid`] |
+//! | the tanh candidate gate | [`gate_tanh`] |
+//! | the state update | [`gru_update`] |
+//!
+//! Callers (`crate::layers`, `crate::tasks`) name only these: how a
+//! layer is blocked (output-blocked tiles for few inputs, four rows per
+//! pass with AVX2, pairs of rows with fused requantization on
+//! Cortex-M4/M7, row by row) is decided inside [`linear`], from what the
+//! target says it has.
+//!
+//! # Where the target paths are, and where they are chosen
+//!
+//! - `kernels/portable/`: the portable code of every operation and the
+//!   building blocks it is made of (`linear.rs`: the linear layer). No
+//!   target `cfg` appears there: at each point where a target can take
+//!   over (a prefix of a widening, a whole batch of row pairs, an
+//!   adjacency row, …) the code asks `Fast`, the build's implementation of
+//!   the private trait `FastPaths`, whose every method declines by default;
+//!   a declined path is a constant `false` that the optimiser removes.
+//! - `kernels/cortex_m/` (Cortex-M4/M7/M33: `SMLAD`/`SXTB16` assembly and
+//!   the gate kernels), `kernels/mve/` (Cortex-M55: MVE assembly),
+//!   `kernels/x86/` (AVX2 and AVX-512 VNNI intrinsics, and the CPU
+//!   detection that chooses between them at run time): each folder's
+//!   `mod.rs` implements `FastPaths` for its target, the rest is the
+//!   target code, with the audit of every `unsafe` block beside it.
+//! - The choice is made in one place, this module: one `cfg` per target
+//!   makes `Fast` that target's implementation (the portable one,
+//!   `portable::Portable`, where none applies: a `+reserve-r9` build, any
+//!   other architecture); on x86-64 the implementation then asks
+//!   `x86::cpu` at run time which set is in force ([`KernelSet`]).
+//!
+//! Every fast path computes exactly the integers of the portable code it
+//! replaces: the runtime's tests force each x86-64 set in turn, the
+//! firmware's `kernels` binary holds the Arm paths to an `i64` reference
+//! on the QEMU boards (through the hidden [`parts`] module), and the
+//! golden digests and the integer snapshot check the whole model.
+//!
+//! # Common contract
+//!
+//! - Integer only, no allocation, no float; no `unsafe` outside the
+//!   target folders (`cortex_m/`, `mve/`, `x86/`), where every `unsafe`
+//!   block carries its `// SAFETY:` audit (`clippy::undocumented_unsafe_blocks`
+//!   is denied for the crate).
+//! - **Lengths are validated once by the caller** (the model loader). The
+//!   kernels derive their dimensions from the slices as documented on each
+//!   function and stay safe if the lengths disagree anyway: they then process
+//!   the common prefix and leave the rest of the output untouched. They never
+//!   index out of bounds and never panic.
+//! - Accumulation is exact (no wrap-around) within the stated bounds, so
+//!   any summation order gives the same integer; the one rounding step of a
+//!   layer is [`crate::fixed::Requant::apply`].
+//! - Activations are symmetric (no zero points), matrices row-major.
+//!
+//! # How a linear layer runs (portable)
+//!
+//! A layer `y[r][o] = Σₖ x[r][k] · w[o][k]` over `rows` joints is computed
+//! one weight row at a time: the row is **widened once** into an `i16`
+//! scratch row in natural order ([`unpack_i8_row`] for `i8` weights,
+//! [`parts::decode_i16_row`] for `i16` weights), and that widened row then
+//! serves every joint ([`parts::dot_w8`], [`parts::dot_w16`]). So each
+//! weight is read from the blob (flash) and unpacked once per layer call,
+//! however many joints there are, and the inner loop is a plain `i16 ×
+//! i16` dot product of two contiguous rows, which LLVM vectorises
+//! (`pmaddwd` on x86-64, see `BENCHMARKS.md`).
+//!
+//! # The packed `i8` layout (blob formats 2 and later)
+//!
+//! An `i8` weight row of `d_in` inputs is stored in groups of four: inputs
+//! `4g .. 4g + 4` as the bytes `w[4g], w[4g+2], w[4g+1], w[4g+3]`; the last
+//! `d_in mod 4` weights follow in natural order. Read as one little-endian
+//! 32-bit word per group, the Cortex-M4 `SXTB16` instruction (bytes 0 and
+//! 2, sign-extended into the two halfwords) yields the pair
+//! `(w[4g], w[4g+1])`, and `SXTB16` with `ROR #8` the pair
+//! `(w[4g+2], w[4g+3])`: exactly the pairs that line up with the two words
+//! of one `LDRD` of the activations `x[4g .. 4g+4]` for two `SMLAD`s.
+//! [`unpack_i8_row`] is that computation in portable Rust (one group → two
+//! `i16` pairs in natural order), [`pack_i8_row`] the exporter's side, and
+//! [`packed_index`] the position of any single weight. `i16` weights are
+//! stored in natural order (little endian).
+
+/// One set of kernels: the portable Rust of this module, or the target
+/// code that its entry points call instead (the same integers, see the
+/// module docs). [`active`] names the set that runs.
+///
+/// # How a set is chosen
+///
+/// - **x86-64, at run time**: every x86-64 build holds the portable
+///   kernels, the AVX2 kernels (`kernels/avx2.rs`) and the AVX-512 VNNI
+///   kernel (`kernels/x86.rs`), the latter two compiled with
+///   `#[target_feature(enable = ...)]` whatever the build's own target
+///   features. A build without AVX2 (the default `x86-64` target, SSE2)
+///   asks the CPU once, on the first kernel call (CPUID and `XGETBV`, in
+///   `no_std`; `kernels/cpu.rs`), and runs the best set it has; a build
+///   whose target features already enable a set (`-C target-cpu=native`)
+///   runs that one without asking. The entry points call the target code
+///   only while its set is in force.
+/// - **Arm, at compile time**: the Cortex-M4/M7 DSP assembly where the
+///   target has the DSP extension and no MVE (Cortex-M4, M7, and M33 with
+///   `target-cpu=cortex-m33`), the MVE assembly on Cortex-M55, chosen by
+///   `cfg` as before (an MCU build is for one core). A build whose flags
+///   reserve `r9` (`+reserve-r9`, an `rwpi` relocation model), or that sets
+///   `--cfg interaug_no_arm_asm`, leaves the DSP and MVE assembly out
+///   (blocks of both name `r9`; `build.rs`) and runs the portable kernels.
+/// - Anything else runs [`KernelSet::Portable`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum KernelSet {
+    /// The portable Rust loops (vectorised by LLVM for the build's
+    /// target features only).
+    Portable,
+    /// x86-64 AVX2 (`VPMADDWD`): the `i8` layers four rows at a time, the
+    /// split-byte `i16` blocks and rows, `A·H`, the gates, the
+    /// requantization of the `i8` layers and of whole `i16` blocks.
+    Avx2,
+    /// x86-64 AVX-512 VNNI (`VPDPWSSD`) for the `i8` dot products and the
+    /// widening of `i8` rows, AVX2 for the rest.
+    Avx512Vnni,
+    /// The Cortex-M4/M7 `SMLAD`/`SXTB16` assembly (Arm with the DSP
+    /// extension, no MVE, `r9` not reserved; chosen at compile time).
+    CortexMDsp,
+    /// The Cortex-M55 MVE (Helium) assembly (`r9` not reserved; chosen at
+    /// compile time).
+    CortexMMve,
+}
+
+impl KernelSet {
+    /// The sets an x86-64 build holds, each running on every CPU that
+    /// runs the next.
+    pub const X86_64: [KernelSet; 3] = [Self::Portable, Self::Avx2, Self::Avx512Vnni];
+
+    /// A short name: `portable`, `avx2`, `avx512-vnni`, `cortex-m-dsp`,
+    /// `cortex-m-mve`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Portable => "portable",
+            Self::Avx2 => "avx2",
+            Self::Avx512Vnni => "avx512-vnni",
+            Self::CortexMDsp => "cortex-m-dsp",
+            Self::CortexMMve => "cortex-m-mve",
+        }
+    }
+}
+
+impl core::fmt::Display for KernelSet {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The kernel set that runs now: on x86-64 the one chosen at run time
+/// (chosen by this call if no kernel has run yet), elsewhere the build's.
+#[inline]
+pub fn active() -> KernelSet {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::in_force()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        BUILD_SET
+    }
+}
+
+/// Whether this build chooses its kernel set at run time, from the CPU
+/// (x86-64 builds whose target features do not enable AVX2, the default
+/// target among them); otherwise the build's target features chose it.
+pub const CHOSEN_AT_RUN_TIME: bool =
+    cfg!(all(target_arch = "x86_64", not(target_feature = "avx2")));
+
+/// Whether this build can run `set` on this CPU: on x86-64
+/// [`KernelSet::Portable`] always, and the AVX2 and AVX-512 VNNI sets
+/// where the CPU has them (a build whose target features enable a set
+/// takes that set as the best the CPU has); elsewhere only the build's
+/// set.
+pub fn supported(set: KernelSet) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::runs(set)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        set == BUILD_SET
+    }
+}
+
+/// **For tests and benchmarks only** (hidden from the docs, not a stable
+/// API): puts `set` in force for the whole process, if [`supported`], so
+/// that a test on an AVX2 machine can run the portable kernels too; `None`
+/// goes back to the set chosen by default. Returns whether `set` is now
+/// in force. The setting is global (an atomic, not per thread) and takes
+/// effect at the next kernel call: a test that compares sets must be the
+/// only one of its process that forces one (`tests/tests/kernel_sets.rs`
+/// is a test binary of its own). Every set gives the same integers, so
+/// this changes the speed of other threads, never their outputs. On
+/// targets without run-time selection only the build's set is accepted.
+#[doc(hidden)]
+pub fn force(set: Option<KernelSet>) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        cpu::force(set)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        set.is_none_or(|s| s == BUILD_SET)
+    }
+}
+
+/// The set of a build without run-time selection (its `cfg`, through
+/// `Fast`).
+#[cfg(not(target_arch = "x86_64"))]
+const BUILD_SET: KernelSet = <Fast as FastPaths>::SET;
+
+/// The portable kernels: the specification of every operation, and the
+/// building blocks the target paths share.
+pub(crate) mod portable;
+
+/// The Cortex-M4/M7/M33 fast paths (`SMLAD`/`SXTB16` assembly).
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon"),
+    not(interaug_no_arm_asm)
+))]
+mod cortex_m;
+
+/// The Cortex-M55 fast paths (MVE assembly).
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "mclass",
+    target_feature = "neon",
+    not(interaug_no_arm_asm)
+))]
+mod mve;
+
+/// The x86-64 fast paths (AVX2 and AVX-512 VNNI, chosen at run time) and
+/// the CPU detection.
+#[cfg(target_arch = "x86_64")]
+mod x86;
+
+#[cfg(target_arch = "x86_64")]
+use x86::cpu;
+
+// The one place where a build's fast paths are chosen: `Fast` is the
+// target's implementation of `FastPaths` (the portable one, which has none,
+// where no other applies).
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "dsp",
+    not(target_feature = "neon"),
+    not(interaug_no_arm_asm)
+))]
+use cortex_m::CortexM as Fast;
+#[cfg(all(
+    target_arch = "arm",
+    target_feature = "mclass",
+    target_feature = "neon",
+    not(interaug_no_arm_asm)
+))]
+use mve::Mve as Fast;
+#[cfg(not(any(
+    all(
+        target_arch = "arm",
+        target_feature = "dsp",
+        not(target_feature = "neon"),
+        not(interaug_no_arm_asm)
+    ),
+    all(
+        target_arch = "arm",
+        target_feature = "mclass",
+        target_feature = "neon",
+        not(interaug_no_arm_asm)
+    ),
+    target_arch = "x86_64"
+)))]
+use portable::Portable as Fast;
+#[cfg(target_arch = "x86_64")]
+use x86::X86 as Fast;
+
+/// The fast paths a target may have: one method per place where the
+/// portable kernels ([`portable`]) can hand work to target code. Every
+/// default declines (`false`, `0` or `None`: nothing written), so the
+/// portable code computes that part itself; a target's implementation
+/// (`Fast`, chosen once above) overrides the ones it has, each giving the
+/// integers of the portable code it replaces. The methods are `#[inline]`
+/// and static: a declined path is a constant that the optimiser removes.
+///
+/// Argument conventions are those of the portable function named in each
+/// method's documentation, which checks the shapes before calling it.
+#[allow(clippy::too_many_arguments, unused_variables)]
+trait FastPaths {
+    /// The set these paths are ([`active`] off x86-64).
+    const SET: KernelSet;
+    /// Channels per accumulator block of [`matmul_adjacency`]'s portable
+    /// rows.
+    const CHANNEL_BLOCK: usize = 16;
+    /// Whether `i8` layers run two output rows per pass
+    /// ([`portable::pairs_requant_w8`], [`portable::dot2_rows_w8_i32`]).
+    const PAIRED_ROWS: bool = false;
+    /// Whether `i16` layers with few inputs run by rows or pairs of rows
+    /// rather than output-blocked (Arm with DSP: `SMLALD`/`VMLALDAVA` row
+    /// kernels, where a blocked form would keep sixteen `i64` sums; the
+    /// same integers either way).
+    const ROWS_FOR_W16: bool = cfg!(all(target_arch = "arm", target_feature = "dsp"));
+
+    /// A prefix of [`portable::unpack_i8_row`]; returns the weights done (a
+    /// multiple of four).
+    #[inline]
+    fn unpack_i8_prefix(packed: &[u8], out: &mut [i16]) -> usize {
+        0
+    }
+    /// All of [`portable::decode_i16_row`], or `false`.
+    #[inline]
+    fn decode_i16_row(bytes: &[u8], out: &mut [i16]) -> bool {
+        false
+    }
+    /// All of [`portable::dot_rows_w8_i32`], or `false`.
+    #[inline]
+    fn dot_rows_w8_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
+        false
+    }
+    /// All of [`portable::requantize_i32`], or `false`.
+    #[inline]
+    fn requantize_i32(
+        sums: &[i32],
+        b: i32,
+        m: i32,
+        s: u32,
+        relu: bool,
+        out: &mut [i16],
+        stride: usize,
+    ) -> bool {
+        false
+    }
+    /// All of [`portable::unpack_i8_rows2`], or `false`.
+    #[inline]
+    fn unpack_i8_rows2(row0: &[u8], row1: &[u8], d: usize, out: &mut [i16]) -> bool {
+        false
+    }
+    /// All of [`portable::dot2_rows_w8_i32`], or `false`.
+    #[inline]
+    fn dot2_rows_w8_i32(
+        w2: &[i16],
+        x: &[i16],
+        d: usize,
+        sums0: &mut [i32],
+        sums1: &mut [i32],
+    ) -> bool {
+        false
+    }
+    /// Whether `i8` layers run [`portable::QUAD`] rows per pass now.
+    #[inline]
+    fn quad_rows() -> bool {
+        false
+    }
+    /// All of [`portable::dot4_packed_rows_w8_i32`], or `false`.
+    #[inline]
+    fn dot4_packed_rows_w8_i32(
+        rows: [&[u8]; portable::QUAD],
+        x: &[i16],
+        d: usize,
+        sums: &mut [i32],
+        wide: &mut [i16],
+    ) -> bool {
+        false
+    }
+    /// [`portable::pair_requant_w8`]: `Some(result)`, or `None` to decline.
+    #[inline]
+    fn pair_requant_w8(
+        rows2: &[u8],
+        d: usize,
+        x: &[i16],
+        n: usize,
+        q: [portable::FastRequant; 2],
+        relu: bool,
+        out: &mut [i16],
+        at: usize,
+        stride: usize,
+        w2: &mut [i16],
+    ) -> Option<bool> {
+        None
+    }
+    /// [`portable::pairs_requant_w8`] (shapes not yet checked): the pairs
+    /// done, or `None` to decline.
+    #[inline]
+    fn pairs_requant_w8(
+        rows: &[u8],
+        d: usize,
+        x: &[i16],
+        n: usize,
+        q: &[[portable::FastRequant; 2]],
+        relu: bool,
+        out: &mut [i16],
+        at: usize,
+        stride: usize,
+        scratch: &mut [i16],
+    ) -> Option<usize> {
+        None
+    }
+    /// A prefix of the joints of [`portable::pair_requant_w16`]; returns
+    /// the joints done.
+    #[inline]
+    fn pair_requant_w16(
+        rows2: &[u8],
+        d: usize,
+        x: &[i16],
+        n: usize,
+        q: [portable::WideRequant; 2],
+        relu: bool,
+        out: &mut [i16],
+        at: usize,
+        stride: usize,
+    ) -> usize {
+        0
+    }
+    /// [`portable::pairs_requant_w16`] (shapes not yet checked): the pairs
+    /// done, or `None` to decline.
+    #[inline]
+    fn pairs_requant_w16(
+        rows: &[u8],
+        d: usize,
+        x: &[i16],
+        n: usize,
+        q: &[[portable::WideRequant; 2]],
+        relu: bool,
+        out: &mut [i16],
+        at: usize,
+        stride: usize,
+    ) -> Option<usize> {
+        None
+    }
+    /// All of [`portable::dot_rows_w16`], or `false`.
+    #[inline]
+    fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
+        false
+    }
+    /// All of [`portable::dot_rows_w16_i32`] (every sum fits `i32`), or
+    /// `false`.
+    #[inline]
+    fn dot_rows_w16_i32(w: &[i16], x: &[i16], sums: &mut [i32]) -> bool {
+        false
+    }
+    /// A prefix of [`portable::requant_quads`]; returns the joints done.
+    #[inline]
+    fn requant_quads(
+        sums: &[[i32; portable::QUAD]],
+        q: &portable::QuadRequant,
+        out: &mut [i16],
+        start: usize,
+        stride: usize,
+    ) -> usize {
+        0
+    }
+    /// Whether [`portable::requant_block`] has a vector form now.
+    #[inline]
+    fn block_requant() -> bool {
+        false
+    }
+    /// All of [`portable::requant_block`], or `false`.
+    #[inline]
+    fn requant_block(sums: &[i64; OUT_BLOCK], q: &portable::BlockRequant, out: &mut [i16]) -> bool {
+        false
+    }
+    /// Whether output-blocked `i16` layers run through
+    /// [`portable::SplitBlock`] now.
+    #[inline]
+    fn split_w16() -> bool {
+        false
+    }
+    /// [`portable::SplitBlock::dot`], or `None`.
+    #[inline]
+    fn split_block_dot(parts: &portable::SplitParts, x: &[i16]) -> Option<[i64; OUT_BLOCK]> {
+        None
+    }
+    /// All of [`portable::sigmoid_add_q11`], or `false`.
+    #[inline]
+    fn sigmoid_add_q11(a: &mut [i16], b: &[i16]) -> bool {
+        false
+    }
+    /// All of [`portable::tanh_gate_q11`], or `false`.
+    #[inline]
+    fn tanh_gate_q11(c: &mut [i16], x: &[i16], r: &[i16]) -> bool {
+        false
+    }
+    /// All of [`portable::state_update_q15`], or `false`.
+    #[inline]
+    fn state_update_q15(h: &mut [i16], u: &[i16], c: &[i16]) -> bool {
+        false
+    }
+    /// A prefix of [`gate_sigmoid`]; returns the elements done.
+    #[inline]
+    fn gate_sigmoid_prefix(a: &mut [i16], b: &[i16]) -> usize {
+        0
+    }
+    /// A prefix of [`gate_tanh`]; returns the elements done.
+    #[inline]
+    fn gate_tanh_prefix(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
+        0
+    }
+    /// A prefix of [`gru_update`]; returns the elements done.
+    #[inline]
+    fn gru_update_prefix(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
+        0
+    }
+    /// One output row of [`matmul_adjacency`] with `l1 = Σ|a| < 2¹⁶`
+    /// (exact `i32` sums), or `false`.
+    #[inline]
+    fn adjacency_row_i32(
+        a_row: &[i16],
+        l1: u32,
+        h: &[i16],
+        d: usize,
+        frac_bits: u32,
+        out_row: &mut [i16],
+    ) -> bool {
+        false
+    }
+    /// One output row of [`matmul_adjacency`] with `l1 ≥ 2¹⁶`, or `false`.
+    #[inline]
+    fn adjacency_row_i64(
+        a_row: &[i16],
+        h: &[i16],
+        d: usize,
+        frac_bits: u32,
+        out_row: &mut [i16],
+    ) -> bool {
+        false
+    }
+    /// Channels `c0 .. c0 + out.len()` (one [`FastPaths::CHANNEL_BLOCK`])
+    /// of one output row of [`matmul_adjacency`], `i32` sums (`narrow`)
+    /// or `i64` ones, or `false`.
+    #[inline]
+    fn adjacency_block(
+        narrow: bool,
+        a_row: &[i16],
+        h: &[i16],
+        d: usize,
+        c0: usize,
+        frac_bits: u32,
+        out: &mut [i16],
+    ) -> bool {
+        false
+    }
+}
+
+// The operations: one entry point each, the portable function of
+// `portable`, which is its specification and asks `Fast` for the target's
+// path inside.
+pub use portable::{gate_sigmoid, gate_tanh, gru_update, linear, linear_partial, matmul_adjacency};
+
+// The packed `i8` layout (the exporter writes it, the operations read it)
+// and the constants the format's sizes follow.
+pub use portable::{
+    pack_i8_row, packed_index, unpack_i8_row, I8_CHUNK, OUT_BLOCK, PACK_GROUP, SMALL_INPUTS,
+};
+
+/// **For the on-target kernel tests and the benchmarks only** (hidden
+/// from the docs, not a stable API): the building blocks the operations
+/// are made of, each with the target's fast path inside, so that
+/// `firmware/src/bin/kernels.rs` can hold every assembly path to an `i64`
+/// reference directly (the operations reach them only for the shapes a
+/// model has).
+#[doc(hidden)]
+pub mod parts {
+    pub use super::portable::{
+        bias_fits, decode_i16_row, dot2_rows_w8_i32, dot4_packed_rows_w8_i32, dot_rows_w16,
+        dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, pair_requant_w16,
+        pair_requant_w8, pairs_requant_w16, pairs_requant_w8, requantize_i32, sigmoid_add_q11,
+        state_update_q15, tanh_gate_q11, unpack_i8_rows2, FastRequant, WideRequant, PAIRS_MAX,
+        QUAD,
+    };
+    pub use super::portable::{
+        block_dot_w16, block_dot_w8, block_requant, quad_rows, requant_block, requant_quads,
+        split_w16, BlockRequant, QuadRequant, SplitBlock, MVE, PAIRED_ROWS, ROWS_FOR_W16,
+    };
+}
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::portable::*;
+    use super::*;
+    #[allow(unused_imports)]
+    use crate::activation::{sigmoid_q11, tanh_q11};
+    #[allow(unused_imports)]
+    use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64};
+    use std::vec;
+    use std::vec::Vec;
+
+    use crate::test_rng::Rng;
+
+    /// ⌊(v + 2^(s-1)) / 2^s⌋ with exact division.
+    fn round_ref(v: i128, s: i32) -> i128 {
+        if s <= 0 {
+            return v << (-s);
+        }
+        let d = 1i128 << s;
+        (v + d / 2).div_euclid(d)
+    }
+
+    #[test]
+    fn packed_layout_hand_vectors() {
+        // d_in = 6: one group of four, then a natural tail of two.
+        let w: [i8; 6] = [1, 2, 3, 4, -5, -6];
+        let mut p = [0u8; 6];
+        pack_i8_row(&w, &mut p);
+        assert_eq!(p, [1, 3, 2, 4, (-5i8) as u8, (-6i8) as u8]);
+        // The word's bytes 0, 2 are inputs 0, 1; bytes 1, 3 inputs 2, 3
+        // (SXTB16 and SXTB16 ROR 8).
+        let word = u32::from_le_bytes([p[0], p[1], p[2], p[3]]);
+        let lo = [(word & 0xFF) as u8 as i8, ((word >> 16) & 0xFF) as u8 as i8];
+        let hi = [((word >> 8) & 0xFF) as u8 as i8, (word >> 24) as u8 as i8];
+        assert_eq!((lo, hi), ([1, 2], [3, 4]));
+        let mut back = [0i16; 6];
+        unpack_i8_row(&p, &mut back);
+        assert_eq!(back, [1, 2, 3, 4, -5, -6]);
+        assert_eq!(
+            (0..6).map(|k| packed_index(k, 6)).collect::<Vec<_>>(),
+            [0, 2, 1, 3, 4, 5]
+        );
+        // Fewer than four weights: all natural.
+        assert_eq!(packed_index(1, 3), 1);
+        assert_eq!(packed_index(9, 6), 9);
+    }
+
+    #[test]
+    fn pack_unpack_round_trip_random() {
+        let mut rng = Rng(21);
+        for _ in 0..200 {
+            let d = rng.below(40) as usize;
+            let w: Vec<i8> = (0..d).map(|_| rng.i8()).collect();
+            let mut p = vec![0u8; d];
+            pack_i8_row(&w, &mut p);
+            for (k, &v) in w.iter().enumerate() {
+                assert_eq!(p[packed_index(k, d)] as i8, v);
+            }
+            let mut back = vec![0i16; d];
+            unpack_i8_row(&p, &mut back);
+            assert!(back.iter().zip(&w).all(|(&a, &b)| a == i16::from(b)));
+        }
+    }
+
+    /// `dot_rows_w8_i32` (the assembly or VNNI kernel where the build has
+    /// one) against the exact sum, at the widths the fast paths take and
+    /// around them, with every row count up to 13 and extreme values.
+    #[test]
+    fn dot_rows_w8_i32_vs_exact() {
+        let mut rng = Rng(25);
+        for d in [0usize, 4, 16, 31, 32, 33, 64, 96, 100, 128, 224, 256] {
+            for rows in 0..14 {
+                for extreme in [false, true] {
+                    let w: Vec<i16> = (0..d)
+                        .map(|_| if extreme { -128 } else { i16::from(rng.i8()) })
+                        .collect();
+                    let x: Vec<i16> = (0..rows * d + 3)
+                        .map(|_| if extreme { i16::MIN } else { rng.i16() })
+                        .collect();
+                    let mut sums = vec![7i32; rows + 1];
+                    assert!(dot_rows_w8_i32(&w, &x, &mut sums[..rows]));
+                    for r in 0..rows {
+                        let exact: i64 = (0..d)
+                            .map(|k| i64::from(w[k]) * i64::from(x[r * d + k]))
+                            .sum();
+                        assert_eq!(i64::from(sums[r]), exact, "d {d} rows {rows} r {r}");
+                    }
+                    assert_eq!(sums[rows], 7, "d {d}: wrote past the rows");
+                }
+            }
+        }
+        assert!(!dot_rows_w8_i32(&[0; 257], &[0; 257], &mut [0]));
+    }
+
+    /// The two-row layout and kernel against the one-row ones.
+    #[test]
+    fn paired_rows_match_single_rows() {
+        let mut rng = Rng(24);
+        for case in 0..300 {
+            let d = 4 * rng.below(65) as usize; // 0 ..= 256, multiples of 4
+            let rows = rng.below(30) as usize;
+            let nat: [Vec<i8>; 2] = core::array::from_fn(|_| (0..d).map(|_| rng.i8()).collect());
+            let packed: Vec<Vec<u8>> = nat
+                .iter()
+                .map(|n| {
+                    let mut p = vec![0u8; d];
+                    pack_i8_row(n, &mut p);
+                    p
+                })
+                .collect();
+            let mut w2 = vec![0i16; 2 * d];
+            assert!(unpack_i8_rows2(&packed[0], &packed[1], &mut w2));
+            for g in 0..d / 4 {
+                for i in 0..4 {
+                    assert_eq!(w2[8 * g + i], i16::from(nat[0][4 * g + i]), "case {case}");
+                    assert_eq!(
+                        w2[8 * g + 4 + i],
+                        i16::from(nat[1][4 * g + i]),
+                        "case {case}"
+                    );
+                }
+            }
+            let x: Vec<i16> = (0..rows * d).map(|_| rng.i16()).collect();
+            let (mut s0, mut s1) = (vec![0i32; rows], vec![0i32; rows]);
+            assert!(dot2_rows_w8_i32(&w2, &x, d, &mut s0, &mut s1));
+            for (k, n) in nat.iter().enumerate() {
+                let w: Vec<i16> = n.iter().map(|&v| i16::from(v)).collect();
+                let mut want = vec![0i32; rows];
+                assert!(dot_rows_w8_i32(&w, &x, &mut want));
+                assert_eq!(if k == 0 { &s0 } else { &s1 }, &want, "case {case} row {k}");
+            }
+        }
+        // Refusals: not a multiple of four, longer than a chunk, short w2.
+        let mut s = [0i32; 1];
+        assert!(!dot2_rows_w8_i32(&[0; 12], &[0; 6], 6, &mut [0; 1], &mut s));
+        assert!(!dot2_rows_w8_i32(
+            &[0; 520],
+            &[0; 260],
+            260,
+            &mut [0; 1],
+            &mut s
+        ));
+        assert!(!dot2_rows_w8_i32(&[0; 7], &[0; 4], 4, &mut [0; 1], &mut s));
+        assert!(!unpack_i8_rows2(&[0; 6], &[0; 6], &mut [0; 12]));
+        assert!(!unpack_i8_rows2(&[0; 8], &[0; 8], &mut [0; 15]));
+    }
+
+    #[test]
+    fn decode_i16_row_is_little_endian() {
+        let mut out = [0i16; 3];
+        decode_i16_row(&[0x34, 0x12, 0xFF, 0xFF, 0x00], &mut out);
+        assert_eq!(out, [0x1234, -1, 0]);
+    }
+
+    /// All-maximum inputs: the `i32` limit of `i8 × i16` products is 516
+    /// terms, so 1024 would wrap in a plain `i32` accumulator.
+    #[test]
+    fn dot_w8_adversarial_all_max() {
+        for d in [255usize, 256, 257, 516, 517, 1024] {
+            for (xv, wv) in [
+                (32767i16, 127i16),
+                (-32768, -128),
+                (32767, -128),
+                (-32768, 127),
+            ] {
+                let x = vec![xv; d];
+                let w = vec![wv; d];
+                let exact = d as i128 * i128::from(xv) * i128::from(wv);
+                assert_eq!(i128::from(dot_w8(&w, &x)), exact, "d {d} x {xv} w {wv}");
+            }
+        }
+        // The bound of the doc: |w| = 255 with x = -32768 over 256 terms.
+        let (x, w) = (vec![-32768i16; 256], vec![-255i16; 256]);
+        assert_eq!(dot_w8(&w, &x), 256 * 255 * 32768);
+    }
+
+    /// `dot_rows_w16` (AVX2's split-byte kernel where it runs) against the
+    /// exact sums: widths around the vector width and its chunk, every row
+    /// count up to 9, random and extreme values (`-32768 · -32768`).
+    #[test]
+    fn dot_rows_w16_vs_exact() {
+        let mut rng = Rng(26);
+        for d in [
+            0usize, 1, 15, 16, 17, 31, 64, 250, 255, 256, 257, 272, 300, 513, 1030,
+        ] {
+            for rows in 0..10 {
+                for mode in 0..5 {
+                    let pick = |rng: &mut Rng| match mode {
+                        0 => rng.i16(),
+                        1 => i16::MIN,
+                        _ => [i16::MIN, i16::MAX, -1, 255, 256][rng.below(5) as usize],
+                    };
+                    // Modes 3 and 4: every low byte 255 (w = -1, 255) against
+                    // x = -32768, the largest low-part sums.
+                    let w: Vec<i16> = match mode {
+                        3 => vec![-1; d],
+                        4 => vec![255; d],
+                        _ => (0..d).map(|_| pick(&mut rng)).collect(),
+                    };
+                    let x: Vec<i16> = match mode {
+                        3 | 4 => vec![i16::MIN; rows * d + 5],
+                        _ => (0..rows * d + 5).map(|_| pick(&mut rng)).collect(),
+                    };
+                    let mut sums = vec![7i64; rows + 1];
+                    dot_rows_w16(&w, &x, &mut sums[..rows]);
+                    for r in 0..rows {
+                        let exact: i128 = (0..d)
+                            .map(|k| i128::from(w[k]) * i128::from(x[r * d + k]))
+                            .sum();
+                        assert_eq!(
+                            i128::from(sums[r]),
+                            exact,
+                            "d {d} rows {rows} r {r} mode {mode}"
+                        );
+                    }
+                    assert_eq!(sums[rows], 7, "d {d}: wrote past the rows");
+                }
+            }
+        }
+    }
+
+    /// `requant_block` (AVX2 where it runs) against the scalar formula of
+    /// [`BlockRequant`], with sums whose biased value leaves `i32` (then
+    /// nothing may be written) and every shift the fast form takes.
+    #[test]
+    fn requant_block_vs_scalar() {
+        let mut rng = Rng(27);
+        for case in 0..2000 {
+            let wide = case % 5 == 0;
+            let q = BlockRequant {
+                bias: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(32)),
+                mult: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(8)),
+                half: [0; OUT_BLOCK],
+                hs: core::array::from_fn(|_| rng.below(31) as u32),
+                lo: if case % 2 == 0 { 0 } else { i16::MIN },
+            };
+            let q = BlockRequant {
+                half: core::array::from_fn(|i| 1i64 << (31 + q.hs[i])),
+                ..q
+            };
+            let sums: [i64; OUT_BLOCK] = core::array::from_fn(|_| {
+                let v = (rng.next() as i32) >> rng.below(32);
+                if wide && rng.below(8) == 0 {
+                    i64::from(v) << 20
+                } else {
+                    i64::from(v)
+                }
+            });
+            let fits = (0..OUT_BLOCK).all(|i| {
+                let v = sums[i] + i64::from(q.bias[i]);
+                v == i64::from(v as i32)
+            });
+            let mut out = [7i16; OUT_BLOCK + 1];
+            let done = requant_block(&sums, &q, &mut out);
+            assert!(!done || fits, "case {case}: a sum outside i32 was taken");
+            assert_eq!(done, fits && block_requant(), "case {case}");
+            for i in 0..OUT_BLOCK {
+                if !done {
+                    assert_eq!(out[i], 7, "case {case}: wrote after refusing");
+                    continue;
+                }
+                let v = sums[i] + i64::from(q.bias[i]);
+                let y = ((v * i64::from(q.mult[i]) + q.half[i]) >> 32) as i32 >> q.hs[i];
+                let want = y.max(i32::from(q.lo)).min(32767) as i16;
+                assert_eq!(out[i], want, "case {case} output {i}");
+            }
+            assert_eq!(out[OUT_BLOCK], 7);
+            assert!(!requant_block(&sums, &q, &mut out[..OUT_BLOCK - 1]));
+        }
+    }
+
+    #[test]
+    fn dot_w16_adversarial_all_max() {
+        for d in [1usize, 256, 1024] {
+            let x = vec![i16::MIN; d];
+            let w = vec![i16::MIN; d];
+            assert_eq!(i128::from(dot_w16(&w, &x)), d as i128 * (1 << 30));
+        }
+    }
+
+    #[test]
+    fn dots_random_vs_i128() {
+        let mut rng = Rng(22);
+        for case in 0..500 {
+            let d = match rng.below(3) {
+                0 => rng.below(9) as usize,
+                1 => 250 + rng.below(600) as usize,
+                _ => rng.below(300) as usize,
+            };
+            let x: Vec<i16> = (0..d).map(|_| rng.i16()).collect();
+            let w8: Vec<i16> = (0..d).map(|_| i16::from(rng.i8())).collect();
+            let w16: Vec<i16> = (0..d).map(|_| rng.i16()).collect();
+            let exact = |w: &[i16]| -> i128 {
+                w.iter()
+                    .zip(&x)
+                    .map(|(&a, &b)| i128::from(a) * i128::from(b))
+                    .sum()
+            };
+            assert_eq!(i128::from(dot_w8(&w8, &x)), exact(&w8), "case {case}");
+            assert_eq!(i128::from(dot_w16(&w16, &x)), exact(&w16), "case {case}");
+            // Common prefix on a length mismatch.
+            let cut = d / 2;
+            assert_eq!(i128::from(dot_w8(&w8[..cut], &x)), exact(&w8[..cut]));
+        }
+    }
+
+    #[test]
+    fn block_dots_random_vs_i128() {
+        let mut rng = Rng(23);
+        for case in 0..200 {
+            let d = match rng.below(3) {
+                0 => rng.below(9) as usize,
+                1 => 250 + rng.below(300) as usize,
+                _ => rng.below(40) as usize,
+            };
+            let x: Vec<i16> = (0..d).map(|_| rng.i16()).collect();
+            let t8: Vec<[i16; OUT_BLOCK]> = (0..d)
+                .map(|_| core::array::from_fn(|_| i16::from(rng.i8())))
+                .collect();
+            let t16: Vec<[i16; OUT_BLOCK]> = (0..d)
+                .map(|_| core::array::from_fn(|_| rng.i16()))
+                .collect();
+            let exact = |t: &[[i16; OUT_BLOCK]], o: usize| -> i128 {
+                t.iter()
+                    .zip(&x)
+                    .map(|(w, &v)| i128::from(w[o]) * i128::from(v))
+                    .sum()
+            };
+            let (a8, a16) = (block_dot_w8(&t8, &x), block_dot_w16(&t16, &x));
+            for o in 0..OUT_BLOCK {
+                assert_eq!(i128::from(a8[o]), exact(&t8, o), "case {case} o {o}");
+                assert_eq!(i128::from(a16[o]), exact(&t16, o), "case {case} o {o}");
+            }
+        }
+    }
+
+    /// [`SplitBlock`] (the AVX2 form of the `i16` blocks on native builds,
+    /// the portable one elsewhere) against the exact sums: every width up
+    /// to [`SMALL_INPUTS`] (odd ones leave half a pair), random and extreme
+    /// weights and activations (`-32768 · -32768` pairs), and a row longer
+    /// than the block (only its first `inputs` values count).
+    #[test]
+    fn split_block_vs_i128() {
+        let mut rng = Rng(24);
+        for case in 0..300 {
+            let d = rng.below(SMALL_INPUTS as u64 + 1) as usize;
+            let extreme = case % 4 == 0;
+            let pick = |rng: &mut Rng| {
+                if extreme {
+                    [i16::MIN, i16::MAX, -1, 0][rng.below(4) as usize]
+                } else {
+                    rng.i16()
+                }
+            };
+            let x: Vec<i16> = (0..d + 3).map(|_| pick(&mut rng)).collect();
+            let t: Vec<[i16; OUT_BLOCK]> = (0..d)
+                .map(|_| core::array::from_fn(|_| pick(&mut rng)))
+                .collect();
+            let mut b = SplitBlock::default();
+            b.load(&t);
+            let got = b.dot(&x);
+            for (o, &g) in got.iter().enumerate() {
+                let want: i128 = t
+                    .iter()
+                    .zip(&x)
+                    .map(|(w, &v)| i128::from(w[o]) * i128::from(v))
+                    .sum();
+                assert_eq!(i128::from(g), want, "case {case} d {d} o {o}");
+            }
+            assert_eq!(got, block_dot_w16(&t, &x[..d]), "case {case}");
+        }
+    }
+
+    /// The gate kernels (AVX2 on native builds) against the scalar
+    /// formulas: every `i16` activation input, random operands with the
+    /// saturating cases, the state update's extremes, and lengths that
+    /// leave a tail for the portable loop.
+    #[test]
+    fn gates_vs_scalar() {
+        let all: Vec<i16> = (i16::MIN..=i16::MAX).collect();
+        let mut a = all.clone();
+        gate_sigmoid(&mut a, &vec![0; all.len()]);
+        for (&x, &y) in all.iter().zip(&a) {
+            assert_eq!(y, sigmoid_q11(x), "sigmoid({x})");
+        }
+        let mut c = all.clone();
+        gate_tanh(&mut c, &all, &vec![0; all.len()]);
+        for (&x, &y) in all.iter().zip(&c) {
+            assert_eq!(y, tanh_q11(x), "tanh({x})");
+        }
+        let mut rng = Rng(25);
+        for case in 0..400 {
+            let n = rng.below(70) as usize;
+            let pick = |rng: &mut Rng| match rng.below(4) {
+                0 => [i16::MIN, i16::MAX, 0, -1, 1][rng.below(5) as usize],
+                _ => rng.i16(),
+            };
+            let gate = |rng: &mut Rng| match rng.below(4) {
+                0 => [0, i16::MAX, 1, 16384][rng.below(4) as usize],
+                _ => (rng.next() & 0x7FFF) as i16,
+            };
+            let a0: Vec<i16> = (0..n).map(|_| pick(&mut rng)).collect();
+            let b: Vec<i16> = (0..n).map(|_| pick(&mut rng)).collect();
+            let g: Vec<i16> = (0..n).map(|_| gate(&mut rng)).collect();
+            let mut a = a0.clone();
+            gate_sigmoid(&mut a, &b);
+            for i in 0..n {
+                assert_eq!(a[i], sigmoid_q11(a0[i].saturating_add(b[i])), "case {case}");
+            }
+            let mut c = a0.clone();
+            gate_tanh(&mut c, &b, &g);
+            for i in 0..n {
+                let rhc = round_shift_i64(i64::from(g[i]) * i64::from(a0[i]), 15);
+                let want = tanh_q11(saturate_i16_i64(i64::from(b[i]) + rhc));
+                assert_eq!(c[i], want, "case {case} tanh");
+            }
+            let mut h = a0.clone();
+            // Negative u (never produced by σ) must still be exact.
+            let u: Vec<i16> = if case % 10 == 0 { b.clone() } else { g.clone() };
+            gru_update(&mut h, &u, &b);
+            for i in 0..n {
+                let uu = i64::from(u[i]);
+                let v = 8 * uu * i64::from(a0[i]) + (32768 - uu) * i64::from(b[i]);
+                let want = saturate_i16_i64(round_shift_i64(v, 18));
+                assert_eq!(
+                    h[i], want,
+                    "case {case} update u {} h {} c {}",
+                    u[i], a0[i], b[i]
+                );
+            }
+        }
+    }
+
+    /// Every kernel set this CPU runs, forced in turn ([`force`]): the
+    /// kernel tests above (which otherwise test only the set chosen by
+    /// default) and the layer paths of `crate::layers` against its `i128`
+    /// model, so that the portable kernels stay tested on an AVX2 machine
+    /// and the AVX2 ones on an AVX-512 machine. The only test of this
+    /// binary that forces a set: the others, running meanwhile, run
+    /// whichever set is in force (the same integers).
+    #[test]
+    fn each_kernel_set_vs_exact() {
+        let mut sets: Vec<KernelSet> = KernelSet::X86_64.to_vec();
+        if !sets.contains(&active()) {
+            sets.push(active());
+        }
+        sets.retain(|&s| supported(s));
+        assert!(sets.contains(&KernelSet::Portable) || cfg!(target_arch = "arm"));
+        for &set in &sets {
+            assert!(force(Some(set)), "{set}");
+            assert_eq!(active(), set);
+            pack_unpack_round_trip_random();
+            dot_rows_w8_i32_vs_exact();
+            dot_rows_w16_vs_exact();
+            requant_block_vs_scalar();
+            paired_rows_match_single_rows();
+            dots_random_vs_i128();
+            split_block_vs_i128();
+            gates_vs_scalar();
+            adjacency_random_vs_model();
+            adjacency_i32_bound();
+            crate::layers::tests::layers_random_vs_model();
+            crate::layers::tests::quad_path_vs_model();
+            assert_eq!(active(), set, "another test forced a set");
+            std::println!("kernel set {set}: ok");
+        }
+        assert!(force(None));
+        // A set this CPU does not run is refused, and leaves the set as is.
+        let before = active();
+        for set in KernelSet::X86_64 {
+            if !supported(set) {
+                assert!(!force(Some(set)), "{set}");
+                assert_eq!(active(), before);
+            }
+        }
+    }
+
+    #[test]
+    fn adjacency_hand_vectors() {
+        // J = 2, d = 3, a in Q3.12: [[1, 0.5], [0, -1]].
+        let a = [4096, 2048, 0, -4096];
+        let h = [10, -20, 3, 100, 200, -7];
+        let mut out = [0i16; 6];
+        matmul_adjacency(&a, 2, &h, 12, &mut out);
+        // row 0: 10+50 = 60, -20+100 = 80, 3-3.5 = -0.5 → 0; row 1: -h[1].
+        assert_eq!(out, [60, 80, 0, -100, -200, 7]);
+        // Saturation.
+        let a = [4096 * 7, 4096 * 7, 0, 0];
+        let h = [30000, -30000, 1, 30000, -30000, 1];
+        let mut out = [0i16; 6];
+        matmul_adjacency(&a, 2, &h, 12, &mut out);
+        assert_eq!(out, [32767, -32768, 14, 0, 0, 0]);
+    }
+
+    #[test]
+    fn adjacency_random_vs_model() {
+        let mut rng = Rng(13);
+        for case in 0..400 {
+            let j = 1 + rng.below(26) as usize;
+            let d = 1 + rng.below(70) as usize;
+            let frac = rng.below(16) as u32;
+            // Small entries (the i32 path) in some cases, full range in others.
+            let small = rng.below(2) == 0;
+            let a: Vec<i16> = (0..j * j)
+                .map(|_| match (rng.below(3), small) {
+                    (0, _) => 0,
+                    (_, true) => rng.i16() >> 11,
+                    (_, false) => rng.i16(),
+                })
+                .collect();
+            let h: Vec<i16> = (0..j * d).map(|_| rng.i16()).collect();
+            let mut out = vec![0i16; j * d];
+            matmul_adjacency(&a, j, &h, frac, &mut out);
+            for r in 0..j {
+                for c in 0..d {
+                    let sum: i128 = (0..j)
+                        .map(|k| i128::from(a[r * j + k]) * i128::from(h[k * d + c]))
+                        .sum();
+                    let want = round_ref(sum, frac as i32).clamp(-32768, 32767) as i16;
+                    assert_eq!(out[r * d + c], want, "case {case} r {r} c {c}");
+                }
+            }
+        }
+    }
+
+    /// The `i32` path at its bound: a row with `Σ|a| = 2¹⁶ − 1` and all
+    /// `h = -32768` sums to `-(2¹⁶ − 1) · 2¹⁵`, inside `i32`; one unit more
+    /// takes the `i64` path. Both are exact.
+    #[test]
+    fn adjacency_i32_bound() {
+        // J = 3; only row 0 of a is non-zero. d = 8 and 40 take the AVX2
+        // rows where they run (8 and 32 + 8 channels per pass).
+        for d in [2usize, 8, 40] {
+            for extra in [0i16, 1] {
+                let a = [32767, 32767, 1 + extra, 0, 0, 0, 0, 0, 0];
+                let h = vec![i16::MIN; 3 * d];
+                let mut out = vec![0i16; 3 * d];
+                matmul_adjacency(&a, 3, &h, 16, &mut out);
+                let sum = -(65535 + i128::from(extra)) * 32768;
+                let want = round_ref(sum, 16) as i16;
+                assert!(out[..d].iter().all(|&v| v == want), "d {d} extra {extra}");
+                assert!(out[d..].iter().all(|&v| v == 0), "d {d} extra {extra}");
+            }
+        }
+    }
+
+    #[test]
+    fn adjacency_mismatched_lengths() {
+        let h = [1, 2, 3, 4]; // J = 2, d = 2
+        let mut out = [99i16; 4];
+        matmul_adjacency(&[1, 1, 1], 2, &h, 0, &mut out); // one whole row of a
+        assert_eq!(out, [4, 6, 99, 99]);
+        let mut out = [99i16; 3];
+        matmul_adjacency(&[1, 0, 0, 1], 2, &h, 0, &mut out); // one whole row of out
+        assert_eq!(out, [1, 2, 99]);
+        matmul_adjacency(&[1, 0, 0, 1], 0, &h, 0, &mut out);
+        matmul_adjacency(&[1, 0, 0, 1], 2, &[1], 0, &mut out); // d = 0
+        matmul_adjacency(&[], 2, &h, 0, &mut []);
+        assert_eq!(out, [1, 2, 99]);
+    }
+}

@@ -1,0 +1,853 @@
+//! The linear-layer operation of [`crate::kernels`] ([`linear`] and
+//! [`linear_partial`]) over a blob layer record, and how it is run:
+//! which shape of kernel takes which outputs (output-blocked tiles for
+//! few inputs, [`QUAD`] rows, pairs of rows, row by row), asked of the
+//! target's fast paths ([`super::super::FastPaths`]: `PAIRED_ROWS`,
+//! `quad_rows`, `split_w16`, `ROWS_FOR_W16`, `MVE`), so that callers only
+//! name the operation. Every shape computes the same integers: exact sums,
+//! one [`Requant::apply`] (round half up), saturation to `i16`.
+
+use crate::fixed::{saturate_i16, Requant};
+use crate::format::Linear;
+use crate::layers::{acc_get, acc_set};
+
+use super::{
+    block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w8_i32,
+    dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16,
+    dot_w8, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows, requant_block,
+    requant_quads, requantize_i32, split_w16, unpack_i8_row, unpack_i8_rows2, BlockRequant,
+    FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS,
+    PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
+};
+
+/// Requantize one accumulator (bias included), saturate to `i16`,
+/// optionally clamp at 0.
+#[inline]
+pub(crate) fn requantize(acc: i64, requant: Requant, relu: bool) -> i16 {
+    let y = saturate_i16(requant.apply(acc));
+    if relu {
+        y.max(0)
+    } else {
+        y
+    }
+}
+
+/// Widens inputs `k0 .. k0 + w.len()` of weight row `o` of `l` into `w`
+/// (natural order, `i16`). Returns how many were written (fewer only if
+/// the record is shorter than its shape says, which the loader rules out).
+fn widen(l: &Linear<'_>, o: usize, k0: usize, w: &mut [i16]) -> usize {
+    let d_in = usize::from(l.inputs);
+    let n = w.len().min(d_in.saturating_sub(k0));
+    let w = &mut w[..n];
+    if l.bits == 16 {
+        let at = 2 * (o * d_in + k0);
+        match l.weight.get(at..at + 2 * n) {
+            Some(bytes) => decode_i16_row(bytes, w),
+            None => return 0,
+        }
+    } else {
+        let Some(row) = l.weight.get(o * d_in..(o + 1) * d_in) else {
+            return 0;
+        };
+        if k0 == 0 && n == d_in {
+            unpack_i8_row(row, w);
+        } else {
+            for (k, v) in w.iter_mut().enumerate() {
+                *v = row
+                    .get(packed_index(k0 + k, d_in))
+                    .map_or(0, |&b| i16::from(b as i8));
+            }
+        }
+    }
+    n
+}
+
+/// The exact dot product of a widened row of `l` with one input row.
+#[inline]
+fn dot(l: &Linear<'_>, w: &[i16], x: &[i16]) -> i64 {
+    if l.bits == 16 {
+        dot_w16(w, x)
+    } else {
+        dot_w8(w, x)
+    }
+}
+
+/// **Operation: a linear layer over all joints, with its
+/// requantization** (`i8` or `i16` weights; the counterpart of CMSIS-NN's
+/// `arm_fully_connected_s8`/`_s16`). For outputs `o0 .. o0 + n` of the
+/// blob layer `l` and rows (joints) `r < rows` of `x` (`[rows, inputs]`):
+///
+/// ```text
+/// out[r · stride + (o − o0)] = sat16(requant[o](Σₖ x[r][k] · w[o][k] + b[o]))
+/// ```
+///
+/// then `max(·, 0)` if `relu`; the sum is exact (no wrap-around within the
+/// format's bounds) and [`Requant::apply`] its one rounding. With `o0 = 0,
+/// n = outputs, stride = outputs` this is the whole layer
+/// ([`crate::layers::linear`]); a chunk of outputs into a `[rows, n]` tile
+/// is `stride = n`. `scratch` holds one widened weight row (`inputs`
+/// words; two rows, or a `[inputs, OUT_BLOCK]` block for layers of at most
+/// [`SMALL_INPUTS`] inputs, let the faster shapes run). Lengths were
+/// validated by the loader; mismatches only shorten the work (never a
+/// panic).
+///
+/// How it runs is this function's business, not the caller's: the
+/// portable path widens each weight row once and takes every joint
+/// ([`dot_rows_w8_i32`], [`dot_rows_w16`]), or output-blocked tiles
+/// ([`block_dot_w8`]) for few inputs; the target's fast paths add two
+/// rows per pass with fused requantization on Cortex-M4/M7
+/// ([`pairs_requant_w8`], [`pairs_requant_w16`]), four rows per pass and
+/// split-byte blocks with AVX2 ([`dot4_packed_rows_w8_i32`],
+/// [`SplitBlock`]), vector requantization with MVE ([`requantize_i32`]).
+/// The same integers every way.
+#[allow(clippy::too_many_arguments)]
+pub fn linear(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    n: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
+    let d_in = usize::from(l.inputs);
+    let end = o0.saturating_add(n).min(usize::from(l.outputs));
+    if d_in == 0 {
+        // No inputs: every row is the requantized bias.
+        for o in o0..end {
+            let y = requantize(i64::from(l.bias(o)), l.requant(o), relu);
+            for r in 0..rows {
+                if let Some(dst) = out.get_mut(r * stride + (o - o0)) {
+                    *dst = y;
+                }
+            }
+        }
+        return;
+    }
+    if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
+    {
+        if l.bits == 16 && split_w16() {
+            blocked_split(l, x, rows, o0, end, relu, out, stride, scratch);
+        } else {
+            blocked(l, x, rows, o0, end, relu, out, stride, scratch, None);
+        }
+        return;
+    }
+    // i8 rows of at most one chunk: the sums are exact in i32.
+    let narrow = l.bits == 8 && d_in <= I8_CHUNK;
+    let mut o0_single = o0;
+    if narrow && quad_rows() {
+        o0_single = quad(l, x, rows, o0, end, relu, out, stride);
+    } else if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
+        o0_single = paired(l, x, rows, o0, end, relu, out, stride, scratch);
+    }
+    if l.bits == 16 && PAIRED_ROWS {
+        o0_single = paired16(l, x, rows, o0, end, relu, out, stride);
+    }
+    if o0_single >= end {
+        return;
+    }
+    // Declared only now: zeroing them costs as much as a small layer.
+    let mut sums = [0i64; SUMS];
+    let mut sums32 = [0i32; SUMS];
+    let Some(w) = scratch.get_mut(..d_in) else {
+        return;
+    };
+    for o in o0_single..end {
+        if widen(l, o, 0, w) < d_in {
+            return;
+        }
+        let (b, rq) = (l.bias(o), l.requant(o));
+        // The widened row serves every row of x, [SUMS] at a time: the dot
+        // products first, then their requantization.
+        let mut r0 = 0;
+        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+            let m = (xs.len() / d_in).min(rows.saturating_sub(r0)).min(SUMS);
+            let at = r0 * stride + (o - o0);
+            if narrow {
+                let sums = &mut sums32[..m];
+                dot_rows_w8_i32(w, xs, sums);
+                requantize_into(sums, b, rq, relu, out, at, stride);
+            } else if MVE && l.bits == 16 && dot_rows_w16_i32(w, xs, &mut sums32[..m]) {
+                // Every sum fits i32 (a kernel that can tell, Cortex-M55).
+                requantize_into(&sums32[..m], b, rq, relu, out, at, stride);
+            } else {
+                let sums = &mut sums[..m];
+                if l.bits == 16 {
+                    dot_rows_w16(w, xs, sums);
+                } else {
+                    dot_rows_w8(w, xs, sums);
+                }
+                requantize_into(sums, b, rq, relu, out, at, stride);
+            }
+            r0 += m;
+        }
+    }
+}
+
+/// The two-rows-per-pass form of the `i8` path of [`linear`]
+/// ([`PAIRED_ROWS`]): outputs `o0, o0 + 1, …` in pairs, each pair widened
+/// interleaved into `scratch` ([`unpack_i8_rows2`], `2 · inputs` words)
+/// and run against every row of `x` ([`dot2_rows_w8_i32`]). Returns the
+/// first output it did not compute (`end`, or one before it for an odd
+/// count, or `o0` if `scratch` is too short); the caller does the rest
+/// one row at a time. `inputs` must be a multiple of four and at most
+/// [`I8_CHUNK`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn paired(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    let Some(w2) = scratch.get_mut(..2 * d_in) else {
+        return o0;
+    };
+    let n = rows.min(x.len() / d_in.max(1));
+    let mut o = o0;
+    while o + 1 < end {
+        // The fused kernel (widening, dot products, requantization and
+        // stores in one pass) for the next pairs whose requantizers all
+        // have the fast form it takes, up to PAIRS_MAX at a time.
+        let mut qs = [[FastRequant::ZERO; 2]; PAIRS_MAX];
+        let mut p = 0;
+        while p < PAIRS_MAX && o + 2 * p + 1 < end {
+            let a = o + 2 * p;
+            match (
+                fused(l.bias(a), l.requant(a)),
+                fused(l.bias(a + 1), l.requant(a + 1)),
+            ) {
+                (Some(f0), Some(f1)) => qs[p] = [f0, f1],
+                _ => break,
+            }
+            p += 1;
+        }
+        if p > 0 {
+            if let Some(rows2) = l.weight.get(o * d_in..(o + 2 * p) * d_in) {
+                let qs = qs.get(..p).unwrap_or(&[]);
+                let done = pairs_requant_w8(rows2, d_in, x, n, qs, relu, out, o - o0, stride, w2);
+                o += 2 * done;
+                if done > 0 {
+                    continue;
+                }
+            }
+        }
+        let (b0, b1) = (l.bias(o), l.bias(o + 1));
+        let (q0, q1) = (l.requant(o), l.requant(o + 1));
+        let (Some(r0), Some(r1)) = (
+            l.weight.get(o * d_in..(o + 1) * d_in),
+            l.weight.get((o + 1) * d_in..(o + 2) * d_in),
+        ) else {
+            return o;
+        };
+        if !unpack_i8_rows2(r0, r1, w2) {
+            return o;
+        }
+        let mut s0 = [0i32; SUMS];
+        let mut s1 = [0i32; SUMS];
+        let mut r = 0;
+        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+            let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
+            let (t0, t1) = (&mut s0[..m], &mut s1[..m]);
+            if !dot2_rows_w8_i32(w2, xs, d_in, t0, t1) {
+                return o;
+            }
+            let at = r * stride + (o - o0);
+            requantize_into(t0, b0, q0, relu, out, at, stride);
+            requantize_into(t1, b1, q1, relu, out, at + 1, stride);
+            r += m;
+        }
+        o += 2;
+    }
+    o
+}
+
+/// The four-rows-per-pass form of the `i8` path of [`linear`]
+/// ([`quad_rows`]): outputs `o0, o0 + 1, …` by [`QUAD`], each group read
+/// packed from the record by [`dot4_packed_rows_w8_i32`] and run against
+/// every row of `x`. Returns the first output it did not compute (`end`
+/// less the `(end − o0) mod 4` last ones, or earlier if the kernel
+/// refuses the shape); the caller does the rest one row at a time.
+/// `inputs` must be at most [`I8_CHUNK`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn quad(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    let mut s = [[0i32; QUAD]; SUMS];
+    // The four widened rows (2 KB of stack; only the AVX2 set comes here).
+    let mut wide = [0i16; QUAD * I8_CHUNK];
+    let mut o = o0;
+    while o + QUAD <= end {
+        let mut group: [&[u8]; QUAD] = [&[]; QUAD];
+        let mut bias = [0i32; QUAD];
+        let mut rq = [Requant::IDENTITY; QUAD];
+        for (i, g) in group.iter_mut().enumerate() {
+            let Some(row) = l.weight.get((o + i) * d_in..(o + i + 1) * d_in) else {
+                return o;
+            };
+            *g = row;
+            (bias[i], rq[i]) = (l.bias(o + i), l.requant(o + i));
+        }
+        let lanes = Lanes::<QUAD>::new(&rq, relu);
+        let vector = lanes.as_ref().map(|q| QuadRequant {
+            bias,
+            mult: q.m,
+            half: q.half,
+            hs: q.hs,
+            lo: if relu { 0 } else { i16::MIN },
+        });
+        let mut r = 0;
+        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+            let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
+            let (Some(xs), Some(t)) = (xs.get(..m * d_in), s.get_mut(..m)) else {
+                return o;
+            };
+            if !dot4_packed_rows_w8_i32(group, xs, d_in, t.as_flattened_mut(), &mut wide) {
+                return o;
+            }
+            // Joint by joint, the four outputs are adjacent in `out`; the
+            // vector form first, where there is one.
+            let at0 = r * stride + (o - o0);
+            let done = vector.map_or(0, |q| requant_quads(t, &q, out, at0, stride));
+            for (k, sums) in t.iter().enumerate().skip(done) {
+                let at = (r + k) * stride + (o - o0);
+                requant_group(sums, lanes.as_ref(), &bias, &rq, relu, QUAD, out, at);
+            }
+            r += m;
+        }
+        o += QUAD;
+    }
+    o
+}
+
+/// The `i16` path of [`linear`] on Cortex-M4/M7 ([`PAIRED_ROWS`]):
+/// outputs `o0, o0 + 1, …` in pairs, each pair's dot products,
+/// requantization and stores in one pass over the rows of `x`
+/// ([`pair_requant_w16`], weights read straight from the blob). Returns
+/// the first output it did not compute (a pair whose requantizers do not
+/// have the kernel's form, or one before `end` for an odd count); the
+/// caller does the rest one row at a time.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn paired16(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    if !w16_pair_takes(d_in) {
+        return o0;
+    }
+    let Some(n) = x.len().checked_div(d_in) else {
+        return o0;
+    };
+    let n = n.min(rows);
+    let mut o = o0;
+    while o + 1 < end {
+        // Up to PAIRS_MAX pairs whose requantizers have the kernel's form.
+        let mut qs = [[WideRequant::ZERO; 2]; PAIRS_MAX];
+        let mut p = 0;
+        while p < PAIRS_MAX && o + 2 * p + 1 < end {
+            let a = o + 2 * p;
+            match (
+                wide(l.bias(a), l.requant(a)),
+                wide(l.bias(a + 1), l.requant(a + 1)),
+            ) {
+                (Some(f0), Some(f1)) => qs[p] = [f0, f1],
+                _ => break,
+            }
+            p += 1;
+        }
+        let Some(rows) = l.weight.get(2 * o * d_in..2 * (o + 2 * p) * d_in) else {
+            return o;
+        };
+        let done = pairs_requant_w16(
+            rows,
+            d_in,
+            x,
+            n,
+            qs.get(..p).unwrap_or(&[]),
+            relu,
+            out,
+            o - o0,
+            stride,
+        );
+        if done == 0 {
+            return o;
+        }
+        o += 2 * done;
+    }
+    o
+}
+
+/// Whether [`paired16`] takes a layer of `d_in` inputs: on Cortex-M4/M7
+/// the widths of the assembly (the portable form of [`pair_requant_w16`]
+/// is slower there than the `SMLALD` row path); elsewhere (the host
+/// tests) every width.
+#[inline]
+const fn w16_pair_takes(d_in: usize) -> bool {
+    !PAIRED_ROWS || matches!(d_in, 10 | 25)
+}
+
+/// The [`WideRequant`] of bias `b` and requantizer `rq` (a shift of 33
+/// to 63 bits; whether it fits a layer is [`WideRequant::fits`]).
+#[inline]
+fn wide(b: i32, rq: Requant) -> Option<WideRequant> {
+    let s = 31 + i32::from(rq.shift);
+    (33..=63).contains(&s).then(|| WideRequant {
+        bias: b,
+        m: rq.multiplier,
+        hs: (s - 32) as u32,
+    })
+}
+
+/// The usual requantizer in its fast form: for a right shift `s` of 32 to
+/// 62 (scale below 1/2) and a value `v` that fits `i32`, the high word of
+/// `v · m + 2^(s−1)` shifted right by `s − 32` is `⌊(v · m + 2^(s−1)) /
+/// 2^s⌋` (floor division composes): one 32 × 32 → 64 multiply-accumulate
+/// and one shift (`SMLAL`, `ASR` on Cortex-M), the same integer as
+/// [`Requant::apply`], which takes every other case.
+#[derive(Clone, Copy)]
+struct Fast {
+    /// The multiplier, kept `i32` so that the product is a 32 × 32 → 64
+    /// one (`SMULL`, `VPMULDQ`) where the compiler sees it.
+    m: i32,
+    half: i64,
+    hs: u32,
+}
+
+impl Fast {
+    /// `Some` for a right shift of 32 to 62 bits.
+    #[inline]
+    fn new(rq: Requant) -> Option<Self> {
+        let s = 31 + i32::from(rq.shift);
+        (32..=62).contains(&s).then(|| Self {
+            m: rq.multiplier,
+            half: 1i64 << (s - 1),
+            hs: (s - 32) as u32,
+        })
+    }
+
+    /// The rounded, shifted value of `v32` (before saturation).
+    #[inline]
+    fn apply(self, v32: i32) -> i32 {
+        // |v32 · m| ≤ 2^62, plus 2^61 fits; the high word fits i32.
+        ((i64::from(v32) * i64::from(self.m) + self.half) >> 32) as i32 >> self.hs
+    }
+}
+
+/// The [`FastRequant`] of bias `b` and requantizer `rq`: the [`Fast`]
+/// form with a shift of 33 to 62 bits (`None` otherwise).
+#[inline]
+fn fused(b: i32, rq: Requant) -> Option<FastRequant> {
+    let s = 31 + i32::from(rq.shift);
+    (33..=62).contains(&s).then(|| FastRequant {
+        bias: b,
+        m: rq.multiplier,
+        hs: (s - 32) as u32,
+    })
+}
+
+/// `r` saturated to `i16`, then `max(·, 0)` if `relu`. `max` then `min`,
+/// not `clamp`: clamp's `lo ≤ hi` assertion is a panic path the optimiser
+/// cannot remove for a run-time `relu`.
+#[inline]
+fn narrow(r: i32, relu: bool) -> i16 {
+    let lo = if relu { 0 } else { i32::from(i16::MIN) };
+    r.max(lo).min(i32::from(i16::MAX)) as i16
+}
+
+/// A sum the requantization loops take: `i32` (the `i8` layers of at most
+/// [`I8_CHUNK`] inputs) or `i64`.
+trait Sum: Copy {
+    /// The low word of `self + b` and whether that is the whole sum.
+    fn biased(self, b: i32) -> (i32, bool);
+    /// `self + b`, exact.
+    fn wide(self, b: i32) -> i64;
+    /// The sums as `i32`, if that is their type ([`requantize_i32`]).
+    fn as_i32(sums: &[Self]) -> Option<&[i32]>;
+}
+
+impl Sum for i32 {
+    #[inline]
+    fn biased(self, b: i32) -> (i32, bool) {
+        let (v, overflow) = self.overflowing_add(b);
+        (v, !overflow)
+    }
+    #[inline]
+    fn wide(self, b: i32) -> i64 {
+        i64::from(self) + i64::from(b)
+    }
+    #[inline]
+    fn as_i32(sums: &[Self]) -> Option<&[i32]> {
+        Some(sums)
+    }
+}
+
+impl Sum for i64 {
+    #[inline]
+    fn biased(self, b: i32) -> (i32, bool) {
+        let v = self.wrapping_add(i64::from(b));
+        (v as i32, v == i64::from(v as i32))
+    }
+    #[inline]
+    fn wide(self, b: i32) -> i64 {
+        self.wrapping_add(i64::from(b))
+    }
+    #[inline]
+    fn as_i32(_: &[Self]) -> Option<&[i32]> {
+        None
+    }
+}
+
+/// `out[start + k · stride] = requantize(sums[k] + b)` for one output
+/// channel (`stride ≥ 1`; positions past the end of `out` are skipped), the
+/// same integer as [`requantize`] for each, in the [`Fast`] form where it
+/// applies.
+fn requantize_into<S: Sum>(
+    sums: &[S],
+    b: i32,
+    rq: Requant,
+    relu: bool,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) {
+    let dst = out.get_mut(start..).unwrap_or(&mut []);
+    let stride = stride.max(1);
+    // The vector form where the build has one (Cortex-M55), else below.
+    if MVE {
+        if let (Some(_), Some(v)) = (Fast::new(rq), S::as_i32(sums)) {
+            let s = (31 + i32::from(rq.shift)) as u32;
+            if requantize_i32(v, b, rq.multiplier, s, relu, dst, stride) {
+                return;
+            }
+        }
+    }
+    match (Fast::new(rq), relu) {
+        (Some(f), true) => requantize_fast::<S, true>(sums, b, rq, f, dst, stride),
+        (Some(f), false) => requantize_fast::<S, false>(sums, b, rq, f, dst, stride),
+        (None, _) => {
+            for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
+                *y = requantize(v.wide(b), rq, relu);
+            }
+        }
+    }
+}
+
+/// The [`Fast`] loop of [`requantize_into`].
+#[inline]
+fn requantize_fast<S: Sum, const RELU: bool>(
+    sums: &[S],
+    b: i32,
+    rq: Requant,
+    f: Fast,
+    dst: &mut [i16],
+    stride: usize,
+) {
+    for (y, &v) in dst.iter_mut().step_by(stride).zip(sums) {
+        // The fast result from the low word, computed before the test so
+        // that the multiply stays a 32 × 32 one; used only if the sum fits.
+        let (v32, fits) = v.biased(b);
+        let fast = narrow(f.apply(v32), RELU);
+        *y = if fits {
+            fast
+        } else {
+            requantize(v.wide(b), rq, RELU)
+        };
+    }
+}
+
+/// [`requantize`] of one sum, in the [`Fast`] form where it applies.
+#[inline]
+fn requantize_one(v: i64, rq: Requant, relu: bool) -> i16 {
+    match (Fast::new(rq), v.biased(0)) {
+        (Some(f), (v32, true)) => narrow(f.apply(v32), relu),
+        _ => requantize(v, rq, relu),
+    }
+}
+
+/// Rows whose dot products [`linear`] forms before requantizing them.
+const SUMS: usize = 32;
+
+/// The output-blocked path of [`linear`] for outputs `o0 .. end`:
+/// [`OUT_BLOCK`] weight rows widened into a transposed block in `scratch`,
+/// then every row of `x` against the whole block (through `split`, the
+/// [`SplitBlock`] form, when given).
+#[allow(clippy::too_many_arguments)]
+fn blocked(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+    mut split: Option<&mut SplitBlock>,
+) {
+    let d_in = usize::from(l.inputs);
+    let (tile, _) = scratch.as_chunks_mut::<OUT_BLOCK>();
+    let Some(tile) = tile.get_mut(..d_in) else {
+        return;
+    };
+    let mut ob = o0;
+    while ob < end {
+        let nb = OUT_BLOCK.min(end - ob);
+        let mut bias = [0i32; OUT_BLOCK];
+        let mut rq = [Requant::IDENTITY; OUT_BLOCK];
+        let mut row = [0i16; SMALL_INPUTS];
+        let row = row.get_mut(..d_in).unwrap_or(&mut []);
+        for i in 0..OUT_BLOCK {
+            if i < nb {
+                if widen(l, ob + i, 0, row) < d_in {
+                    return;
+                }
+                bias[i] = l.bias(ob + i);
+                rq[i] = l.requant(ob + i);
+            } else {
+                row.iter_mut().for_each(|v| *v = 0);
+            }
+            for (t, &v) in tile.iter_mut().zip(row.iter()) {
+                if let Some(t) = t.get_mut(i) {
+                    *t = v;
+                }
+            }
+        }
+        let b = Block {
+            lanes: Lanes::<OUT_BLOCK>::new(&rq, relu),
+            bias,
+            rq,
+            relu,
+            n: nb,
+            col: ob - o0,
+        };
+        if let Some(block) = split.as_deref_mut() {
+            block.load(tile);
+            block_rows(|xr| block.dot(xr), x, d_in, rows, &b, out, stride);
+        } else if l.bits == 16 {
+            block_rows(|xr| block_dot_w16(tile, xr), x, d_in, rows, &b, out, stride);
+        } else {
+            block_rows(|xr| block_dot_w8(tile, xr), x, d_in, rows, &b, out, stride);
+        }
+        ob += nb;
+    }
+}
+
+/// One output block of [`blocked`]: its requantization and where it goes.
+struct Block {
+    lanes: Option<Lanes<OUT_BLOCK>>,
+    bias: [i32; OUT_BLOCK],
+    rq: [Requant; OUT_BLOCK],
+    relu: bool,
+    /// Outputs of the block that exist (`≤ OUT_BLOCK`).
+    n: usize,
+    /// The block's first column in `out`.
+    col: usize,
+}
+
+/// Every row of `x` against one output block: `sums(row)` its exact sums,
+/// requantized into `out[r · stride + col ..]`.
+#[inline]
+fn block_rows(
+    sums: impl Fn(&[i16]) -> [i64; OUT_BLOCK],
+    x: &[i16],
+    d_in: usize,
+    rows: usize,
+    b: &Block,
+    out: &mut [i16],
+    stride: usize,
+) {
+    // A full block with fast requantizers, where the build has a vector
+    // form of it (AVX2): all 16 outputs of a row at once.
+    let vector = match &b.lanes {
+        Some(q) if b.n == OUT_BLOCK && block_requant() => Some(BlockRequant {
+            bias: b.bias,
+            mult: q.m,
+            half: q.half,
+            hs: q.hs,
+            lo: if b.relu { 0 } else { i16::MIN },
+        }),
+        _ => None,
+    };
+    for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
+        let at = r * stride + b.col;
+        let s = sums(xr);
+        if let (Some(q), Some(dst)) = (&vector, out.get_mut(at..at + OUT_BLOCK)) {
+            if requant_block(&s, q, dst) {
+                continue;
+            }
+        }
+        let lanes = b.lanes.as_ref();
+        requant_group(&s, lanes, &b.bias, &b.rq, b.relu, b.n, out, at);
+    }
+}
+
+/// The first `n` of a group of `N` sums (adjacent outputs), requantized
+/// into `out[at .. at + n]`: all at once in [`Lanes`] form where there is
+/// one and every biased sum fits `i32`, else output by output.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn requant_group<S: Sum, const N: usize>(
+    sums: &[S; N],
+    lanes: Option<&Lanes<N>>,
+    bias: &[i32; N],
+    rq: &[Requant; N],
+    relu: bool,
+    n: usize,
+    out: &mut [i16],
+    at: usize,
+) {
+    let fast = lanes.and_then(|q| q.apply(sums, bias));
+    match (fast, out.get_mut(at..at + n)) {
+        (Some(y), Some(dst)) => {
+            for (d, &v) in dst.iter_mut().zip(&y) {
+                *d = v;
+            }
+        }
+        _ => {
+            // Zipped, not indexed: no bounds check (a panic path the
+            // no-panic link check finds) in any build.
+            let per = sums.iter().zip(bias.iter().zip(rq));
+            for (i, (&s, (&b, &q))) in per.enumerate().take(n) {
+                if let Some(dst) = out.get_mut(at + i) {
+                    *dst = requantize_one(s.wide(b), q, relu);
+                }
+            }
+        }
+    }
+}
+
+/// [`blocked`] of an `i16` layer through [`SplitBlock`] (while
+/// [`split_w16`]), in its own frame so that other targets never reserve
+/// the 2 KB block on their stack.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn blocked_split(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
+    let mut block = SplitBlock::default();
+    blocked(
+        l,
+        x,
+        rows,
+        o0,
+        end,
+        relu,
+        out,
+        stride,
+        scratch,
+        Some(&mut block),
+    );
+}
+
+/// The requantizers of one output block in lane form, the [`Fast`] form
+/// applied to all [`OUT_BLOCK`] outputs at once (straight-line lane
+/// arithmetic that vectorises: `VPMULDQ`, `VPSRAVD`, clamps): only when
+/// every requantizer has one (`None` otherwise).
+struct Lanes<const N: usize> {
+    m: [i32; N],
+    half: [i64; N],
+    hs: [u32; N],
+    relu: bool,
+}
+
+impl<const N: usize> Lanes<N> {
+    fn new(rq: &[Requant; N], relu: bool) -> Option<Self> {
+        let mut q = Self {
+            m: [0; N],
+            half: [0; N],
+            hs: [0; N],
+            relu,
+        };
+        for (i, &r) in rq.iter().enumerate() {
+            let f = Fast::new(r)?;
+            (q.m[i], q.half[i], q.hs[i]) = (f.m, f.half, f.hs);
+        }
+        Some(q)
+    }
+
+    /// The requantized block, or `None` if some sum plus bias does not
+    /// fit `i32` (then the caller requantizes output by output).
+    #[inline]
+    fn apply<S: Sum>(&self, sums: &[S; N], bias: &[i32; N]) -> Option<[i16; N]> {
+        let mut y = [0i16; N];
+        let mut fits = true;
+        for i in 0..N {
+            let (v32, ok) = sums[i].biased(bias[i]);
+            fits &= ok;
+            let f = Fast {
+                m: self.m[i],
+                half: self.half[i],
+                hs: self.hs[i],
+            };
+            y[i] = narrow(f.apply(v32), self.relu);
+        }
+        fits.then_some(y)
+    }
+}
+
+/// **Operation: partial sums of a linear layer** (the G-GRU head's last
+/// layer, `d_out = 3`, run by chunks of inputs). Adds to `acc`
+/// (`[rows, outputs]` partial sums, [`crate::format::ACC_WORDS`] `i16`
+/// words each, [`crate::layers::acc_get`]) the contribution of inputs
+/// `k0 .. k0 + nk` of every output: `acc[r][o] += Σ_{k < nk} w[o][k0 + k]
+/// · x[r][k]`, `x: [rows, nk]`, exact (`i64`, wrapping only past the
+/// format's bounds). Start from zeros, add every input range once, then
+/// [`crate::layers::finish`]: the result is the layer's exact sum whatever
+/// the split. `scratch` holds `nk` widened weights. Portable on every
+/// target (its work is small).
+pub fn linear_partial(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    k0: usize,
+    nk: usize,
+    acc: &mut [i16],
+    scratch: &mut [i16],
+) {
+    let d_out = usize::from(l.outputs);
+    let Some(w) = scratch.get_mut(..nk) else {
+        return;
+    };
+    if nk == 0 {
+        return;
+    }
+    for o in 0..d_out {
+        let n = widen(l, o, k0, w);
+        let w = w.get(..n).unwrap_or(&[]);
+        for (r, xr) in x.chunks_exact(nk).take(rows).enumerate() {
+            let i = r * d_out + o;
+            acc_set(acc, i, acc_get(acc, i).wrapping_add(dot(l, w, xr)));
+        }
+    }
+}
