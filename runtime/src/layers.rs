@@ -2,13 +2,11 @@
 //! from its blob record (all outputs, a range of outputs, or partial sums
 //! over a range of inputs), the BN1 affine, format conversions.
 //!
-//! Numerics are those of the kernels: exact integer accumulation, one
+//! The linear layers are the kernels' operations ([`kernels::linear`],
+//! [`kernels::linear_partial`]), called here by name only: how a layer is
+//! blocked for a target is the kernels' business. Numerics are those of
+//! the kernels: exact integer accumulation, one
 //! [`crate::fixed::Requant::apply`] (round half up), saturation to `i16`.
-//!
-//! Every linear layer here widens each weight row it uses once into the
-//! caller's `scratch` (one row, `inputs` words, see
-//! [`crate::format::Sizes::regions_i16`]) and applies it to all `rows`
-//! (joints) before moving to the next row.
 
 use crate::fixed::{round_shift_i64, saturate_i16_i64};
 use crate::format::{read_i16, read_i32, Affine, Linear, ACC_WORDS};

@@ -2,12 +2,12 @@
 //! the two sigmoid gates ([`super::super::portable::gate_sigmoid`]), the tanh candidate
 //! gate ([`super::super::portable::gate_tanh`]) and the state update ([`super::super::portable::gru_update`]),
 //! two elements per loop pass (one word of each input, one `PKHBT` and one
-//! word store of the output). With `kernels::cortex_m`, `kernels::mve`,
-//! `kernels::avx2` and `kernels::x86`, one of the modules of the runtime
+//! word store of the output). With `kernels::cortex_m::asm`, `kernels::mve::asm`,
+//! `kernels::x86::avx2` and `kernels::x86::vnni`, one of the modules of the runtime
 //! with `unsafe` code.
 //!
 //! Built only for 32-bit Arm with the DSP extension and without MVE
-//! (`thumbv7em`); everywhere else the portable code of [`super`] runs.
+//! (`thumbv7em`); everywhere else the portable code of [`super::super::portable`] runs.
 //! Each function here computes **exactly the integer** of the portable
 //! loop for every input (the exhaustive and random cases of
 //! `firmware/src/bin/kernels.rs` and the golden digests on the QEMU boards
@@ -62,7 +62,7 @@
 //!   the end pointer `out + n` computed by the wrapper;
 //! - uses word `LDR`/`STR` only on the slices (never `LDRD`/`STRD`/`LDM`),
 //!   which Armv7-M performs unaligned (`CCR.UNALIGN_TRP` clear, its reset
-//!   value, as `kernels::cortex_m` relies on); `i16` slices are always
+//!   value, as `kernels::cortex_m::asm` relies on); `i16` slices are always
 //!   2-byte aligned, so there is no alignment precondition;
 //! - reads the static tables at indices `k ≤ 512` (`k = y >> 6` with `y ≤
 //!   32768`: the lane `|s| ≤ 32768` for the sigmoid, the `USAT` to 32767

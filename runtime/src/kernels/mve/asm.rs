@@ -1,5 +1,5 @@
 //! Hand-written Cortex-M55 kernels (Armv8.1-M MVE, "Helium"): with
-//! `kernels::cortex_m`, `kernels::avx2` and `kernels::x86` the only code of
+//! `kernels::cortex_m::asm`, `kernels::x86::avx2` and `kernels::x86::vnni` the only code of
 //! the runtime that is `unsafe`.
 //!
 //! Built only for 32-bit Arm M-profile cores with MVE (`thumbv8m.main` with
@@ -7,7 +7,7 @@
 //! "neon"`), and not where `r9` is reserved: several blocks name `r9`, so
 //! the crate's `build.rs` sets `cfg(interaug_no_arm_asm)` under
 //! `+reserve-r9` or an `rwpi` relocation model; everywhere else the
-//! portable kernels of [`super`] run. Each
+//! portable kernels of [`super::super::portable`] run. Each
 //! function here computes **exactly the integer** of its portable twin (the
 //! golden digests on QEMU's `mps3-an547` check it end to end, `firmware/run.sh
 //! m55`, and `firmware/src/bin/kernels.rs` each kernel against an `i64`

@@ -1,14 +1,14 @@
-//! The x86-64 AVX2 kernels (`VPMADDWD`): with `kernels::cortex_m`,
-//! `kernels::cortex_m_gates`, `kernels::mve`, `kernels::x86` and
-//! `kernels::cpu`, one of the modules of the runtime with `unsafe` code.
+//! The x86-64 AVX2 kernels (`VPMADDWD`): with `kernels::cortex_m::asm`,
+//! `kernels::cortex_m::gates`, `kernels::mve::asm`, `kernels::x86::vnni` and
+//! `kernels::x86::cpu`, one of the modules of the runtime with `unsafe` code.
 //!
 //! Built into every x86-64 build, as `#[target_feature(enable = "avx2")]`
 //! functions whatever the build's own target features, and run only
-//! while `kernels::cpu` has [`KernelSet::Avx2`](crate::kernels::KernelSet::Avx2)
+//! while `kernels::x86::cpu` has [`KernelSet::Avx2`](crate::kernels::KernelSet::Avx2)
 //! or `Avx512Vnni` in force: chosen at run time in a default build (the
 //! CPU asked once), at compile time in a build that enables AVX2 (`-C
 //! target-cpu=native` on an AMD Zen 3 or any recent Intel core). With
-//! AVX-512 VNNI the `i8` layers go through `kernels::x86` instead
+//! AVX-512 VNNI the `i8` layers go through `kernels::x86::vnni` instead
 //! (`quad_rows`). Each entry point here takes an [`Avx2`] proof and makes
 //! one call into `#[target_feature]` code, which holds the whole loop (so
 //! that the vector helpers inline into it). Every function here computes **exactly the integer**
@@ -26,7 +26,7 @@
 //! was checked just before (unaligned access, `loadu`/`storeu`, is allowed
 //! on x86-64), and the calls of the `#[target_feature(enable = "avx2")]`
 //! functions from the entry points, each of which holds an [`Avx2`]:
-//! `kernels::cpu` makes one only while a set with AVX2 is in force, and
+//! `kernels::x86::cpu` makes one only while a set with AVX2 is in force, and
 //! puts a set in force only on a CPU (and OS) that runs it (its
 //! invariant).
 

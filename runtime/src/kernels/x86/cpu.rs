@@ -1,8 +1,8 @@
 //! Which x86-64 kernel set runs ([`crate::kernels::KernelSet`]), and the proofs
-//! ([`Avx2`], [`Vnni`]) that the kernels of `kernels::avx2` and
-//! `kernels::x86` take before they run `#[target_feature]` code: with
-//! `kernels::avx2`, `kernels::x86`, `kernels::cortex_m`,
-//! `kernels::cortex_m_gates` and `kernels::mve`, one of the modules of the
+//! ([`Avx2`], [`Vnni`]) that the kernels of `kernels::x86::avx2` and
+//! `kernels::x86::vnni` take before they run `#[target_feature]` code: with
+//! `kernels::x86::avx2`, `kernels::x86::vnni`, `kernels::cortex_m::asm`,
+//! `kernels::cortex_m::gates` and `kernels::mve::asm`, one of the modules of the
 //! runtime with `unsafe` code.
 //!
 //! # How the set is chosen

@@ -1,10 +1,10 @@
-//! The x86-64 AVX-512 VNNI kernel (`VPDPWSSD`): with `kernels::cortex_m`,
-//! `kernels::cortex_m_gates`, `kernels::mve`, `kernels::avx2` and
-//! `kernels::cpu` the only modules of the runtime with `unsafe` code.
+//! The x86-64 AVX-512 VNNI kernel (`VPDPWSSD`): with `kernels::cortex_m::asm`,
+//! `kernels::cortex_m::gates`, `kernels::mve::asm`, `kernels::x86::avx2` and
+//! `kernels::x86::cpu` the only modules of the runtime with `unsafe` code.
 //!
 //! Built into every x86-64 build as `#[target_feature(enable =
 //! "avx512f,avx512bw,avx512vnni")]` functions, and run only while
-//! `kernels::cpu` has
+//! `kernels::x86::cpu` has
 //! [`KernelSet::Avx512Vnni`](crate::kernels::KernelSet::Avx512Vnni) in force:
 //! chosen at run time in a default build (the CPU asked once), at compile
 //! time in a build that enables these features (`-C target-cpu=native` on
@@ -26,7 +26,7 @@
 //! slice (`n` its checked length), reading 32 bytes at the same offsets of
 //! the packed row. The other `unsafe` is the entry points' calls of the
 //! `#[target_feature]` functions, each entry point holding a [`Vnni`]:
-//! `kernels::cpu` makes one only while the AVX-512 VNNI set is in force,
+//! `kernels::x86::cpu` makes one only while the AVX-512 VNNI set is in force,
 //! and puts it in force only on a CPU (and OS) that runs it.
 
 #![allow(unsafe_code)]
