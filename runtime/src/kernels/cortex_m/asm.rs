@@ -1,5 +1,5 @@
 //! Hand-written Cortex-M4/M7 kernels (`SMLAD`, `SMLALD`, `SXTB16`): with
-//! `kernels::mve`, `kernels::avx2` and `kernels::x86`, the only code of the
+//! `kernels::mve::asm`, `kernels::x86::avx2` and `kernels::x86::vnni`, the only code of the
 //! runtime that is `unsafe`.
 //!
 //! Built only for 32-bit Arm with the DSP extension and without MVE
@@ -8,7 +8,7 @@
 //! is reserved: the fused blocks below name `r9`, which LLVM accepts even
 //! under `+reserve-r9` and would then overwrite, so the crate's `build.rs`
 //! sets `cfg(interaug_no_arm_asm)` for such flags. Everywhere else the
-//! portable kernels of [`super`] run. Each function here computes
+//! portable kernels of [`super::super::portable`] run. Each function here computes
 //! **exactly the integer** of its portable twin (the golden digests on the
 //! QEMU boards check it end to end, `firmware/run.sh m4 m7`), so a blob
 //! gives the same bits on every target.
@@ -133,15 +133,18 @@ macro_rules! group_2x2 {
     };
 }
 
-/// One pair of inputs of [`dot2_w16`]: one `LDR` of weights, two of activations, two `SMLALD`s.
+/// One pair of inputs of [`dot2_w16`]: one `LDR` of weights, two of
+/// activations, two `SMLALD`s. The three loads are adjacent, so that on
+/// the Cortex-M4 the second and third pipeline behind the first (one cycle
+/// each instead of two: 6 cycles per 4 MACs, the interleaved order took 7).
 macro_rules! pair_w16_2 {
     () => {
         concat!(
             "ldr {w}, [{wp}], #4\n",
             "ldr {v}, [{p0}], #4\n",
+            "ldr {u}, [{p1}], #4\n",
             "smlald {l0}, {h0}, {w}, {v}\n",
-            "ldr {v}, [{p1}], #4\n",
-            "smlald {l1}, {h1}, {w}, {v}\n",
+            "smlald {l1}, {h1}, {w}, {u}\n",
         )
     };
 }
@@ -705,6 +708,7 @@ fn dot2_w16(w: &[i16], x0: &[i16], x1: &[i16]) -> [i64; 2] {
             h1 = inout(reg) h1,
             w = out(reg) _,
             v = out(reg) _,
+            u = out(reg) _,
             options(nostack, readonly),
         );
     }
