@@ -100,12 +100,12 @@
 /// # How a set is chosen
 ///
 /// - **x86-64, at run time**: every x86-64 build holds the portable
-///   kernels, the AVX2 kernels (`kernels/avx2.rs`) and the AVX-512 VNNI
-///   kernel (`kernels/x86.rs`), the latter two compiled with
+///   kernels, the AVX2 kernels (`kernels/x86/avx2.rs`) and the AVX-512 VNNI
+///   kernel (`kernels/x86/vnni.rs`), the latter two compiled with
 ///   `#[target_feature(enable = ...)]` whatever the build's own target
 ///   features. A build without AVX2 (the default `x86-64` target, SSE2)
 ///   asks the CPU once, on the first kernel call (CPUID and `XGETBV`, in
-///   `no_std`; `kernels/cpu.rs`), and runs the best set it has; a build
+///   `no_std`; `kernels/x86/cpu.rs`), and runs the best set it has; a build
 ///   whose target features already enable a set (`-C target-cpu=native`)
 ///   runs that one without asking. The entry points call the target code
 ///   only while its set is in force.
