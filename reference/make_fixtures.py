@@ -215,14 +215,17 @@ def cpu_name():
 
 BUDGET_MIN = {  # training minutes per split (one torch thread each)
     "cmu25-small": {"random": 45, "cross-scale": 6, "cross": 5},
-    "cmu25-paper": {"random": 200, "cross-scale": 8, "cross": 6},
+    "cmu25-paper": {"random": 200, "cross-scale": 40, "cross": 15},
 }
 
 
-#: splits trained by default (the rest with --split NAME): every split for the small model;
-#: for the paper-size model only the shipped one (an epoch costs about 7 × the small
-#: model's on this machine; its report splits are future work, `--split cross-scale` etc.)
-DEFAULT_SPLITS = {"cmu25-paper": ["random"]}
+#: splits trained by default (the rest with --split NAME): every split for both models. The
+#: paper-size model's report splits have short budgets (an epoch costs about 7 × the small
+#: model's on this machine): cross-scale trains on 92 clips, so 40 minutes are ~35 epochs
+#: (for the small model, 15 minutes instead of 6 gave E_r 9.60 against 9.01 mm, E_b 3.02
+#: against 3.06 and JPD 7.82 against 7.35: more epochs on 92 clips did not pay); each
+#: cross-interaction split would get 15 minutes, a handful of epochs over 333 clips.
+DEFAULT_SPLITS = {}
 
 
 #: peak learning rate per model (cosine decay over the budget). The small model's decoders
