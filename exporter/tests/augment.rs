@@ -969,18 +969,7 @@ fn the_float_path_is_within_the_runtime_bounds_of_the_fixed_point_runs() {
         for key in ["q_A", "q_B"] {
             let (a, b) = (safetensors_f32(&fl, key).1, safetensors_f32(&fx, key).1);
             assert_eq!(a.len(), b.len());
-            let d: Vec<f64> = a
-                .chunks_exact(3)
-                .zip(b.chunks_exact(3))
-                .map(|(p, q)| {
-                    (0..3)
-                        .map(|i| (f64::from(p[i]) - f64::from(q[i])).powi(2))
-                        .sum::<f64>()
-                        .sqrt()
-                })
-                .collect();
-            let mean = 1e3 * d.iter().sum::<f64>() / d.len() as f64;
-            let max = 1e3 * d.iter().copied().fold(0.0, f64::max);
+            let (mean, max) = joint_error_mm(&a, &b);
             // docs/QUANT.md's bounds: E_r ≤ 0.3 mm, every joint ≤ 2 mm.
             assert!(
                 mean <= 0.3 && max <= 2.0,
@@ -1533,18 +1522,7 @@ fn an_adapt_spec_runs_and_its_shards_merge_to_the_same_bits() {
         let (fl, _, _) = motion_file(&float.join(&file));
         let (fx, _, _) = motion_file(&whole.join(&file));
         assert_eq!(fl.len(), fx.len());
-        let d: Vec<f64> = fl
-            .chunks_exact(3)
-            .zip(fx.chunks_exact(3))
-            .map(|(p, q)| {
-                (0..3)
-                    .map(|i| (f64::from(p[i]) - f64::from(q[i])).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            })
-            .collect();
-        let mean = 1e3 * d.iter().sum::<f64>() / d.len() as f64;
-        let max = 1e3 * d.iter().copied().fold(0.0, f64::max);
+        let (mean, max) = joint_error_mm(&fl, &fx);
         assert!(
             mean <= 0.3 && max <= 2.0 && max > 0.0,
             "{name}: E_r {mean} mm, max {max} mm"
@@ -1741,4 +1719,21 @@ fn bad_adapt_inputs_are_refused_before_anything_is_written() {
     // Nothing read was changed either.
     assert!(std::fs::read(tmp.join("hs-short/q_B.npy")).unwrap() == good);
     let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// Mean and largest joint distance in mm between two motions of the same
+/// shape (positions in metres, x y z per joint).
+fn joint_error_mm(a: &[f32], b: &[f32]) -> (f64, f64) {
+    let d: Vec<f64> = a
+        .chunks_exact(3)
+        .zip(b.chunks_exact(3))
+        .map(|(p, q)| {
+            (0..3)
+                .map(|i| (f64::from(p[i]) - f64::from(q[i])).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let mean = 1e3 * d.iter().sum::<f64>() / d.len() as f64;
+    (mean, 1e3 * d.iter().copied().fold(0.0, f64::max))
 }

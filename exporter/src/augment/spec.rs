@@ -726,18 +726,7 @@ impl SpecInput {
             }
         };
         if task == Task::Generate {
-            for (given, what) in [
-                (self.scales.is_some(), "`scales`"),
-                (self.bones.is_some(), "`bones`"),
-                (self.unchanged.is_some(), "`unchanged`"),
-            ] {
-                if given {
-                    return Err(spec_error(
-                        input,
-                        format!("{what} with task generate: MLP2 chooses B's skeleton from the seed; leave it out or use task retarget"),
-                    ));
-                }
-            }
+            self.no_skeleton_fields(input, "generate: MLP2 chooses B's skeleton from the seed")?;
             return Ok(Spec {
                 task: task.name().to_owned(),
                 templates,
@@ -813,14 +802,9 @@ impl SpecInput {
         })
     }
 
-    /// [`resolve`](Self::resolve) of an adapt spec: every template has B
-    /// motions, named uniquely within it.
-    fn resolve_adapt(
-        &self,
-        input: &str,
-        templates: Vec<String>,
-        seeds: Vec<Option<u64>>,
-    ) -> Result<Spec> {
+    /// Refuses `scales`, `bones` and `unchanged` (B's skeleton changes) for a
+    /// task that does not take them: `why` names the task and the reason.
+    fn no_skeleton_fields(&self, input: &str, why: &str) -> Result<()> {
         for (given, what) in [
             (self.scales.is_some(), "`scales`"),
             (self.bones.is_some(), "`bones`"),
@@ -829,10 +813,22 @@ impl SpecInput {
             if given {
                 return Err(spec_error(
                     input,
-                    format!("{what} with task adapt: B's motion is given (`motion_b`); leave it out or use task retarget"),
+                    format!("{what} with task {why}; leave it out or use task retarget"),
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// [`resolve`](Self::resolve) of an adapt spec: every template has B
+    /// motions, named uniquely within it.
+    fn resolve_adapt(
+        &self,
+        input: &str,
+        templates: Vec<String>,
+        seeds: Vec<Option<u64>>,
+    ) -> Result<Spec> {
+        self.no_skeleton_fields(input, "adapt: B's motion is given (`motion_b`)")?;
         let Some(given) = &self.motion_b else {
             return Err(spec_error(
                 input,
