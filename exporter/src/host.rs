@@ -284,13 +284,7 @@ pub fn template_bones(
         .map(|b| to_f32(i16::from_le_bytes([b[0], b[1]]), frac))
         .collect();
     let frame0 = Clip::from_vec(1, j, q_b)?;
-    let parents: Vec<i64> = model
-        .config()
-        .parents
-        .iter()
-        .map(|&p| if p == 0xFF { -1 } else { i64::from(p) })
-        .collect();
-    TemplateBones::new(name, &frame0, &parents, names)
+    TemplateBones::new(name, &frame0, &parents(model), names)
 }
 
 /// The blob's `parents` as the exporter's `i64` (`-1` for the root).

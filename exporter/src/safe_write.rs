@@ -73,21 +73,7 @@ impl OutputSet {
 
     /// [`create_dir`](Self::create_dir), with the OS's error.
     fn make_dir(&mut self, dir: &Path) -> std::io::Result<()> {
-        if dir.as_os_str().is_empty() || dir.is_dir() {
-            return Ok(());
-        }
-        let mut missing = Vec::new();
-        let mut cur = Some(dir);
-        while let Some(d) = cur.filter(|d| !d.as_os_str().is_empty() && !d.exists()) {
-            missing.push(d.to_owned());
-            cur = d.parent();
-        }
-        missing.reverse();
-        let made = std::fs::create_dir_all(dir);
-        // Record what exists now, also after a failure part of the way.
-        self.created
-            .extend(missing.into_iter().take_while(|d| d.is_dir()));
-        made
+        create_dir_recorded(dir, &mut self.created)
     }
 
     /// Reserves a fresh temporary file beside `dest` (its folder created)
@@ -207,6 +193,26 @@ impl Drop for OutputSet {
             }
         }
     }
+}
+
+/// Creates `dir` and its missing parents, appending to `created` the
+/// folders this call made, parents first (also after a failure part of the
+/// way: those that exist then), so that an owner can remove them again,
+/// children first, when it gives up (`OutputSet`, `augment`'s folder lock).
+pub(crate) fn create_dir_recorded(dir: &Path, created: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    if dir.as_os_str().is_empty() || dir.is_dir() {
+        return Ok(());
+    }
+    let mut missing = Vec::new();
+    let mut cur = Some(dir);
+    while let Some(d) = cur.filter(|d| !d.as_os_str().is_empty() && !d.exists()) {
+        missing.push(d.to_owned());
+        cur = d.parent();
+    }
+    missing.reverse();
+    let made = std::fs::create_dir_all(dir);
+    created.extend(missing.into_iter().take_while(|d| d.is_dir()));
+    made
 }
 
 fn temporary_error(dest: &Path, temp: &Path, e: impl std::fmt::Display) -> Error {

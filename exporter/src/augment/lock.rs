@@ -217,13 +217,7 @@ impl Lock {
     /// the holder.
     pub fn acquire(dir: &Path, command: &str, break_lock: bool) -> Result<Self> {
         let mut created = Vec::new();
-        let mut cur = Some(dir);
-        while let Some(d) = cur.filter(|d| !d.as_os_str().is_empty() && !d.exists()) {
-            created.push(d.to_owned());
-            cur = d.parent();
-        }
-        created.reverse();
-        std::fs::create_dir_all(dir).map_err(|e| {
+        crate::safe_write::create_dir_recorded(dir, &mut created).map_err(|e| {
             crate::safe_write::write_error(dir, format!("cannot create the folder: {e}"))
         })?;
         let path = dir.join(LOCK);

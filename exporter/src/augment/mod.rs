@@ -667,12 +667,7 @@ fn run_inner(o: &Options, plan_only: bool) -> Result<(Plan, Summary)> {
         .resolve(&o.spec_input, &blob_templates, &names, j.saturating_sub(1))?;
     let motions = spec.expand()?;
 
-    let parents: Vec<i64> = model
-        .config()
-        .parents
-        .iter()
-        .map(|&p| if p == 0xFF { -1 } else { i64::from(p) })
-        .collect();
+    let parents = host::parents(&model);
     let pairs: Vec<[usize; 2]> = model
         .config()
         .contact_pairs
