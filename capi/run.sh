@@ -10,10 +10,9 @@
 #   snippet   copy capi/examples/c/snippet.c into capi/README.md (not in the default list)
 #   cheader   the header compiles as C99 and C++ with -Wall -Wextra -Werror (host gcc/g++)
 #   test      cargo test -p interaug-capi (host: the C functions from Rust)
-#   prepare   export both blobs and write the golden cases (host: the digests
-#             come from the runtime at run time, never from a file in git);
-#             with INTERAUG_GOLDEN_FROM=DIR, copies them from firmware/run.sh's
-#             prepare output instead (the same commands, so the same files)
+#   prepare   both blobs and their golden cases from firmware/run.sh prepare
+#             (host: the digests come from the runtime at run time, never
+#             from a file in git; exported again only when their inputs changed)
 #   lib       the staticlib for thumbv7em-none-eabihf, with the no-panic link check
 #   c         the C example linked against it (every exported function kept
 #             with -u, --gc-sections), and the canary that must fail to link
@@ -86,31 +85,16 @@ step_cheader() {
 
 step_test() { "$host_cargo" test -p interaug-capi --release; }
 
+# The blobs and cases are firmware/run.sh prepare's (the same export and
+# golden cases, with its cache: written again only when the host binaries,
+# the fixtures or the case limit changed), copied here so that this script
+# never runs against files another step is rewriting.
 step_prepare() {
-    "$host_cargo" build --release -p interaug-exporter --bin interaug --example golden_cases
+    firmware/run.sh prepare
     mkdir -p "$golden"
-    # INTERAUG_GOLDEN_FROM: a folder where firmware/run.sh prepare wrote the
-    # same four files from this tree (.ci/run sets it when its firmware step
-    # ran first): the same command lines, so the same bytes; copied, not
-    # exported a second time. The negative step re-derives the small cases.
-    if [ -n "${INTERAUG_GOLDEN_FROM:-}" ]; then
-        local f
-        for f in cmu25-small.postcard cmu25-small.cases cmu25-paper.postcard cmu25-paper.cases; do
-            if [ ! -s "$INTERAUG_GOLDEN_FROM/$f" ]; then
-                echo "prepare: INTERAUG_GOLDEN_FROM=$INTERAUG_GOLDEN_FROM has no $f" >&2
-                return 1
-            fi
-            cp "$INTERAUG_GOLDEN_FROM/$f" "$golden/$f"
-        done
-        echo "prepare: blobs and cases copied from $INTERAUG_GOLDEN_FROM"
-        return 0
-    fi
-    local m limit
-    for m in cmu25-small cmu25-paper; do
-        limit=""
-        [ "$m" = cmu25-paper ] && limit=$PAPER_PER_TASK
-        target/release/interaug export "fixtures/$m" -o "$golden/$m.postcard" | tail -1
-        target/release/examples/golden_cases "fixtures/$m" "$golden/$m.postcard" "$golden/$m.cases" $limit
+    local f
+    for f in cmu25-small.postcard cmu25-small.cases cmu25-paper.postcard cmu25-paper.cases; do
+        cp "firmware/golden/$f" "$golden/$f"
     done
 }
 
