@@ -28,7 +28,7 @@ from safetensors.torch import load_file, save_file
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from interaug_ref import data, dataset, quality, report, sampler  # noqa: E402
 from interaug_ref.model import InterAug  # noqa: E402
-from interaug_ref.train import evaluate, train  # noqa: E402
+from interaug_ref.train import evaluate, fit_prior, train  # noqa: E402
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 CACHE = os.path.join(ROOT, "reference", ".cache")
@@ -336,6 +336,11 @@ def main():
                     print(f"{name} {split}: resuming from {committed}", flush=True)
                 m, info = train(cfg, ds, pairs, splits[split][0], budget_for(name, split, args.budget_min),
                                 log=lambda x: print(x, flush=True), checkpoint=ck, lr=LR_PEAK[name])
+                if split == "random":
+                    # the shipped model's MLP2 is refit for generation (train.fit_prior); the
+                    # other splits' models are only evaluated on retargeting, which it leaves be
+                    info["prior"] = fit_prior(m, ds, splits[split][0])
+                    print(f"{name} {split}: MLP2 refit {info['prior']}", flush=True)
                 models[split], infos[split] = m, info
                 print(name, split, evaluate(m, cfg, ds, pairs, splits[split][1]), flush=True)
             save_file(models["random"].inference_state_dict(), os.path.join(out, "weights.safetensors"))

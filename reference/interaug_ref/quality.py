@@ -182,4 +182,5 @@ def training_spread(ds, train_idx, nz):
 
 
 def stats_line(name, x):
-    return f"| {name} | {x.mean():.3f} | {x.std():.3f} | {x.min():.3f} | {x.max():.3f} |"
+    return (f"| {name} | {x.mean():.3f} | {x.std():.3f} | {x.min():.3f} | {x.max():.3f} "
+            f"| {np.quantile(x, 0.05):.3f} | {np.quantile(x, 0.95):.3f} |")

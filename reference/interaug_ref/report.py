@@ -136,12 +136,22 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
           f"{worst_late:.3f}.", ""]
 
     gen = Q.generation(model, cfg, templates)
+    gen_many = Q.generation(model, cfg, templates, seeds=range(1, 1025))
     train_spread = Q.training_spread(ds, splits["random"][0], nz)
+    prior = infos["random"].get("prior")
     L += ["### Generation: MLP2's sampled skeletons", "",
-          "Mean bone scale (bones with length) of B_s decoded from z_s of seeds 1–64 "
-          "(docs/SAMPLER.md), beside the training clips' B_s.", "",
-          "| | mean | std | min | max |", "|---|---|---|---|---|",
-          Q.stats_line("MLP2, 64 seeds", gen), Q.stats_line("training clips", train_spread), ""]
+          "Mean bone scale (bones with length) of B_s decoded from z_s of seeds 1–64 and "
+          "1–1024 (docs/SAMPLER.md), beside the training clips' B_s. About 10 % of the "
+          "training clips are uniform scalings (0.75–1.25) and the rest change one bone, "
+          "so 64 seeds hold only a handful of whole-body changes and their spread varies "
+          "from one set of seeds to the next; the 1024 seeds show the distribution.", "",
+          "| | mean | std | min | max | 5 % | 95 % |", "|---|---|---|---|---|---|---|",
+          Q.stats_line("MLP2, seeds 1–64", gen), Q.stats_line("MLP2, seeds 1–1024", gen_many),
+          Q.stats_line("training clips", train_spread), ""]
+    if prior:
+        L += [f"MLP2 was refit for generation after the main schedule (`train.fit_prior`: "
+              f"{prior['steps']} steps, {prior['seconds']:.0f} s of CPU time); retargeting "
+              f"and adaptation do not use it.", ""]
     with open(path, "w") as f:
         f.write("\n".join(L))
     ratio_arr = np.array(list(ratios.values()))
@@ -151,4 +161,5 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
                               for i, s in enumerate(Q.RATIO_SCALES)},
             "bone_worst_mm": round(float(worst_len), 1), "zero_bone_worst_mm": round(float(worst_zero), 1),
             "accel_worst": round(float(worst), 3), "accel_worst_settled": round(float(worst_late), 3),
-            "generation": [round(float(x), 3) for x in (gen.mean(), gen.std(), gen.min(), gen.max())]}
+            "generation": [round(float(x), 3) for x in (gen.mean(), gen.std(), gen.min(), gen.max())],
+            "generation_1024": [round(float(x), 3) for x in (gen_many.mean(), gen_many.std(), gen_many.min(), gen_many.max())]}

@@ -233,3 +233,51 @@ def evaluate(model, cfg, ds, templates, test_idx):
                                  np.asarray(ds["q_a"][i], np.float64), np.asarray(ds["q_b"][i], np.float64),
                                  cfg["parents"], cfg["contact_pairs"]) for i in test_idx], axis=0)
     return {"E_r_mm": float(m[0]), "E_b_mm": float(m[3]), "JPD_mm": float(m[4]), "cases": len(test_idx)}
+
+
+#: MLP2 refit (ours, after the main schedule): steps, batch, learning rate (cosine to
+#: PRIOR_LR_END) and the weight of the out-of-range penalty below.
+PRIOR_STEPS, PRIOR_BATCH, PRIOR_LR, PRIOR_LR_END, PRIOR_RANGE_W = 6000, 256, 1e-3, 1e-5, 3.0
+
+
+def fit_prior(model, ds, train_idx, seed=0):
+    """Refit MLP2 so that B_s decoded from z_s ~ N(0, I) is distributed like the training
+    clips' B_s (generation, MODEL.md §5), in place; returns a summary.
+
+    Trained only as the VAE decoder of the main schedule, MLP2 decoded nearly every prior
+    sample to the mean skeleton (cmu25-paper: mean bone scale 0.997 ± 0.014 over 512 seeds,
+    the training clips 1.000 ± 0.053): the posterior of a VAE over a few hundred skeletons
+    leaves most of N(0, I) to the mean. This phase keeps the decoder it starts from (a fresh
+    MLP2 collapsed to one skeleton) and minimises, over MLP2's parameters only:
+
+    * the energy distance between a batch of decoded prior samples and a batch of training
+      B_s (2·E|x−y| − E|x−x'| − E|y−y'|, Euclidean over the J−1 bone scales), which is zero
+      only when the two distributions are equal;
+    * PRIOR_RANGE_W × how far a decoded scale leaves the training range of its bone (the
+      energy distance alone put 3 % of the samples past 1.25 and 0.75, scales the decoders
+      never saw).
+
+    MLP1 and everything else is untouched, so retargeting and adaptation do not change. The
+    phase is deterministic (its own generators, seeded) and is not in the checkpoint: it
+    reruns from the checkpoint of the main schedule in about half a minute."""
+    gen = torch.Generator().manual_seed(seed)
+    bs = torch.tensor(np.stack([np.asarray(ds["b_s"][i]) for i in train_idx]), dtype=torch.float32)
+    lo, hi = bs.min(0).values, bs.max(0).values
+    params = [p for lin in model.mlp2 for p in lin.parameters()]
+    opt = torch.optim.Adam(params, lr=PRIOR_LR)
+    d_z = model.cfg["skeleton_latent"]
+    t0 = time.process_time()
+    model.train()
+    for it in range(PRIOR_STEPS):
+        for g in opt.param_groups:
+            g["lr"] = PRIOR_LR_END + 0.5 * (PRIOR_LR - PRIOR_LR_END) * (1.0 + np.cos(np.pi * it / PRIOR_STEPS))
+        x = model.decode_bs(torch.randn(PRIOR_BATCH, d_z, generator=gen))
+        y = bs[torch.randint(0, len(bs), (PRIOR_BATCH,), generator=gen)]
+        energy = 2 * torch.cdist(x, y).mean() - torch.cdist(x, x).mean() - torch.cdist(y, y).mean()
+        out_of_range = (torch.relu(x - hi) + torch.relu(lo - x)).sum(-1).mean()
+        loss = energy + PRIOR_RANGE_W * out_of_range
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    return {"steps": PRIOR_STEPS, "seconds": time.process_time() - t0, "energy": float(energy.item())}
