@@ -6,7 +6,10 @@
 //! non-C-contiguous numpy array saved as raw memory).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use interaug_exporter::files::{Config, ModelDir, Templates, CONFIG_FILE, TEMPLATES_FILE};
+use interaug_exporter::files::{
+    Calibration, Config, ModelDir, Templates, Traces, CALIBRATION_FILE, CONFIG_FILE,
+    TEMPLATES_FILE, TRACES_FILE,
+};
 use interaug_exporter::metrics;
 use interaug_tests::{fixtures_dir, model_dirs};
 
@@ -68,4 +71,35 @@ fn templates_are_rigid_skeletons() {
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+/// The seeds the exporter calibrates MLP2 on (`quant::PRIOR_CALIBRATION_SEEDS`)
+/// are none of the golden traces' seeds, nor the calibration file's: the
+/// golden tests measure the blob on inputs the exporter never saw.
+#[test]
+fn prior_calibration_seeds_are_not_golden_seeds() {
+    let prior = interaug_exporter::quant::PRIOR_CALIBRATION_SEEDS;
+    for dir in model_dirs() {
+        let model = ModelDir::load(&dir).unwrap_or_else(|e| panic!("{e}"));
+        let traces = Traces::load(&dir.join(TRACES_FILE), &model.config, &model.templates)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let calibration =
+            Calibration::load(&dir.join(CALIBRATION_FILE), &model.config, &model.templates)
+                .unwrap_or_else(|e| panic!("{e}"));
+        let seeds: Vec<(String, u64)> = traces
+            .cases
+            .iter()
+            .map(|c| &c.info)
+            .chain(calibration.cases.iter().map(|c| &c.info))
+            .filter_map(|i| i.seed.map(|s| (i.name.clone(), s)))
+            .collect();
+        assert!(!seeds.is_empty(), "{}: no seeded case", dir.display());
+        for (name, seed) in seeds {
+            assert!(
+                !prior.contains(&seed),
+                "{}: case {name} uses seed {seed}, one of the exporter's MLP2 calibration seeds",
+                dir.display()
+            );
+        }
+    }
 }

@@ -393,6 +393,8 @@ pub fn calibrate(
         r.pos.see(&f64s(t.q_a.data()));
         r.pos.see(&f64s(t.q_b.data()));
     }
+    let prior_max = see_prior_samples(folded, config, &mut r);
+    r.ggru[0].cond.see(&[prior_max]);
     let n = traces.cases.len();
     for (i, case) in traces.cases.iter().enumerate() {
         let Ok(tpl) = model.templates.get(&case.info.template) else {
@@ -425,6 +427,39 @@ pub fn calibrate(
         progress(i + 1, n);
     }
     r
+}
+
+/// The seeds [`calibrate`] runs MLP2 on, beyond the calibration file's
+/// generation cases: 1024 of them, far from the seeds of the golden traces
+/// (all below 1000; `tests/tests/fixtures_sanity.rs` checks), so the golden
+/// cases stay inputs the exporter never saw.
+pub const PRIOR_CALIBRATION_SEEDS: core::ops::RangeInclusive<u64> = 1_000_001..=1_001_024;
+
+/// Runs MLP2 on `z_s` of every seed of [`PRIOR_CALIBRATION_SEEDS`]
+/// (docs/SAMPLER.md), recording its ranges; returns the largest `|B_s|`.
+///
+/// Generation takes any seed, and MLP2 is cheap, so its activation ranges
+/// come from many prior samples rather than the few generation cases of a
+/// calibration file: with only those, a seed whose skeleton lies further
+/// out than theirs saturated an MLP2 activation (`cmu25-small`, seed 135:
+/// `B_s` 1.5e-3 off, bound 1e-3). Only MLP2 runs here; the rollouts keep
+/// the calibration cases. The B_s seen also widen G-GRU1's condition range
+/// ([`bone_scale_frac`] does the same, so both agree).
+fn see_prior_samples(folded: &Folded, config: &crate::files::Config, r: &mut Ranges) -> f64 {
+    use interaug_runtime::sampler::gaussian_q16;
+    let layout = config.latent_layout();
+    // z_s's length fits in u32 for any model that fits in memory
+    // (`Config::latent_layout`).
+    let n = u32::try_from(config.skeleton_latent).unwrap_or(u32::MAX);
+    let mut max = 0.0f64;
+    for seed in PRIOR_CALIBRATION_SEEDS {
+        let z_s: Vec<f64> = (0..n)
+            .map(|i| f64::from(gaussian_q16(seed, layout.z_s_index(i))) / 65536.0)
+            .collect();
+        let b_s = folded.mlp2(&z_s, r);
+        max = b_s.iter().fold(max, |m, v| m.max(v.abs()));
+    }
+    max
 }
 
 /// G-GRU1's condition column of a generate or retarget case: `s₀ = 1`,
@@ -462,7 +497,7 @@ fn cond_frac_for(max: f64) -> u8 {
 pub fn bone_scale_frac(model: &ModelDir, folded: &Folded, traces: &Calibration) -> u8 {
     let j = model.config.joints;
     let mut r = Ranges::default();
-    let mut max = 0.0f64;
+    let mut max = see_prior_samples(folded, &model.config, &mut r);
     for case in &traces.cases {
         // The cases calibrate skips, skipped.
         if model.templates.get(&case.info.template).is_err() || case.info.task == Task::Adapt {
@@ -919,8 +954,19 @@ pub const AUTO_MARGIN: f64 = 0.8;
 
 /// The layer groups the automatic policy moves to 16 bits, in order, after
 /// [`DEFAULT_INT16`]: the heads (whose output is `Δ` itself), then the
-/// recurrent gates, then MLP2.
-pub const AUTO_GROUPS: [&str; 5] = ["ggru1.head", "ggru2.head", "ggru1.h_", "ggru2.h_", "mlp2"];
+/// recurrent gates, then MLP2's layers from its output back. MLP2 alone
+/// sets `B_s`, so a `B_s` miss moves its next layer first, whatever the
+/// motion metrics say ([`quantize_auto`]).
+pub const AUTO_GROUPS: [&str; 8] = [
+    "ggru1.head",
+    "ggru2.head",
+    "ggru1.h_",
+    "ggru2.h_",
+    "mlp2.3",
+    "mlp2.2",
+    "mlp2.1",
+    "mlp2.0",
+];
 
 impl Bounds {
     /// Whether `w` is within `share` of every bound.
@@ -969,7 +1015,13 @@ pub struct AutoResult {
 /// `traces` and compares it with the Rust float path on the same inputs
 /// ([`Calibration::float_traces`], run once), and moves [`AUTO_GROUPS`] to
 /// 16 bits one at a time until the worst case is within [`AUTO_MARGIN`] of
-/// [`BOUNDS`] (or every group is 16-bit). Only the cases' inputs are read.
+/// [`BOUNDS`] (or every group is 16-bit). The next group is the first of
+/// [`AUTO_GROUPS`] still at 8 bits, except that MLP2's next layer goes
+/// first while `B_s` misses: only MLP2 computes `B_s`, and the motion
+/// layers before it in the list cannot bring it in (the wider prior of
+/// `cmu25-paper` needs `mlp2.2` and `mlp2.3` at 16 bits, +2.8 KB, which the
+/// list's order reached only after +655 KB of heads and gates). Only the
+/// cases' inputs are read.
 pub fn quantize_auto(
     model: &ModelDir,
     folded: &Folded,
@@ -981,7 +1033,6 @@ pub fn quantize_auto(
     let mut policy = Policy::default_int16();
     let mut tried = Vec::new();
     let mut added = String::from("default");
-    let mut next = AUTO_GROUPS.iter();
     loop {
         let quantized = quantize(model, folded, ranges.clone(), &policy)?;
         let blob = quantized.to_blob()?;
@@ -992,7 +1043,15 @@ pub fn quantize_auto(
         progress(&added, blob.len(), &report.worst);
         tried.push((added.clone(), blob.len(), report.worst.clone()));
         let done = BOUNDS.met(&report.worst, AUTO_MARGIN);
-        match next.next() {
+        let b_s_misses = report.worst.b_s_max_abs.is_nan()
+            || report.worst.b_s_max_abs > AUTO_MARGIN * BOUNDS.b_s_max_abs;
+        let still_8 = |g: &&&str| !policy.int16.iter().any(|p| p == **g);
+        let next = AUTO_GROUPS
+            .iter()
+            .filter(still_8)
+            .find(|g| !b_s_misses || g.starts_with("mlp2"))
+            .or_else(|| AUTO_GROUPS.iter().find(still_8));
+        match next {
             Some(group) if !done => {
                 policy.int16.push((*group).to_owned());
                 added = format!("+{group}");
