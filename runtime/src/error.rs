@@ -217,7 +217,7 @@ pub enum Error {
         /// `[outputs, inputs]` found.
         found: [u16; 2],
     },
-    /// A layer's weight width is neither 8 nor 16 bits.
+    /// A layer's weight width is not 4, 8 or 16 bits.
     BadWeightBits {
         /// The layer.
         at: Where,
@@ -367,7 +367,7 @@ impl fmt::Display for Error {
                 found,
             } => write!(f, "{at}: shape {found:?}, expected {expected:?}"),
             Error::BadWeightBits { at, bits } => {
-                write!(f, "{at}: {bits}-bit weights, expected 8 or 16")
+                write!(f, "{at}: {bits}-bit weights, expected 4, 8 or 16")
             }
             Error::BadRequant { at, channel } => write!(
                 f,

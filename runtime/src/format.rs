@@ -120,7 +120,8 @@ pub struct ConfigRecord<'a> {
 /// A linear layer `y = x Wᵀ + b`, quantized.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Linear<'a> {
-    /// Weight width: 8 (`i8`) or 16 (`i16` LE).
+    /// Weight width: 4 (packed `i4`, two per byte), 8 (`i8`) or 16
+    /// (`i16` LE).
     pub bits: u8,
     /// Output channels.
     pub outputs: u16,
@@ -129,8 +130,9 @@ pub struct Linear<'a> {
     /// Fraction bits of the output (its requant maps to this format).
     pub out_frac: u8,
     /// `W`, `[outputs, inputs]`, row-major; `i8` rows in the packed
-    /// group order of [`crate::kernels`] (`runtime/FORMAT.md`), `i16` in
-    /// natural order.
+    /// group order of [`crate::kernels`] (`runtime/FORMAT.md`), `i4` rows
+    /// two weights per byte (low nibble first, each row byte-aligned),
+    /// `i16` in natural order.
     pub weight: &'a [u8],
     /// `b`, `[outputs]` `i32` LE, in accumulator units.
     pub bias: &'a [u8],
@@ -791,8 +793,19 @@ fn shift(at: Where, a: u8, b: u8, c: u8) -> Result<(), Error> {
     }
 }
 
+/// Bytes of the `weight` of a `[outputs, inputs]` layer of width `bits`:
+/// `i16` and `i8` rows of `2 · inputs` and `inputs` bytes, packed `i4`
+/// rows of `⌈inputs / 2⌉` bytes (each row starts on a byte).
+pub const fn weight_bytes(bits: u8, outputs: usize, inputs: usize) -> usize {
+    match bits {
+        4 => outputs * crate::kernels::i4_row_bytes(inputs),
+        16 => outputs * inputs * 2,
+        _ => outputs * inputs,
+    }
+}
+
 fn linear(at: Where, l: &Linear<'_>, outputs: usize, inputs: usize) -> Result<(), Error> {
-    if l.bits != 8 && l.bits != 16 {
+    if l.bits != 4 && l.bits != 8 && l.bits != 16 {
         return Err(Error::BadWeightBits { at, bits: l.bits });
     }
     let expected = [outputs as u16, inputs as u16];
@@ -804,11 +817,7 @@ fn linear(at: Where, l: &Linear<'_>, outputs: usize, inputs: usize) -> Result<()
             found,
         });
     }
-    length(
-        at,
-        l.weight.len(),
-        outputs * inputs * usize::from(l.bits / 8),
-    )?;
+    length(at, l.weight.len(), weight_bytes(l.bits, outputs, inputs))?;
     length(at, l.bias.len(), 4 * outputs)?;
     length(at, l.requant.len(), REQUANT_BYTES * outputs)?;
     for o in 0..outputs {

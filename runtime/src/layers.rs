@@ -192,18 +192,22 @@ pub(crate) mod tests {
     impl Layer {
         fn random(rng: &mut Rng, bits: u8, o: usize, i: usize) -> Self {
             let natural: Vec<i32> = (0..o * i)
-                .map(|_| {
-                    if bits == 16 {
-                        i32::from(rng.i16())
-                    } else {
-                        i32::from(rng.i8())
-                    }
+                .map(|_| match bits {
+                    16 => i32::from(rng.i16()),
+                    // Every nibble, -8 ..= 7.
+                    4 => i32::from(rng.i8() >> 4),
+                    _ => i32::from(rng.i8()),
                 })
                 .collect();
             let mut w = Vec::new();
             for row in natural.chunks(i.max(1)).take(o) {
                 if bits == 16 {
                     w.extend(row.iter().flat_map(|&v| (v as i16).to_le_bytes()));
+                } else if bits == 4 {
+                    let nat: Vec<i8> = row.iter().map(|&v| v as i8).collect();
+                    let mut p = vec![0u8; kernels::i4_row_bytes(i)];
+                    assert!(kernels::pack_i4_row(&nat, &mut p));
+                    w.extend_from_slice(&p);
                 } else {
                     let nat: Vec<i8> = row.iter().map(|&v| v as i8).collect();
                     let mut p = vec![0u8; i];
@@ -292,9 +296,21 @@ pub(crate) mod tests {
     /// weight widths, whole layers, output ranges and input splits.
     #[test]
     pub(crate) fn layers_random_vs_model() {
-        let mut rng = Rng(31);
-        for case in 0..300 {
-            let bits = if rng.below(2) == 0 { 8 } else { 16 };
+        random_layers_vs_model(31, 300, |rng| if rng.below(2) == 0 { 8 } else { 16 });
+    }
+
+    /// [`layers_random_vs_model`] with packed `i4` weights: every path a
+    /// layer can take (rows, output-blocked, ranges, input splits at any
+    /// nibble) gives the model's integers.
+    #[test]
+    pub(crate) fn int4_layers_vs_model() {
+        random_layers_vs_model(34, 300, |_| 4);
+    }
+
+    fn random_layers_vs_model(seed: u64, cases: usize, pick_bits: impl Fn(&mut Rng) -> u8) {
+        let mut rng = Rng(seed);
+        for case in 0..cases {
+            let bits = pick_bits(&mut rng);
             let rows = 1 + rng.below(70) as usize;
             let d_in = match rng.below(5) {
                 0 => 1 + rng.below(8) as usize,

@@ -457,7 +457,7 @@ impl<'p, const N16: usize, const N32: usize, S: FrameSource> Playback<'p, N16, N
         // dot product, about four instructions per multiply-accumulate.
         let macs: u32 = l
             .iter()
-            .map(|l| 4 * u32::from(l.bits / 8) * u32::from(l.inputs) * u32::from(l.outputs))
+            .map(|l| 4 * u32::from(l.bits / 8).max(1) * u32::from(l.inputs) * u32::from(l.outputs))
             .sum();
         sz.skeleton_latent as u32 * self.draw_units() + macs
     }

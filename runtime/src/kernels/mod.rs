@@ -10,7 +10,7 @@
 //!
 //! | operation | entry point |
 //! |---|---|
-//! | a linear layer over all joints, `i8` or `i16` weights, with its requantization | [`linear`] |
+//! | a linear layer over all joints, `i4`, `i8` or `i16` weights, with its requantization | [`linear`] |
 //! | partial sums of a linear layer over a range of inputs (the G-GRU head's last layer) | [`linear_partial`] |
 //! | the adjacency product `A·H` | [`matmul_adjacency`] |
 //! | the sigmoid gates `r`, `u` | [`gate_sigmoid`] |
@@ -92,6 +92,19 @@
 //! `i16` pairs in natural order), [`pack_i8_row`] the exporter's side, and
 //! [`packed_index`] the position of any single weight. `i16` weights are
 //! stored in natural order (little endian).
+//!
+//! # The packed `i4` layout (`bits = 4`)
+//!
+//! An `i4` weight row of `d_in` inputs takes [`i4_row_bytes`]`(d_in) =
+//! ⌈d_in / 2⌉` bytes: input `2i` in the low nibble of byte `i`, input
+//! `2i + 1` in its high nibble, each nibble a 4-bit two's-complement
+//! integer (`-8 ..= 7`); an odd row's last high nibble is padding (written
+//! 0, never read). [`unpack_i4_row`] widens a row into the same `i16`
+//! scratch row as an `i8` one, and the layer then runs the `i8` dot
+//! products on it (`|w| ≤ 8`, inside their bound); [`pack_i4_row`] is the
+//! exporter's side. No target has an `i4` fast path: the shapes that read
+//! packed `i8` bytes themselves (pairs, quads of rows) take only `bits =
+//! 8`, so an `i4` layer gives the same integers on every target.
 
 /// One set of kernels: the portable Rust of this module, or the target
 /// code that its entry points call instead (the same integers, see the
@@ -568,6 +581,9 @@ pub use portable::{
     pack_i8_row, packed_index, unpack_i8_row, I8_CHUNK, OUT_BLOCK, PACK_GROUP, SMALL_INPUTS,
 };
 
+// The packed `i4` layout (`bits = 4`): portable on every target.
+pub use portable::{i4_at, i4_row_bytes, pack_i4_row, unpack_i4_row, I4_MAX, I4_MIN};
+
 /// **For the on-target kernel tests and the benchmarks only** (hidden
 /// from the docs, not a stable API): the building blocks the operations
 /// are made of, each with the target's fast path inside, so that
@@ -734,6 +750,66 @@ mod tests {
         assert!(!dot2_rows_w8_i32(&[0; 7], &[0; 4], 4, &mut [0; 1], &mut s));
         assert!(!unpack_i8_rows2(&[0; 6], &[0; 6], &mut [0; 12]));
         assert!(!unpack_i8_rows2(&[0; 8], &[0; 8], &mut [0; 15]));
+    }
+
+    /// The `i4` layout by hand: nibble order, two's-complement signs, the
+    /// padding nibble of an odd row, and a refused out-of-range weight.
+    #[test]
+    fn int4_layout_hand_vectors() {
+        let w: [i8; 5] = [1, -2, 7, -8, -1];
+        let mut p = [0xAAu8; 3];
+        assert!(pack_i4_row(&w, &mut p));
+        // Low nibble first: (1, -2) → 0xE1, (7, -8) → 0x87, (-1, pad 0) → 0x0F.
+        assert_eq!(p, [0xE1, 0x87, 0x0F]);
+        let mut back = [99i16; 6];
+        unpack_i4_row(&p, &mut back[..5]);
+        assert_eq!(back, [1, -2, 7, -8, -1, 99]);
+        assert_eq!(
+            (0..5).map(|k| i4_at(&p, k)).collect::<Vec<_>>(),
+            [1, -2, 7, -8, -1]
+        );
+        assert_eq!(i4_at(&p, 6), 0, "past the end");
+        assert_eq!(
+            (i4_row_bytes(5), i4_row_bytes(256), i4_row_bytes(0)),
+            (3, 128, 0)
+        );
+        // Out of range: nothing written.
+        let mut q = [0x55u8; 2];
+        assert!(!pack_i4_row(&[0, 8, 0], &mut q));
+        assert!(!pack_i4_row(&[-9], &mut q));
+        assert_eq!(q, [0x55, 0x55]);
+    }
+
+    /// Every row length up to 41 and every weight in range: pack then
+    /// unpack is the identity, and each weight is where [`i4_at`] reads it.
+    #[test]
+    fn int4_pack_unpack_round_trip() {
+        let mut rng = Rng(28);
+        for case in 0..400 {
+            let d = rng.below(42) as usize;
+            let w: Vec<i8> = (0..d).map(|_| rng.i8() >> 4).collect();
+            let mut p = vec![0u8; i4_row_bytes(d)];
+            assert!(pack_i4_row(&w, &mut p), "case {case}");
+            if d % 2 == 1 {
+                assert_eq!(p[d / 2] >> 4, 0, "case {case}: padding nibble");
+            }
+            let mut back = vec![0i16; d];
+            unpack_i4_row(&p, &mut back);
+            for (k, &v) in w.iter().enumerate() {
+                assert_eq!(back[k], i16::from(v), "case {case} k {k}");
+                assert_eq!(i4_at(&p, k), i16::from(v), "case {case} k {k}");
+            }
+        }
+        // All 256 bytes: both nibbles read back as the sign-extended values.
+        for b in 0..=255u8 {
+            let mut two = [0i16; 2];
+            unpack_i4_row(&[b], &mut two);
+            let sx = |n: u8| i16::from(n) - if n >= 8 { 16 } else { 0 };
+            assert_eq!(two, [sx(b & 15), sx(b >> 4)], "byte {b:#04x}");
+            let mut again = [0u8; 1];
+            assert!(pack_i4_row(&[two[0] as i8, two[1] as i8], &mut again));
+            assert_eq!(again[0], b);
+        }
     }
 
     #[test]
@@ -1051,6 +1127,8 @@ mod tests {
             adjacency_random_vs_model();
             adjacency_i32_bound();
             crate::layers::tests::layers_random_vs_model();
+            crate::layers::tests::int4_layers_vs_model();
+            int4_pack_unpack_round_trip();
             crate::layers::tests::quad_path_vs_model();
             assert_eq!(active(), set, "another test forced a set");
             std::println!("kernel set {set}: ok");

@@ -14,10 +14,10 @@ use crate::layers::{acc_get, acc_set};
 use super::{
     block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w8_i32,
     dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16,
-    dot_w8, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows, requant_block,
-    requant_quads, requantize_i32, split_w16, unpack_i8_row, unpack_i8_rows2, BlockRequant,
-    FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS,
-    PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
+    dot_w8, i4_at, i4_row_bytes, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows,
+    requant_block, requant_quads, requantize_i32, split_w16, unpack_i4_row, unpack_i8_row,
+    unpack_i8_rows2, BlockRequant, FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK,
+    MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -44,6 +44,18 @@ fn widen(l: &Linear<'_>, o: usize, k0: usize, w: &mut [i16]) -> usize {
         match l.weight.get(at..at + 2 * n) {
             Some(bytes) => decode_i16_row(bytes, w),
             None => return 0,
+        }
+    } else if l.bits == 4 {
+        let rb = i4_row_bytes(d_in);
+        let Some(row) = l.weight.get(o * rb..(o + 1) * rb) else {
+            return 0;
+        };
+        if k0 == 0 {
+            unpack_i4_row(row, w);
+        } else {
+            for (k, v) in w.iter_mut().enumerate() {
+                *v = i4_at(row, k0 + k);
+            }
         }
     } else {
         let Some(row) = l.weight.get(o * d_in..(o + 1) * d_in) else {
@@ -73,7 +85,7 @@ fn dot(l: &Linear<'_>, w: &[i16], x: &[i16]) -> i64 {
 }
 
 /// **Operation: a linear layer over all joints, with its
-/// requantization** (`i8` or `i16` weights; the counterpart of CMSIS-NN's
+/// requantization** (`i4`, `i8` or `i16` weights; the counterpart of CMSIS-NN's
 /// `arm_fully_connected_s8`/`_s16`). For outputs `o0 .. o0 + n` of the
 /// blob layer `l` and rows (joints) `r < rows` of `x` (`[rows, inputs]`):
 ///
@@ -135,12 +147,16 @@ pub fn linear(
         }
         return;
     }
-    // i8 rows of at most one chunk: the sums are exact in i32.
-    let narrow = l.bits == 8 && d_in <= I8_CHUNK;
+    // i8 (or i4) rows of at most one chunk: the sums are exact in i32.
+    let narrow = (l.bits == 8 || l.bits == 4) && d_in <= I8_CHUNK;
+    // The shapes that read packed i8 bytes themselves (the target's fast
+    // paths) take only i8 layers: i4 rows are widened by `widen`, and
+    // only the dot products of the widened rows run on the target's code.
+    let packed8 = narrow && l.bits == 8;
     let mut o0_single = o0;
-    if narrow && quad_rows() {
+    if packed8 && quad_rows() {
         o0_single = quad(l, x, rows, o0, end, relu, out, stride);
-    } else if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
+    } else if packed8 && PAIRED_ROWS && d_in.is_multiple_of(4) {
         o0_single = paired(l, x, rows, o0, end, relu, out, stride, scratch);
     }
     if l.bits == 16 && PAIRED_ROWS {

@@ -116,6 +116,66 @@ pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
     }
 }
 
+/// The smallest and largest weight of the packed `i4` layout
+/// (`bits = 4`): a nibble is a 4-bit two's-complement integer.
+pub const I4_MIN: i8 = -8;
+/// See [`I4_MIN`].
+pub const I4_MAX: i8 = 7;
+
+/// Bytes of one packed `i4` row of `d_in` weights: two weights per byte,
+/// the last byte half used when `d_in` is odd.
+#[inline]
+pub const fn i4_row_bytes(d_in: usize) -> usize {
+    d_in.div_ceil(2)
+}
+
+/// The weight of input `k` of a packed `i4` row (0 past its end): the low
+/// nibble of byte `k / 2` for even `k`, the high nibble for odd `k`, each a
+/// 4-bit two's-complement integer (`0x8` is −8, `0xF` is −1).
+#[inline]
+pub fn i4_at(packed: &[u8], k: usize) -> i16 {
+    match packed.get(k / 2) {
+        Some(&b) if k % 2 == 0 => i16::from(((b << 4) as i8) >> 4),
+        Some(&b) => i16::from((b as i8) >> 4),
+        None => 0,
+    }
+}
+
+/// Packs one row of `i4` weights (natural order, each in [`I4_MIN`] ..=
+/// [`I4_MAX`]) into the blob layout of `bits = 4` (`runtime/FORMAT.md`):
+/// weight `2i` in the low nibble of byte `i`, weight `2i + 1` in its high
+/// nibble; with an odd count the last high nibble is 0. Packs
+/// `min(natural.len(), 2 · out.len())` weights into the first
+/// [`i4_row_bytes`] of them bytes of `out`. Returns `false`, writing
+/// nothing, if a weight is out of range.
+pub fn pack_i4_row(natural: &[i8], out: &mut [u8]) -> bool {
+    let n = natural.len().min(2 * out.len());
+    let natural = &natural[..n];
+    if natural.iter().any(|&w| !(I4_MIN..=I4_MAX).contains(&w)) {
+        return false;
+    }
+    for (b, pair) in out.iter_mut().zip(natural.chunks(2)) {
+        let lo = pair[0] as u8 & 0x0F;
+        let hi = pair.get(1).map_or(0, |&w| w as u8 & 0x0F);
+        *b = lo | (hi << 4);
+    }
+    true
+}
+
+/// Widens one packed `i4` row (the blob layout of `bits = 4`) into `i16`
+/// in natural order: `out[k]` for `k < min(out.len(), 2 · packed.len())`
+/// ([`i4_at`]). Portable on every target: no fast path takes `i4` rows.
+pub fn unpack_i4_row(packed: &[u8], out: &mut [i16]) {
+    let (pairs, tail) = out.as_chunks_mut::<2>();
+    for (o, &b) in pairs.iter_mut().zip(packed) {
+        // Sign-extend each nibble: shift it to the top of an i8, then back.
+        *o = [i16::from(((b << 4) as i8) >> 4), i16::from((b as i8) >> 4)];
+    }
+    if let (Some(o), Some(&b)) = (tail.first_mut(), packed.get(pairs.len())) {
+        *o = i16::from(((b << 4) as i8) >> 4);
+    }
+}
+
 /// `Σₖ w[k] · x[k]` over the common prefix, exact, for widened `i8`
 /// weights (`|w[k]| ≤ 255`, what [`unpack_i8_row`] produces).
 ///
