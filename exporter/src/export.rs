@@ -38,6 +38,7 @@ impl Int16 {
         } else {
             Int16::Fixed(Policy {
                 int16: args.to_vec(),
+                int4: Vec::new(),
             })
         }
     }
@@ -83,7 +84,12 @@ pub fn export(
     mut on_policy: impl FnMut(&Tried),
 ) -> Result<Exported> {
     let folded = Folded::new(&model.config, &model.weights);
-    let ranges = quant::calibrate(model, &folded, traces, |i, n| calibration.set(i, n));
+    // A policy with int4 layers rounds them with error feedback, which
+    // needs the second moments of their inputs.
+    let moments = matches!(int16, Int16::Fixed(p) if !p.int4.is_empty());
+    let ranges = quant::calibrate_with(model, &folded, traces, moments, |i, n| {
+        calibration.set(i, n)
+    });
     let calibration_s = calibration.finish();
     let (quantized, blob, int16, bounds_met) = match int16 {
         Int16::Auto => {

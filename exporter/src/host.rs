@@ -635,7 +635,11 @@ fn push_linear(v: &mut Vec<TensorInfo>, name: &str, l: &Linear<'_>) {
     let (o, i) = (usize::from(l.outputs), usize::from(l.inputs));
     v.push(TensorInfo {
         name: format!("{name}.weight"),
-        dtype: if l.bits == 16 { "i16" } else { "i8" },
+        dtype: match l.bits {
+            16 => "i16",
+            4 => "i4",
+            _ => "i8",
+        },
         shape: vec![o, i],
         bytes: l.weight.len(),
     });

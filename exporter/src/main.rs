@@ -3,7 +3,7 @@
 //! ```text
 //! interaug demo [--model DIR] [--out DIR] [--template NAME] [--scales X,Y] [--seed N]
 //! interaug float <model-dir> --task generate|retarget|adapt --template NAME [--seed N] [--scale X]
-//! interaug export <model-dir> -o <blob> [--traces FILE] [--int16 PREFIX,...]
+//! interaug export <model-dir> -o <blob> [--traces FILE] [--int16 PREFIX,... | --profile small-flash]
 //! interaug inspect <blob> [--json]
 //! interaug run <blob> --task T --template NAME [--seed N | --latents F] [--scale X | --scales F] [--motion-b F] [--out F] [--csv F] [--npy DIR] [--c3d F] [--bvh DIR]
 //! interaug verify <blob> --traces <traces.safetensors> [--json]
@@ -127,7 +127,7 @@ enum Command {
     },
     /// Calibrate, fold and quantize a model folder into a blob.
     #[command(
-        after_help = "Examples:\n  interaug export fixtures/cmu25-small -o target/cmu25-small.postcard\n  interaug export fixtures/cmu25-paper -o target/paper-int8.postcard --int16 none"
+        after_help = "Examples:\n  interaug export fixtures/cmu25-small -o target/cmu25-small.postcard\n  interaug export fixtures/cmu25-paper -o target/paper-int8.postcard --int16 none\n  interaug export fixtures/cmu25-paper -o target/paper-small.postcard --profile small-flash"
     )]
     Export {
         /// A model folder (config.json, weights.safetensors, templates.safetensors).
@@ -147,6 +147,12 @@ enum Command {
         /// cases (against the float path) with 20 % headroom.
         #[arg(long, value_delimiter = ',')]
         int16: Vec<String>,
+        /// `default` (the int16 policy above, int8 elsewhere) or
+        /// `small-flash`: a smaller blob (docs/QUANT.md; `cmu25-paper` in
+        /// ≤ 660 KB) with packed int4 weights in the recurrent gates, held
+        /// to looser bounds (E_r ≤ 1 mm, max ≤ 5 mm); not with --int16.
+        #[arg(long, value_enum, default_value_t = ProfileArg::Default)]
+        profile: ProfileArg,
     },
     /// Run one task of the fixed-point runtime (on the host) from a blob.
     #[command(
@@ -359,6 +365,15 @@ enum AugmentCommand {
     },
 }
 
+/// `export --profile`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum ProfileArg {
+    /// The int16 policy of `--int16` (automatic by default), int8 elsewhere.
+    Default,
+    /// `quant::Policy::small_flash`: int4 recurrent gates, int8 heads.
+    SmallFlash,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum TaskArg {
     Generate,
@@ -456,7 +471,8 @@ fn run(cli: Cli) -> Result<(), Error> {
             out,
             traces,
             int16,
-        } => export(&model_dir, &out, traces.as_deref(), &int16),
+            profile,
+        } => export(&model_dir, &out, traces.as_deref(), &int16, profile),
         Command::Inspect { blob, json } => inspect(&blob, json),
         Command::Run {
             blob,
@@ -785,17 +801,35 @@ fn file_name(p: &Path) -> String {
     )
 }
 
-fn export(dir: &Path, out: &Path, traces: Option<&Path>, int16: &[String]) -> Result<(), Error> {
+fn export(
+    dir: &Path,
+    out: &Path,
+    traces: Option<&Path>,
+    int16: &[String],
+    profile: ProfileArg,
+) -> Result<(), Error> {
     use interaug_exporter::export::{self, Int16};
     use interaug_exporter::files::{Calibration, CALIBRATION_FILE};
     use interaug_exporter::quant;
+    if profile == ProfileArg::SmallFlash && !int16.is_empty() {
+        return Err(Error::BadInput {
+            what: "--int16",
+            expected:
+                "no --int16 with --profile small-flash (the profile sets every layer's width)"
+                    .into(),
+            found: int16.join(","),
+        });
+    }
     let traces_path = traces.map_or_else(|| dir.join(CALIBRATION_FILE), |p| p.to_owned());
     let mut inputs = interaug_exporter::files::model_files(dir);
     inputs.push(("--traces".to_owned(), traces_path.clone()));
     safe_write::check_paths(&inputs, &[("-o".to_owned(), out.to_owned())])?;
     let model = ModelDir::load(dir)?;
     let traces = Calibration::load(&traces_path, &model.config, &model.templates)?;
-    let policy = Int16::from_args(int16);
+    let policy = match profile {
+        ProfileArg::Default => Int16::from_args(int16),
+        ProfileArg::SmallFlash => Int16::Fixed(quant::Policy::small_flash()),
+    };
     let e = export::export(
         &model,
         &traces,
@@ -832,6 +866,38 @@ fn export(dir: &Path, out: &Path, traces: Option<&Path>, int16: &[String]) -> Re
         s.workspace_i16(),
         s.workspace_i32()
     );
+    if profile == ProfileArg::SmallFlash {
+        // The profile's bounds on the calibration cases (runtime against the
+        // float path on the same inputs), as the automatic policy checks its own.
+        let reference = traces.float_traces(&model)?;
+        let m = interaug_exporter::host::load(&e.blob, out)?;
+        let w = interaug_exporter::host::verify(&m, &model, &reference)?.worst;
+        eprintln!(
+            "small-flash on the calibration cases: worst E_r {:.4} mm, max {:.4} mm, ΔE_b {:.4} mm, ΔJPD {:.4} mm, B_s {:.2e}",
+            w.e_r_mm, w.max_err_mm, w.delta_e_b_mm, w.delta_jpd_mm, w.b_s_max_abs
+        );
+        let missed = quant::SMALL_FLASH_BOUNDS.missed(&w);
+        if !missed.is_empty() {
+            eprintln!(
+                "warning: the small-flash bounds are not met on the calibration cases: {}",
+                missed.join(", ")
+            );
+        }
+        say!(
+            "profile small-flash: int4 layers {}; check it with `interaug verify {} --traces ... --max-e-r {} --max-err {}`",
+            quant::SMALL_FLASH_INT4.join(", "),
+            out.display(),
+            quant::SMALL_FLASH_BOUNDS.e_r_mm,
+            quant::SMALL_FLASH_BOUNDS.max_err_mm
+        );
+        if e.blob.len() > quant::SMALL_FLASH_BYTES {
+            eprintln!(
+                "warning: the blob is {} bytes, above the profile's {} (660 KB) for cmu25-paper",
+                e.blob.len(),
+                quant::SMALL_FLASH_BYTES
+            );
+        }
+    }
     Ok(())
 }
 

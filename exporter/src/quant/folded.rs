@@ -211,6 +211,54 @@ pub struct BlockRanges {
     pub out: Range,
 }
 
+/// The running second moment `Σ x xᵀ` of a layer's input rows (`[d, d]`,
+/// row-major; only what [`Moment::see_rows`] saw).
+#[derive(Clone, Debug, Default)]
+pub struct Moment {
+    /// The input width `d`.
+    pub d: usize,
+    /// `Σ x xᵀ`, `[d · d]` (empty until the first row).
+    pub sum: Vec<f64>,
+}
+
+impl Moment {
+    /// Adds `x xᵀ` of each of the `rows` rows of `x` (`[rows, d]`).
+    pub fn see_rows(&mut self, x: &[f64], rows: usize) {
+        let d = x.len() / rows.max(1);
+        if d == 0 {
+            return;
+        }
+        if self.sum.len() != d * d {
+            self.d = d;
+            self.sum = vec![0.0; d * d];
+        }
+        for xr in x.chunks_exact(d).take(rows) {
+            for (i, &a) in xr.iter().enumerate() {
+                if a == 0.0 {
+                    continue;
+                }
+                let row = &mut self.sum[i * d..(i + 1) * d];
+                for (s, &b) in row.iter_mut().zip(xr) {
+                    *s += a * b;
+                }
+            }
+        }
+    }
+}
+
+/// The second moments of the inputs of a G-GRU's large layers: `G = A·H`
+/// (the `h_*` gates), the updated `H` (`head.0`) and `head.0`'s output
+/// (`head.1`).
+#[derive(Clone, Debug, Default)]
+pub struct GGruMoments {
+    /// `A·H`.
+    pub g: Moment,
+    /// `H` after the update.
+    pub h: Moment,
+    /// `relu(head.0)`.
+    pub a: Moment,
+}
+
 /// Every range calibration records.
 #[derive(Clone, Debug, Default)]
 pub struct Ranges {
@@ -224,6 +272,10 @@ pub struct Ranges {
     pub ggru: [GGruRanges; 2],
     /// The encoder blocks.
     pub blocks: Vec<BlockRanges>,
+    /// The G-GRUs' input second moments, recorded only when present
+    /// (`Some`) at the start of calibration: what the error-feedback
+    /// rounding of int4 layers needs (`quant::quantize_linear_with`).
+    pub moments: Option<Box<[GGruMoments; 2]>>,
 }
 
 /// The folded model in `f64`.
@@ -348,6 +400,9 @@ impl Folded {
         for t in 0..frames {
             let ah = adj(&g.adjacency, j, &h, d);
             rg.g.see(&ah);
+            if let Some(m) = r.moments.as_deref_mut() {
+                m[k].g.see_rows(&ah, j);
+            }
             let xr = g.x[0].apply(&x, j);
             let xu = g.x[1].apply(&x, j);
             let xc = g.x[2].apply(&x, j);
@@ -370,6 +425,10 @@ impl Folded {
             let mut a = g.head[0].apply(&h, j);
             relu(&mut a);
             rg.head[0].see(&a);
+            if let Some(m) = r.moments.as_deref_mut() {
+                m[k].h.see_rows(&h, j);
+                m[k].a.see_rows(&a, j);
+            }
             let mut b = g.head[1].apply(&a, j);
             relu(&mut b);
             rg.head[1].see(&b);

@@ -23,19 +23,19 @@ use std::fmt::Write as _;
 
 use interaug_runtime::fixed::Requant;
 use interaug_runtime::format::{self, ConfigRecord, Sizes, GATE_FRAC, H_FRAC};
-use interaug_runtime::kernels::pack_i8_row;
+use interaug_runtime::kernels::{i4_row_bytes, pack_i4_row, pack_i8_row, I4_MAX};
 
 use crate::error::{Error, Result};
 use crate::files::{Calibration, ModelDir};
 use crate::float::Task;
-use folded::{Dense, Folded, Ranges};
+use folded::{Dense, Folded, GGruMoments, Moment, Ranges};
 
 /// A quantized linear layer, owned, with its statistics.
 #[derive(Clone, Debug)]
 pub struct QLinear {
     /// Its name (`ggru1.h_r`, ...).
     pub name: String,
-    /// 8 or 16.
+    /// 4, 8 or 16.
     pub bits: u8,
     /// Output channels.
     pub outputs: usize,
@@ -100,9 +100,34 @@ pub fn quantize_linear(
     bits: u8,
     range: f64,
 ) -> Result<QLinear> {
-    let qmax = if bits == 16 { 32767.0 } else { 127.0 };
+    quantize_linear_with(name, d, in_fracs, out_frac, bits, range, None)
+}
+
+/// [`quantize_linear`]; an int4 layer given the second moment of its
+/// inputs (`Σ x xᵀ` from calibration) is rounded with error feedback
+/// ([`ErrorFeedback`]) instead of to nearest.
+pub fn quantize_linear_with(
+    name: &str,
+    d: &Dense,
+    in_fracs: &[u8],
+    out_frac: u8,
+    bits: u8,
+    range: f64,
+    moment: Option<&Moment>,
+) -> Result<QLinear> {
+    let feedback = match moment {
+        Some(m) if bits == 4 && m.d == d.inputs && m.d == in_fracs.len() => {
+            ErrorFeedback::new(m, in_fracs)
+        }
+        _ => None,
+    };
+    let qmax = match bits {
+        16 => 32767.0,
+        4 => f64::from(I4_MAX),
+        _ => 127.0,
+    };
     let (n_out, n_in) = (d.outputs, d.inputs);
-    let mut weight = Vec::with_capacity(n_out * n_in * usize::from(bits / 8));
+    let mut weight = Vec::with_capacity(format::weight_bytes(bits, n_out, n_in));
     let mut bias = Vec::with_capacity(4 * n_out);
     let mut requant = Vec::with_capacity(5 * n_out);
     let (mut smin, mut smax) = (f64::INFINITY, 0.0f64);
@@ -115,12 +140,19 @@ pub fn quantize_linear(
             .map(|(&w, &f)| w * pow2(-i32::from(f)))
             .collect();
         let vmax = v.iter().fold(0.0f64, |m, &x| m.max(x.abs()));
+        // int4: the clipped range of least squared error (a coarse step
+        // costs more than clipping the few largest weights).
+        let vclip = if bits == 4 { clip_i4(&v, vmax) } else { vmax };
         // The bias must fit i32 in accumulator units: coarsen s if needed.
-        let s = (vmax / qmax).max(d.b[o].abs() / pow2(30));
+        let s = (vclip / qmax).max(d.b[o].abs() / pow2(30));
         let s = if s > 0.0 { s } else { pow2(-24) };
         let mut row_i8 = Vec::with_capacity(n_in);
+        let rounded = feedback.as_ref().map(|f| f.round(&v, s, qmax));
         for (i, &vi) in v.iter().enumerate() {
-            let q = (vi / s).round().clamp(-qmax, qmax);
+            let q = match &rounded {
+                Some(r) => r[i],
+                None => (vi / s).round().clamp(-qmax, qmax),
+            };
             if bits == 16 {
                 weight.extend_from_slice(&(q as i16).to_le_bytes());
             } else {
@@ -132,7 +164,14 @@ pub fn quantize_linear(
             sum_sq += err * err;
             max_w = max_w.max(row[i].abs());
         }
-        if bits != 16 {
+        if bits == 4 {
+            // Two weights per byte, low nibble first (runtime/FORMAT.md).
+            let mut packed = vec![0u8; i4_row_bytes(n_in)];
+            if !pack_i4_row(&row_i8, &mut packed) {
+                return Err(internal("an int4 weight outside -8 ..= 7"));
+            }
+            weight.extend_from_slice(&packed);
+        } else if bits != 16 {
             // The blob's packed group order (runtime/FORMAT.md, "Weights").
             let mut packed = vec![0u8; n_in];
             pack_i8_row(&row_i8, &mut packed);
@@ -173,6 +212,136 @@ pub fn quantize_linear(
         max_w,
         range,
     })
+}
+
+/// Rounding with error feedback for int4 rows (GPTQ, Frantar et al. 2022,
+/// one row at a time with a fixed scale): each weight in turn is rounded,
+/// and its error, weighted by the inverse of the inputs' second moment
+/// `H = Σ x xᵀ` (in the layer's integer input units, damped by 1 % of its
+/// mean diagonal), is moved onto the weights not yet rounded, which
+/// minimises the layer's output error `‖x (Ŵ − W)ᵀ‖²` over the
+/// calibration inputs greedily rather than each weight's own error.
+pub struct ErrorFeedback {
+    d: usize,
+    /// The upper Cholesky factor `U` of `H⁻¹` (`H⁻¹ = Uᵀ U`), row-major.
+    u: Vec<f64>,
+}
+
+impl ErrorFeedback {
+    /// From the second moment `m` of inputs with `in_fracs` fraction bits;
+    /// `None` if it is not positive definite even damped (never for a
+    /// damped moment with a positive diagonal).
+    pub fn new(m: &Moment, in_fracs: &[u8]) -> Option<Self> {
+        let d = m.d;
+        let scale: Vec<f64> = in_fracs.iter().map(|&f| pow2(i32::from(f))).collect();
+        let mut h: Vec<f64> = (0..d * d)
+            .map(|k| m.sum[k] * scale[k / d] * scale[k % d])
+            .collect();
+        let mean = (0..d).map(|i| h[i * d + i]).sum::<f64>() / d.max(1) as f64;
+        let damp = 0.01 * if mean > 0.0 { mean } else { 1.0 };
+        for i in 0..d {
+            // An input that never moved: its weight is free, any value does.
+            if h[i * d + i] <= 0.0 {
+                h[i * d + i] = 1.0;
+            }
+            h[i * d + i] += damp;
+        }
+        let l = cholesky(&h, d)?;
+        // H⁻¹ = L⁻ᵀ L⁻¹, from L⁻¹ by forward substitution.
+        let mut li = vec![0.0; d * d];
+        for c in 0..d {
+            for r in c..d {
+                let mut v = if r == c { 1.0 } else { 0.0 };
+                for k in c..r {
+                    v -= l[r * d + k] * li[k * d + c];
+                }
+                li[r * d + c] = v / l[r * d + r];
+            }
+        }
+        let mut hinv = vec![0.0; d * d];
+        for i in 0..d {
+            for j in i..d {
+                let v: f64 = (j..d).map(|k| li[k * d + i] * li[k * d + j]).sum();
+                hinv[i * d + j] = v;
+                hinv[j * d + i] = v;
+            }
+        }
+        let lh = cholesky(&hinv, d)?;
+        let mut u = vec![0.0; d * d];
+        for i in 0..d {
+            for j in i..d {
+                u[i * d + j] = lh[j * d + i];
+            }
+        }
+        Some(Self { d, u })
+    }
+
+    /// The rounded row (integers in `-qmax ..= qmax`) of `v` at step `s`.
+    pub fn round(&self, v: &[f64], s: f64, qmax: f64) -> Vec<f64> {
+        let d = self.d.min(v.len());
+        let mut w = v.to_vec();
+        let mut q = vec![0.0; v.len()];
+        for i in 0..d {
+            q[i] = (w[i] / s).round().clamp(-qmax, qmax);
+            let row = &self.u[i * self.d..i * self.d + d];
+            let e = (w[i] - q[i] * s) / row[i];
+            for (wj, &uij) in w[i + 1..d].iter_mut().zip(&row[i + 1..]) {
+                *wj -= e * uij;
+            }
+        }
+        for (qi, &wi) in q.iter_mut().zip(&w).skip(d) {
+            *qi = (wi / s).round().clamp(-qmax, qmax);
+        }
+        q
+    }
+}
+
+/// The lower Cholesky factor of the symmetric `[d, d]` matrix `a`, or
+/// `None` if it is not positive definite.
+fn cholesky(a: &[f64], d: usize) -> Option<Vec<f64>> {
+    let mut l = vec![0.0; d * d];
+    for i in 0..d {
+        for j in 0..=i {
+            let s: f64 = (0..j).map(|k| l[i * d + k] * l[j * d + k]).sum();
+            if i == j {
+                let v = a[i * d + i] - s;
+                if v <= 0.0 || !v.is_finite() {
+                    return None;
+                }
+                l[i * d + i] = v.sqrt();
+            } else {
+                l[i * d + j] = (a[i * d + j] - s) / l[j * d + j];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// The clipping range of an `int4` row `v` (largest `|v|` = `vmax`): of
+/// `vmax · (1 − k/40)`, `k = 0 … 20`, the one whose per-row step
+/// `range / 7` gives the least squared rounding error (round to nearest,
+/// clamp to `-7 ..= 7`); ties keep the larger range.
+fn clip_i4(v: &[f64], vmax: f64) -> f64 {
+    let qmax = f64::from(I4_MAX);
+    let mut best = (f64::INFINITY, vmax);
+    for k in 0..=20 {
+        let range = vmax * (1.0 - f64::from(k) / 40.0);
+        if range <= 0.0 {
+            break;
+        }
+        let s = range / qmax;
+        let err: f64 = v
+            .iter()
+            .map(|&x| {
+                let q = (x / s).round().clamp(-qmax, qmax);
+                (q * s - x).powi(2)
+            })
+            .sum();
+        if err < best.0 {
+            best = (err, range);
+        }
+    }
+    best.1
 }
 
 /// An adjacency quantized to `i16` with the finest format that holds it.
@@ -327,12 +496,15 @@ pub struct Quantized {
     pub ranges: Ranges,
 }
 
-/// Which layers keep 16-bit weights: every layer whose name starts with one
-/// of these prefixes.
+/// Which layers keep 16-bit weights (every layer whose name starts with one
+/// of the `int16` prefixes) and which take packed 4-bit weights (the
+/// `int4` prefixes, among the others); the rest are int8.
 #[derive(Clone, Debug, Default)]
 pub struct Policy {
     /// Name prefixes (`ggru1.h`, `ggru2.head`, ...).
     pub int16: Vec<String>,
+    /// Name prefixes of the int4 layers (`int16` wins where both match).
+    pub int4: Vec<String>,
 }
 
 /// The layers `export` keeps at 16 bits unless told otherwise: the whole
@@ -355,17 +527,31 @@ impl Policy {
     pub fn default_int16() -> Self {
         Self {
             int16: DEFAULT_INT16.iter().map(|s| (*s).to_owned()).collect(),
+            int4: Vec::new(),
         }
     }
 
     /// Every layer int8.
     pub fn all_int8() -> Self {
-        Self { int16: Vec::new() }
+        Self::default()
     }
 
-    fn bits(&self, name: &str) -> u8 {
+    /// The `small-flash` profile: [`DEFAULT_INT16`] at 16 bits,
+    /// [`SMALL_FLASH_INT4`] at 4, the rest (`ggru1.head.0/1` among them)
+    /// at 8.
+    pub fn small_flash() -> Self {
+        Self {
+            int16: DEFAULT_INT16.iter().map(|s| (*s).to_owned()).collect(),
+            int4: SMALL_FLASH_INT4.iter().map(|s| (*s).to_owned()).collect(),
+        }
+    }
+
+    /// The weight width of layer `name` under this policy.
+    pub fn bits(&self, name: &str) -> u8 {
         if self.int16.iter().any(|p| name.starts_with(p.as_str())) {
             16
+        } else if self.int4.iter().any(|p| name.starts_with(p.as_str())) {
+            4
         } else {
             8
         }
@@ -384,11 +570,26 @@ pub fn calibrate(
     model: &ModelDir,
     folded: &Folded,
     traces: &Calibration,
+    progress: impl FnMut(usize, usize),
+) -> Ranges {
+    calibrate_with(model, folded, traces, false, progress)
+}
+
+/// [`calibrate`], also recording the G-GRUs' input second moments
+/// ([`Ranges::moments`]) if `moments` (what int4 layers are rounded with).
+pub fn calibrate_with(
+    model: &ModelDir,
+    folded: &Folded,
+    traces: &Calibration,
+    moments: bool,
     mut progress: impl FnMut(usize, usize),
 ) -> Ranges {
     let config = &model.config;
     let j = config.joints;
     let mut r = Ranges::default();
+    if moments {
+        r.moments = Some(Box::new([GGruMoments::default(), GGruMoments::default()]));
+    }
     for t in model.templates.iter() {
         r.pos.see(&f64s(t.q_a.data()));
         r.pos.see(&f64s(t.q_b.data()));
@@ -541,6 +742,7 @@ pub fn quantize(
         let g = &folded.ggru[k];
         let rg = &ranges.ggru[k];
         let prefix = format!("ggru{}", k + 1);
+        let moments = ranges.moments.as_deref().map(|m| &m[k]);
         let cond_frac = if k == 0 {
             cond_frac_for(rg.cond.0)
         } else {
@@ -567,34 +769,37 @@ pub fn quantize(
                 rg.gates.0,
             )?);
             let name = format!("{prefix}.h_{gate}");
-            h.push(quantize_linear(
+            h.push(quantize_linear_with(
                 &name,
                 &g.h[i],
                 &vec![g_frac; g.h[i].inputs],
                 GATE_FRAC,
                 policy.bits(&name),
                 rg.gates.0,
+                moments.map(|m| &m.g),
             )?);
         }
         let f1 = frac_for(rg.head[0].0);
         let f2 = frac_for(rg.head[1].0);
         let d = config.hidden;
         let head = [
-            quantize_linear(
+            quantize_linear_with(
                 &format!("{prefix}.head.0"),
                 &g.head[0],
                 &vec![H_FRAC; d],
                 f1,
                 policy.bits(&format!("{prefix}.head.0")),
                 rg.head[0].0,
+                moments.map(|m| &m.h),
             )?,
-            quantize_linear(
+            quantize_linear_with(
                 &format!("{prefix}.head.1"),
                 &g.head[1],
                 &vec![f1; d],
                 f2,
                 policy.bits(&format!("{prefix}.head.1")),
                 rg.head[1].0,
+                moments.map(|m| &m.a),
             )?,
             quantize_linear(
                 &format!("{prefix}.head.2"),
@@ -912,6 +1117,26 @@ pub const BOUNDS: Bounds = Bounds {
     delta_jpd_mm: 0.5,
     b_s_max_abs: 0.001,
 };
+
+/// The bounds of the `small-flash` profile ([`Policy::small_flash`]):
+/// `E_r` ≤ 1 mm and max joint error ≤ 5 mm; `ΔE_b`, `ΔJPD` and `B_s` are
+/// reported, not bounded (infinite here).
+pub const SMALL_FLASH_BOUNDS: Bounds = Bounds {
+    e_r_mm: 1.0,
+    max_err_mm: 5.0,
+    delta_e_b_mm: f64::INFINITY,
+    delta_jpd_mm: f64::INFINITY,
+    b_s_max_abs: f64::INFINITY,
+};
+
+/// The flash the `small-flash` profile's `cmu25-paper` blob must fit:
+/// 660 KB (660 · 1024 bytes), so that blob and runtime code leave at least
+/// 256 KB of a 1 MB part to the application.
+pub const SMALL_FLASH_BYTES: usize = 660 * 1024;
+
+/// The layers the `small-flash` profile stores as packed int4 (name
+/// prefixes), chosen by the sensitivity search of `docs/QUANT.md`.
+pub const SMALL_FLASH_INT4: [&str; 4] = ["ggru1.h_", "ggru2.h_", "ggru2.head.0", "ggru2.head.1"];
 
 /// The share of each bound the automatic policy aims for (headroom for
 /// inputs beyond the traces).

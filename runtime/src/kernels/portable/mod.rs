@@ -135,7 +135,7 @@ pub const fn i4_row_bytes(d_in: usize) -> usize {
 #[inline]
 pub fn i4_at(packed: &[u8], k: usize) -> i16 {
     match packed.get(k / 2) {
-        Some(&b) if k % 2 == 0 => i16::from(((b << 4) as i8) >> 4),
+        Some(&b) if k.is_multiple_of(2) => i16::from(((b << 4) as i8) >> 4),
         Some(&b) => i16::from((b as i8) >> 4),
         None => 0,
     }
