@@ -13,6 +13,7 @@
 //! | resealed flips in values | flips with the CRC rewritten, inside byte strings | exactly predicted: `Ok` for weights, biases, adjacencies, BN1 and positions; `BadRequant` for a multiplier's top bits; `BadParent`, `BadSize { Stride / ContactPair }`; `Malformed` or `BadSize { Templates }` for names |
 //! | resealed flips in structure | three bits of every byte outside the byte strings (varints, sizes, formats) | an error, or a model that differs only in a fixed-point format field |
 //! | targeted edits | magic, versions, capacities, each shape, length, size and format check | the exact variant with its `Where` and numbers |
+//! | int4 layers | `bits = 4` layers with even and odd widths; other widths, int4 weights a byte short or long, int4 and int8 widths swapped, cuts inside the int4 weights | `Ok`; `BadWeightBits`, `WrongLength`, `Truncated`, `Malformed { Tensors }` |
 //!
 //! A failed `from_blob` cannot damage the blob it was given: it takes
 //! `&[u8]`, an immutable borrow, so the type system guarantees the bytes
@@ -33,7 +34,7 @@ use interaug_runtime::format::{
     MAX_TEMPLATES,
 };
 use interaug_runtime::sampler::{mix, GAMMA};
-use interaug_runtime::Model;
+use interaug_runtime::{kernels, Model};
 use interaug_tests::model_dirs;
 
 /// Calibration cases used for these blobs. The structure of a blob (what
@@ -1391,6 +1392,157 @@ fn inconsistent_records_give_the_specific_error() {
         );
 
         r.finish(&f.name, "inconsistent records");
+    }
+}
+
+/// `i4` weights of a layer in the packed layout (`runtime/FORMAT.md`,
+/// `bits = 4`): the layer's `i8` weights, each divided by 16 (rounded
+/// down), so every nibble value occurs.
+fn as_int4(l: &Linear<'_>) -> Vec<u8> {
+    let (o, i) = (usize::from(l.outputs), usize::from(l.inputs));
+    let rb = kernels::i4_row_bytes(i);
+    let mut out = vec![0u8; o * rb];
+    for r in 0..o {
+        let nat: Vec<i8> = (0..i)
+            .map(|k| match l.bits {
+                16 => (format::read_i16(l.weight, r * i + k) >> 12) as i8,
+                _ => (l.weight[r * i + kernels::packed_index(k, i)] as i8) >> 4,
+            })
+            .collect();
+        assert!(kernels::pack_i4_row(&nat, &mut out[r * rb..(r + 1) * rb]));
+    }
+    out
+}
+
+/// The `bits = 4` layout through the loader: an int4 layer with an even
+/// (`h_r`) and an odd (`ggru2.x_r`, `d_c + 9` inputs) row width loads, and
+/// each damage to it gives its own error: a width other than 4, 8 or 16,
+/// the int4 weights one byte short or long (truncated), an int4 layer
+/// declared int8 or an int8 one declared int4, and the blob cut or
+/// resealed inside the int4 weights.
+#[test]
+fn int4_layers_are_checked() {
+    for f in fixtures() {
+        let (config, tensors) = format::parse(&f.blob).unwrap();
+        let at = |module, layer| Where { module, layer };
+        let mut r = Report::default();
+        let mut case = |what: &str, blob: &[u8], want: Result<(), Error>| {
+            r.expect(|| what.to_owned(), verdict(blob), want);
+        };
+        let h_r = as_int4(&tensors.ggru1.h[0]);
+        let x_r = as_int4(&tensors.ggru2.x[0]);
+        let mut t = tensors.clone();
+        (t.ggru1.h[0].bits, t.ggru1.h[0].weight) = (4, &h_r);
+        (t.ggru2.x[0].bits, t.ggru2.x[0].weight) = (4, &x_r);
+        let good = write(&config, &t);
+        case("int4 h_r and x_r", &good, Ok(()));
+        let (o, i) = (config.hidden as u32, u32::from(config.condition) + 9);
+        assert_eq!(i % 2, 1, "{}: ggru2.x_r should have an odd width", f.name);
+        assert_eq!(x_r.len() as u32, o * i.div_ceil(2));
+        assert_eq!(2 * h_r.len(), tensors.ggru1.h[0].weight.len());
+
+        for bits in [0u8, 1, 2, 3, 5, 6, 7, 9, 12, 32, 255] {
+            let mut tb = t.clone();
+            tb.ggru1.h[0].bits = bits;
+            case(
+                &format!("bits {bits}"),
+                &write(&config, &tb),
+                Err(Error::BadWeightBits {
+                    at: at(Module::Ggru1, 4),
+                    bits,
+                }),
+            );
+        }
+        for (what, cut) in [
+            ("one byte short", 1usize),
+            ("one row short", x_r.len() / 256),
+        ] {
+            let mut tb = t.clone();
+            tb.ggru2.x[0].weight = &x_r[..x_r.len() - cut];
+            case(
+                &format!("odd-width int4 weights {what}"),
+                &write(&config, &tb),
+                Err(Error::WrongLength {
+                    at: at(Module::Ggru2, 1),
+                    expected: x_r.len() as u32,
+                    got: (x_r.len() - cut) as u32,
+                }),
+            );
+        }
+        let mut tb = t.clone();
+        tb.ggru1.h[0].weight = &h_r[..h_r.len() - 1];
+        case(
+            "int4 weights one byte short",
+            &write(&config, &tb),
+            Err(Error::WrongLength {
+                at: at(Module::Ggru1, 4),
+                expected: h_r.len() as u32,
+                got: h_r.len() as u32 - 1,
+            }),
+        );
+        let mut longer = h_r.clone();
+        longer.push(0);
+        let mut tb = t.clone();
+        tb.ggru1.h[0].weight = &longer;
+        case(
+            "int4 weights one byte long",
+            &write(&config, &tb),
+            Err(Error::WrongLength {
+                at: at(Module::Ggru1, 4),
+                expected: h_r.len() as u32,
+                got: h_r.len() as u32 + 1,
+            }),
+        );
+        let mut tb = t.clone();
+        tb.ggru1.h[0].bits = 8;
+        case(
+            "int4 layer declared int8",
+            &write(&config, &tb),
+            Err(Error::WrongLength {
+                at: at(Module::Ggru1, 4),
+                expected: 2 * h_r.len() as u32,
+                got: h_r.len() as u32,
+            }),
+        );
+        let mut tb = t.clone();
+        tb.ggru1.h[1].bits = 4;
+        case(
+            "int8 layer declared int4",
+            &write(&config, &tb),
+            Err(Error::WrongLength {
+                at: at(Module::Ggru1, 5),
+                expected: h_r.len() as u32,
+                got: 2 * h_r.len() as u32,
+            }),
+        );
+        // The blob cut inside the int4 weights: plain, and resealed.
+        let start = good
+            .windows(64)
+            .position(|w| w == &h_r[..64])
+            .expect("the int4 weights are in the blob");
+        for cut in [
+            start,
+            start + 1,
+            start + h_r.len() / 2,
+            start + h_r.len() - 1,
+        ] {
+            case(
+                &format!("cut at {cut} (int4 weights from {start})"),
+                &good[..cut],
+                Err(Error::Truncated {
+                    needed: good.len() as u32,
+                    got: cut as u32,
+                }),
+            );
+            case(
+                &format!("cut at {cut}, resealed"),
+                &reseal(good[..cut].to_vec()),
+                Err(Error::Malformed {
+                    section: Section::Tensors,
+                }),
+            );
+        }
+        r.finish(&f.name, "int4 layers");
     }
 }
 
