@@ -146,7 +146,7 @@ pub(crate) mod tests {
     use crate::kernels::pack_i8_row;
     use crate::kernels::packed_index;
     use crate::kernels::parts::QUAD;
-    use crate::kernels::portable::linear::{paired, paired16, quad};
+    use crate::kernels::portable::linear::{paired, paired16, paired_i4, quad};
     use crate::kernels::{OUT_BLOCK, SMALL_INPUTS};
     use std::vec;
     use std::vec::Vec;
@@ -375,13 +375,25 @@ pub(crate) mod tests {
     /// output for odd counts.
     #[test]
     fn paired_path_vs_model() {
-        let mut rng = Rng(32);
+        paired_vs_model(32, 8);
+    }
+
+    /// [`paired_path_vs_model`] with packed `i4` rows (`paired_i4`,
+    /// [`kernels::parts::unpack_i4_rows2`]).
+    #[test]
+    pub(crate) fn paired_int4_path_vs_model() {
+        paired_vs_model(35, 4);
+    }
+
+    fn paired_vs_model(seed: u64, bits: u8) {
+        let paired = if bits == 4 { paired_i4 } else { paired };
+        let mut rng = Rng(seed);
         for case in 0..150 {
             let rows = 1 + rng.below(40) as usize;
             let d_in = 4 * (1 + rng.below(64) as usize);
             let d_out = 1 + rng.below(20) as usize;
             let relu = rng.below(2) == 0;
-            let l = Layer::random(&mut rng, 8, d_out, d_in);
+            let l = Layer::random(&mut rng, bits, d_out, d_in);
             let x: Vec<i16> = (0..rows * d_in).map(|_| rng.i16()).collect();
             let o0 = rng.below(d_out as u64) as usize;
             let n = d_out - o0;

@@ -15,9 +15,10 @@ use super::{
     block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w8_i32,
     dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16,
     dot_w8, i4_at, i4_row_bytes, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows,
-    requant_block, requant_quads, requantize_i32, split_w16, unpack_i4_row, unpack_i8_row,
-    unpack_i8_rows2, BlockRequant, FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK,
-    MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
+    requant_block, requant_quads, requantize_i32, split_w16, unpack_i4_row, unpack_i4_rows2,
+    unpack_i8_row, unpack_i8_rows2, BlockRequant, FastRequant, QuadRequant, SplitBlock,
+    WideRequant, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16,
+    SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -36,6 +37,9 @@ pub(crate) fn requantize(acc: i64, requant: Requant, relu: bool) -> i16 {
 /// (natural order, `i16`). Returns how many were written (fewer only if
 /// the record is shorter than its shape says, which the loader rules out).
 fn widen(l: &Linear<'_>, o: usize, k0: usize, w: &mut [i16]) -> usize {
+    if l.bits == 4 {
+        return widen_i4(l, o, k0, w);
+    }
     let d_in = usize::from(l.inputs);
     let n = w.len().min(d_in.saturating_sub(k0));
     let w = &mut w[..n];
@@ -44,18 +48,6 @@ fn widen(l: &Linear<'_>, o: usize, k0: usize, w: &mut [i16]) -> usize {
         match l.weight.get(at..at + 2 * n) {
             Some(bytes) => decode_i16_row(bytes, w),
             None => return 0,
-        }
-    } else if l.bits == 4 {
-        let rb = i4_row_bytes(d_in);
-        let Some(row) = l.weight.get(o * rb..(o + 1) * rb) else {
-            return 0;
-        };
-        if k0 == 0 {
-            unpack_i4_row(row, w);
-        } else {
-            for (k, v) in w.iter_mut().enumerate() {
-                *v = i4_at(row, k0 + k);
-            }
         }
     } else {
         let Some(row) = l.weight.get(o * d_in..(o + 1) * d_in) else {
@@ -69,6 +61,27 @@ fn widen(l: &Linear<'_>, o: usize, k0: usize, w: &mut [i16]) -> usize {
                     .get(packed_index(k0 + k, d_in))
                     .map_or(0, |&b| i16::from(b as i8));
             }
+        }
+    }
+    n
+}
+
+/// [`widen`] of a packed `i4` row (`bits = 4`), out of line so that the
+/// `i8` and `i16` widening inlines as before.
+#[inline(never)]
+fn widen_i4(l: &Linear<'_>, o: usize, k0: usize, w: &mut [i16]) -> usize {
+    let d_in = usize::from(l.inputs);
+    let n = w.len().min(d_in.saturating_sub(k0));
+    let w = &mut w[..n];
+    let rb = i4_row_bytes(d_in);
+    let Some(row) = l.weight.get(o * rb..(o + 1) * rb) else {
+        return 0;
+    };
+    if k0 == 0 {
+        unpack_i4_row(row, w);
+    } else {
+        for (k, v) in w.iter_mut().enumerate() {
+            *v = i4_at(row, k0 + k);
         }
     }
     n
@@ -138,6 +151,10 @@ pub fn linear(
         }
         return;
     }
+    if l.bits == 4 {
+        linear_i4(l, x, rows, o0, end, relu, out, stride, scratch);
+        return;
+    }
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
     {
         if l.bits == 16 && split_w16() {
@@ -147,16 +164,12 @@ pub fn linear(
         }
         return;
     }
-    // i8 (or i4) rows of at most one chunk: the sums are exact in i32.
-    let narrow = (l.bits == 8 || l.bits == 4) && d_in <= I8_CHUNK;
-    // The shapes that read packed i8 bytes themselves (the target's fast
-    // paths) take only i8 layers: i4 rows are widened by `widen`, and
-    // only the dot products of the widened rows run on the target's code.
-    let packed8 = narrow && l.bits == 8;
+    // i8 rows of at most one chunk: the sums are exact in i32.
+    let narrow = l.bits == 8 && d_in <= I8_CHUNK;
     let mut o0_single = o0;
-    if packed8 && quad_rows() {
+    if narrow && quad_rows() {
         o0_single = quad(l, x, rows, o0, end, relu, out, stride);
-    } else if packed8 && PAIRED_ROWS && d_in.is_multiple_of(4) {
+    } else if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
         o0_single = paired(l, x, rows, o0, end, relu, out, stride, scratch);
     }
     if l.bits == 16 && PAIRED_ROWS {
@@ -201,6 +214,122 @@ pub fn linear(
             r0 += m;
         }
     }
+}
+
+/// [`linear`] of a packed `i4` layer (`bits = 4`), out of line so that the
+/// `i8` and `i16` paths compile as before. The same shapes as `i8` where
+/// they take widened rows: output-blocked tiles for few inputs, two rows
+/// per pass where the target has the two-row kernel ([`paired_i4`]), then
+/// row by row; the kernels that read packed `i8` bytes themselves (the
+/// fused pairs, the quads) are not used. Every weight is in `-8 ..= 7`,
+/// inside the `i8` sums' exactness bound.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn linear_i4(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
+    let d_in = usize::from(l.inputs);
+    if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in {
+        blocked(l, x, rows, o0, end, relu, out, stride, scratch, None);
+        return;
+    }
+    let narrow = d_in <= I8_CHUNK;
+    let mut o0_single = o0;
+    if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
+        o0_single = paired_i4(l, x, rows, o0, end, relu, out, stride, scratch);
+    }
+    let mut sums = [0i64; SUMS];
+    let mut sums32 = [0i32; SUMS];
+    let Some(w) = scratch.get_mut(..d_in) else {
+        return;
+    };
+    for o in o0_single..end {
+        if widen_i4(l, o, 0, w) < d_in {
+            return;
+        }
+        let (b, rq) = (l.bias(o), l.requant(o));
+        let mut r0 = 0;
+        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+            let m = (xs.len() / d_in).min(rows.saturating_sub(r0)).min(SUMS);
+            let at = r0 * stride + (o - o0);
+            if narrow {
+                let sums = &mut sums32[..m];
+                dot_rows_w8_i32(w, xs, sums);
+                requantize_into(sums, b, rq, relu, out, at, stride);
+            } else {
+                let sums = &mut sums[..m];
+                dot_rows_w8(w, xs, sums);
+                requantize_into(sums, b, rq, relu, out, at, stride);
+            }
+            r0 += m;
+        }
+    }
+}
+
+/// The two-rows-per-pass form of [`linear_i4`] ([`PAIRED_ROWS`]): as the
+/// unfused part of [`paired`], each pair widened portably into the two-row
+/// layout ([`unpack_i4_rows2`]) for the target's two-row dot product on
+/// widened rows ([`dot2_rows_w8_i32`]). Returns the first output it did
+/// not compute. `inputs` must be a multiple of four and at most
+/// [`I8_CHUNK`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn paired_i4(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    let rb = i4_row_bytes(d_in);
+    if l.bits != 4 {
+        return o0;
+    }
+    let Some(w2) = scratch.get_mut(..2 * d_in) else {
+        return o0;
+    };
+    let mut o = o0;
+    while o + 1 < end {
+        let (b0, b1) = (l.bias(o), l.bias(o + 1));
+        let (q0, q1) = (l.requant(o), l.requant(o + 1));
+        let (Some(r0), Some(r1)) = (
+            l.weight.get(o * rb..(o + 1) * rb),
+            l.weight.get((o + 1) * rb..(o + 2) * rb),
+        ) else {
+            return o;
+        };
+        if !unpack_i4_rows2(r0, r1, d_in, w2) {
+            return o;
+        }
+        let mut s0 = [0i32; SUMS];
+        let mut s1 = [0i32; SUMS];
+        let mut r = 0;
+        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
+            let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
+            let (t0, t1) = (&mut s0[..m], &mut s1[..m]);
+            if !dot2_rows_w8_i32(w2, xs, d_in, t0, t1) {
+                return o;
+            }
+            let at = r * stride + (o - o0);
+            requantize_into(t0, b0, q0, relu, out, at, stride);
+            requantize_into(t1, b1, q1, relu, out, at + 1, stride);
+            r += m;
+        }
+        o += 2;
+    }
+    o
 }
 
 /// The two-rows-per-pass form of the `i8` path of [`linear`]

@@ -270,6 +270,30 @@ pub fn requantize_i32(
 /// same integers either way.
 pub const PAIRED_ROWS: bool = <Fast as FastPaths>::PAIRED_ROWS;
 
+/// [`unpack_i8_rows2`] for two packed `i4` rows (`bits = 4`) of `d`
+/// weights each (`d / 2` bytes): the same interleaved layout, so that
+/// [`dot2_rows_w8_i32`] takes `i4` layers too. `d` must be a multiple of
+/// four, both rows hold `d / 2` bytes and `out` `2 · d` words; otherwise
+/// nothing is written and the result is `false`. Portable on every target.
+pub fn unpack_i4_rows2(row0: &[u8], row1: &[u8], d: usize, out: &mut [i16]) -> bool {
+    if !d.is_multiple_of(PACK_GROUP)
+        || row0.len() < d / 2
+        || row1.len() < d / 2
+        || out.len() < 2 * d
+    {
+        return false;
+    }
+    let (g0, _) = row0[..d / 2].as_chunks::<2>();
+    let (g1, _) = row1[..d / 2].as_chunks::<2>();
+    let (og, _) = out[..2 * d].as_chunks_mut::<{ 2 * PACK_GROUP }>();
+    for ((o, a), b) in og.iter_mut().zip(g0).zip(g1) {
+        let (lo, hi) = o.split_at_mut(PACK_GROUP);
+        unpack_i4_row(a, lo);
+        unpack_i4_row(b, hi);
+    }
+    true
+}
+
 /// Widens two packed `i8` rows of `d = min(row0.len(), row1.len())`
 /// weights into `out`, interleaved by groups of four: group `g` of row 0 at
 /// words `8g .. 8g + 4`, of row 1 at `8g + 4 .. 8g + 8`, each in natural
