@@ -146,7 +146,7 @@ pub(crate) mod tests {
     use crate::kernels::pack_i8_row;
     use crate::kernels::packed_index;
     use crate::kernels::parts::QUAD;
-    use crate::kernels::portable::linear::{paired, paired16, paired_i4, quad};
+    use crate::kernels::portable::linear::{paired, paired16, quad};
     use crate::kernels::{OUT_BLOCK, SMALL_INPUTS};
     use std::vec;
     use std::vec::Vec;
@@ -378,15 +378,7 @@ pub(crate) mod tests {
         paired_vs_model(32, 8);
     }
 
-    /// [`paired_path_vs_model`] with packed `i4` rows (`paired_i4`,
-    /// [`kernels::parts::unpack_i4_rows2`]).
-    #[test]
-    pub(crate) fn paired_int4_path_vs_model() {
-        paired_vs_model(35, 4);
-    }
-
     fn paired_vs_model(seed: u64, bits: u8) {
-        let paired = if bits == 4 { paired_i4 } else { paired };
         let mut rng = Rng(seed);
         for case in 0..150 {
             let rows = 1 + rng.below(40) as usize;

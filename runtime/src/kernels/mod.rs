@@ -102,15 +102,15 @@
 //! 0, never read). [`unpack_i4_row`] widens a row into the same `i16`
 //! scratch row as an `i8` one, and the layer then runs the `i8` dot
 //! products on it (`|w| ≤ 8`, inside their bound); [`pack_i4_row`] is the
-//! exporter's side. No target has an `i4` fast path of its own: the
-//! kernels that read packed `i8` bytes themselves (the fused pairs, the
-//! quads of rows) take only `bits = 8`; where layers run two rows per
-//! pass (Cortex-M4/M7), an `i4` pair is widened portably into the
-//! two-row layout (`parts::unpack_i4_rows2`) for the target's two-row dot
-//! product on widened rows, which gives the exact sums of any weights in
-//! the `i8` range. So an `i4` layer gives the same integers on every
-//! target. The `i4` path is its own out-of-line function inside
-//! [`linear`], so the `i8` and `i16` paths compile as they did without it.
+//! exporter's side. No target has an `i4` fast path, and no fast path
+//! reads `i4` bytes: [`linear`] rewrites four rows of an `i4` layer at a
+//! time as a small `i8` layer on the stack (the same weights, biases and
+//! requantizers) and runs the `i8` path on it, with the target's `i8`
+//! shapes (fused pairs on Cortex-M4/M7, quads with AVX2, …), which compute
+//! the exact sums of any `i8` weights. So an `i4` layer gives the same
+//! integers on every target, about as fast as an `i8` one; the `i4` code
+//! is out of line, so the `i8` and `i16` paths compile as they did
+//! without it.
 
 /// One set of kernels: the portable Rust of this module, or the target
 /// code that its entry points call instead (the same integers, see the
@@ -602,8 +602,8 @@ pub mod parts {
         bias_fits, decode_i16_row, dot2_rows_w8_i32, dot4_packed_rows_w8_i32, dot_rows_w16,
         dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, pair_requant_w16,
         pair_requant_w8, pairs_requant_w16, pairs_requant_w8, requantize_i32, sigmoid_add_q11,
-        state_update_q15, tanh_gate_q11, unpack_i4_rows2, unpack_i8_rows2, FastRequant,
-        WideRequant, PAIRS_MAX, QUAD,
+        state_update_q15, tanh_gate_q11, unpack_i8_rows2, FastRequant, WideRequant, PAIRS_MAX,
+        QUAD,
     };
     pub use super::portable::{
         block_dot_w16, block_dot_w8, block_requant, quad_rows, requant_block, requant_quads,
@@ -806,39 +806,19 @@ mod tests {
                 assert_eq!(i4_at(&p, k), i16::from(v), "case {case} k {k}");
             }
         }
-        // Two rows interleaved by groups of four (the two-row kernel's
-        // layout), against the one-row widening.
-        for case in 0..100 {
-            let d = 4 * rng.below(20) as usize;
-            let rows: [Vec<i8>; 2] =
-                core::array::from_fn(|_| (0..d).map(|_| rng.i8() >> 4).collect());
-            let packed: Vec<Vec<u8>> = rows
-                .iter()
-                .map(|r| {
-                    let mut p = vec![0u8; i4_row_bytes(d)];
-                    assert!(pack_i4_row(r, &mut p));
-                    p
-                })
-                .collect();
-            let mut w2 = vec![0i16; 2 * d];
-            assert!(parts::unpack_i4_rows2(&packed[0], &packed[1], d, &mut w2));
-            for g in 0..d / 4 {
-                for i in 0..4 {
-                    assert_eq!(w2[8 * g + i], i16::from(rows[0][4 * g + i]), "case {case}");
-                    assert_eq!(
-                        w2[8 * g + 4 + i],
-                        i16::from(rows[1][4 * g + i]),
-                        "case {case}"
-                    );
-                }
-            }
+        // As a packed i8 row: the bytes pack_i8_row writes for the same
+        // weights, at every length.
+        for d in 0..42usize {
+            let w: Vec<i8> = (0..d).map(|_| rng.i8() >> 4).collect();
+            let mut p4 = vec![0u8; i4_row_bytes(d)];
+            assert!(pack_i4_row(&w, &mut p4));
+            let mut want = vec![0u8; d];
+            pack_i8_row(&w, &mut want);
+            let mut got = vec![0x55u8; d + 1];
+            portable::i4_row_as_packed_i8(&p4, d, &mut got);
+            assert_eq!(&got[..d], &want[..], "d {d}");
+            assert_eq!(got[d], 0x55, "d {d}: wrote past the row");
         }
-        // Refusals: d not a multiple of four, rows or output too short.
-        let mut w2 = [7i16; 16];
-        assert!(!parts::unpack_i4_rows2(&[0; 3], &[0; 3], 6, &mut w2));
-        assert!(!parts::unpack_i4_rows2(&[0; 3], &[0; 4], 8, &mut w2));
-        assert!(!parts::unpack_i4_rows2(&[0; 4], &[0; 4], 8, &mut w2[..15]));
-        assert_eq!(w2, [7; 16]);
         // All 256 bytes: both nibbles read back as the sign-extended values.
         for b in 0..=255u8 {
             let mut two = [0i16; 2];
@@ -1167,7 +1147,6 @@ mod tests {
             adjacency_i32_bound();
             crate::layers::tests::layers_random_vs_model();
             crate::layers::tests::int4_layers_vs_model();
-            crate::layers::tests::paired_int4_path_vs_model();
             int4_pack_unpack_round_trip();
             crate::layers::tests::quad_path_vs_model();
             assert_eq!(active(), set, "another test forced a set");

@@ -8,16 +8,16 @@
 //! one [`Requant::apply`] (round half up), saturation to `i16`.
 
 use crate::fixed::{saturate_i16, Requant};
-use crate::format::Linear;
+use crate::format::{Linear, REQUANT_BYTES};
 use crate::layers::{acc_get, acc_set};
 
 use super::{
     block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w8_i32,
     dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16,
-    dot_w8, i4_at, i4_row_bytes, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows,
-    requant_block, requant_quads, requantize_i32, split_w16, unpack_i4_row, unpack_i4_rows2,
-    unpack_i8_row, unpack_i8_rows2, BlockRequant, FastRequant, QuadRequant, SplitBlock,
-    WideRequant, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16,
+    dot_w8, i4_at, i4_row_as_packed_i8, i4_row_bytes, packed_index, pairs_requant_w16,
+    pairs_requant_w8, quad_rows, requant_block, requant_quads, requantize_i32, split_w16,
+    unpack_i4_row, unpack_i8_row, unpack_i8_rows2, BlockRequant, FastRequant, QuadRequant,
+    SplitBlock, WideRequant, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16,
     SMALL_INPUTS,
 };
 
@@ -126,7 +126,28 @@ fn dot(l: &Linear<'_>, w: &[i16], x: &[i16]) -> i64 {
 /// [`SplitBlock`]), vector requantization with MVE ([`requantize_i32`]).
 /// The same integers every way.
 #[allow(clippy::too_many_arguments)]
+#[inline]
 pub fn linear(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    n: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
+    if l.bits == 4 {
+        linear_i4(l, x, rows, o0, n, relu, out, stride, scratch);
+    } else {
+        linear_w8_w16(l, x, rows, o0, n, relu, out, stride, scratch);
+    }
+}
+
+/// [`linear`] of an `i8` or `i16` layer.
+#[allow(clippy::too_many_arguments)]
+fn linear_w8_w16(
     l: &Linear<'_>,
     x: &[i16],
     rows: usize,
@@ -149,10 +170,6 @@ pub fn linear(
                 }
             }
         }
-        return;
-    }
-    if l.bits == 4 {
-        linear_i4(l, x, rows, o0, end, relu, out, stride, scratch);
         return;
     }
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
@@ -216,16 +233,80 @@ pub fn linear(
     }
 }
 
+/// Output rows of an `i4` layer that [`linear_i4`] turns into `i8` rows at
+/// a time (a multiple of [`QUAD`] and of two: the shapes of the `i8`
+/// fast paths).
+const I4_BATCH: usize = 4;
+
 /// [`linear`] of a packed `i4` layer (`bits = 4`), out of line so that the
-/// `i8` and `i16` paths compile as before. The same shapes as `i8` where
-/// they take widened rows: output-blocked tiles for few inputs, two rows
-/// per pass where the target has the two-row kernel ([`paired_i4`]), then
-/// row by row; the kernels that read packed `i8` bytes themselves (the
-/// fused pairs, the quads) are not used. Every weight is in `-8 ..= 7`,
-/// inside the `i8` sums' exactness bound.
+/// `i8` and `i16` paths compile as before. [`I4_BATCH`] weight rows at a
+/// time are rewritten as a small `i8` layer (the same weights, each in
+/// `-8 ..= 7`, in the packed `i8` order, [`i4_row_as_packed_i8`]; the same biases
+/// and requantizers) on the stack, which the `i8` path then runs with
+/// whatever shapes and fast paths the target has for `i8` layers: they
+/// compute exact sums of any `i8` weights, so the integers are those of
+/// the `i4` layer on every target, and no fast path reads `i4` bytes.
+/// Layers wider than [`I8_CHUNK`] inputs are widened row by row instead.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn linear_i4(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    n: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
+    let d_in = usize::from(l.inputs);
+    let end = o0.saturating_add(n).min(usize::from(l.outputs));
+    if d_in == 0 || d_in > I8_CHUNK {
+        linear_i4_rows(l, x, rows, o0, end, relu, out, stride, scratch);
+        return;
+    }
+    let rb = i4_row_bytes(d_in);
+    let mut buf = [0u8; I4_BATCH * I8_CHUNK];
+    let mut o = o0;
+    while o < end {
+        let k = I4_BATCH.min(end - o);
+        for (i, dst) in buf.chunks_exact_mut(d_in).take(k).enumerate() {
+            let Some(row) = l.weight.get((o + i) * rb..(o + i + 1) * rb) else {
+                return;
+            };
+            i4_row_as_packed_i8(row, d_in, dst);
+        }
+        let (Some(weight), Some(bias), Some(requant)) = (
+            buf.get(..k * d_in),
+            l.bias.get(4 * o..4 * (o + k)),
+            l.requant.get(REQUANT_BYTES * o..REQUANT_BYTES * (o + k)),
+        ) else {
+            return;
+        };
+        let batch = Linear {
+            bits: 8,
+            outputs: k as u16,
+            inputs: l.inputs,
+            out_frac: l.out_frac,
+            weight,
+            bias,
+            requant,
+        };
+        let Some(dst) = out.get_mut(o - o0..) else {
+            return;
+        };
+        linear_w8_w16(&batch, x, rows, 0, k, relu, dst, stride, scratch);
+        o += k;
+    }
+}
+
+/// [`linear_i4`] row by row (layers wider than [`I8_CHUNK`] inputs): each
+/// row widened once ([`widen_i4`]) and run against every row of `x` with
+/// `i64` sums.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn linear_i4_rows(
     l: &Linear<'_>,
     x: &[i16],
     rows: usize,
@@ -237,21 +318,22 @@ fn linear_i4(
     scratch: &mut [i16],
 ) {
     let d_in = usize::from(l.inputs);
-    if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in {
-        blocked(l, x, rows, o0, end, relu, out, stride, scratch, None);
+    if d_in == 0 {
+        for o in o0..end {
+            let y = requantize(i64::from(l.bias(o)), l.requant(o), relu);
+            for r in 0..rows {
+                if let Some(dst) = out.get_mut(r * stride + (o - o0)) {
+                    *dst = y;
+                }
+            }
+        }
         return;
     }
-    let narrow = d_in <= I8_CHUNK;
-    let mut o0_single = o0;
-    if narrow && PAIRED_ROWS && d_in.is_multiple_of(4) {
-        o0_single = paired_i4(l, x, rows, o0, end, relu, out, stride, scratch);
-    }
     let mut sums = [0i64; SUMS];
-    let mut sums32 = [0i32; SUMS];
     let Some(w) = scratch.get_mut(..d_in) else {
         return;
     };
-    for o in o0_single..end {
+    for o in o0..end {
         if widen_i4(l, o, 0, w) < d_in {
             return;
         }
@@ -260,76 +342,12 @@ fn linear_i4(
         for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
             let m = (xs.len() / d_in).min(rows.saturating_sub(r0)).min(SUMS);
             let at = r0 * stride + (o - o0);
-            if narrow {
-                let sums = &mut sums32[..m];
-                dot_rows_w8_i32(w, xs, sums);
-                requantize_into(sums, b, rq, relu, out, at, stride);
-            } else {
-                let sums = &mut sums[..m];
-                dot_rows_w8(w, xs, sums);
-                requantize_into(sums, b, rq, relu, out, at, stride);
-            }
+            let sums = &mut sums[..m];
+            dot_rows_w8(w, xs, sums);
+            requantize_into(sums, b, rq, relu, out, at, stride);
             r0 += m;
         }
     }
-}
-
-/// The two-rows-per-pass form of [`linear_i4`] ([`PAIRED_ROWS`]): as the
-/// unfused part of [`paired`], each pair widened portably into the two-row
-/// layout ([`unpack_i4_rows2`]) for the target's two-row dot product on
-/// widened rows ([`dot2_rows_w8_i32`]). Returns the first output it did
-/// not compute. `inputs` must be a multiple of four and at most
-/// [`I8_CHUNK`].
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn paired_i4(
-    l: &Linear<'_>,
-    x: &[i16],
-    rows: usize,
-    o0: usize,
-    end: usize,
-    relu: bool,
-    out: &mut [i16],
-    stride: usize,
-    scratch: &mut [i16],
-) -> usize {
-    let d_in = usize::from(l.inputs);
-    let rb = i4_row_bytes(d_in);
-    if l.bits != 4 {
-        return o0;
-    }
-    let Some(w2) = scratch.get_mut(..2 * d_in) else {
-        return o0;
-    };
-    let mut o = o0;
-    while o + 1 < end {
-        let (b0, b1) = (l.bias(o), l.bias(o + 1));
-        let (q0, q1) = (l.requant(o), l.requant(o + 1));
-        let (Some(r0), Some(r1)) = (
-            l.weight.get(o * rb..(o + 1) * rb),
-            l.weight.get((o + 1) * rb..(o + 2) * rb),
-        ) else {
-            return o;
-        };
-        if !unpack_i4_rows2(r0, r1, d_in, w2) {
-            return o;
-        }
-        let mut s0 = [0i32; SUMS];
-        let mut s1 = [0i32; SUMS];
-        let mut r = 0;
-        for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
-            let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
-            let (t0, t1) = (&mut s0[..m], &mut s1[..m]);
-            if !dot2_rows_w8_i32(w2, xs, d_in, t0, t1) {
-                return o;
-            }
-            let at = r * stride + (o - o0);
-            requantize_into(t0, b0, q0, relu, out, at, stride);
-            requantize_into(t1, b1, q1, relu, out, at + 1, stride);
-            r += m;
-        }
-        o += 2;
-    }
-    o
 }
 
 /// The two-rows-per-pass form of the `i8` path of [`linear`]

@@ -162,6 +162,29 @@ pub fn pack_i4_row(natural: &[i8], out: &mut [u8]) -> bool {
     true
 }
 
+/// Rewrites one packed `i4` row of `d_in` weights as the packed `i8` row of
+/// the same weights ([`pack_i8_row`]'s layout), into `out[..d_in]`: per
+/// group of four, bytes `2g`, `2g + 1` hold `w[4g] … w[4g+3]` as nibbles
+/// and become `w[4g], w[4g+2], w[4g+1], w[4g+3]`; the last `d_in mod 4`
+/// weights in natural order. Writes `min(d_in, out.len(), 2 · packed.len())`
+/// weights.
+pub fn i4_row_as_packed_i8(packed: &[u8], d_in: usize, out: &mut [u8]) {
+    let d_in = d_in.min(out.len()).min(2 * packed.len());
+    let groups = d_in / PACK_GROUP;
+    let (g4, _) = packed.as_chunks::<2>();
+    let (g8, _) = out.as_chunks_mut::<PACK_GROUP>();
+    let lo = |b: u8| (((b << 4) as i8) >> 4) as u8;
+    let hi = |b: u8| ((b as i8) >> 4) as u8;
+    for (o, b) in g8.iter_mut().zip(g4).take(groups) {
+        *o = [lo(b[0]), lo(b[1]), hi(b[0]), hi(b[1])];
+    }
+    for k in PACK_GROUP * groups..d_in {
+        if let Some(o) = out.get_mut(k) {
+            *o = i4_at(packed, k) as i8 as u8;
+        }
+    }
+}
+
 /// Widens one packed `i4` row (the blob layout of `bits = 4`) into `i16`
 /// in natural order: `out[k]` for `k < min(out.len(), 2 · packed.len())`
 /// ([`i4_at`]). Portable on every target: no fast path takes `i4` rows.
@@ -269,30 +292,6 @@ pub fn requantize_i32(
 /// the two-row kernel needs fewer loads per MAC than the one-row one. The
 /// same integers either way.
 pub const PAIRED_ROWS: bool = <Fast as FastPaths>::PAIRED_ROWS;
-
-/// [`unpack_i8_rows2`] for two packed `i4` rows (`bits = 4`) of `d`
-/// weights each (`d / 2` bytes): the same interleaved layout, so that
-/// [`dot2_rows_w8_i32`] takes `i4` layers too. `d` must be a multiple of
-/// four, both rows hold `d / 2` bytes and `out` `2 · d` words; otherwise
-/// nothing is written and the result is `false`. Portable on every target.
-pub fn unpack_i4_rows2(row0: &[u8], row1: &[u8], d: usize, out: &mut [i16]) -> bool {
-    if !d.is_multiple_of(PACK_GROUP)
-        || row0.len() < d / 2
-        || row1.len() < d / 2
-        || out.len() < 2 * d
-    {
-        return false;
-    }
-    let (g0, _) = row0[..d / 2].as_chunks::<2>();
-    let (g1, _) = row1[..d / 2].as_chunks::<2>();
-    let (og, _) = out[..2 * d].as_chunks_mut::<{ 2 * PACK_GROUP }>();
-    for ((o, a), b) in og.iter_mut().zip(g0).zip(g1) {
-        let (lo, hi) = o.split_at_mut(PACK_GROUP);
-        unpack_i4_row(a, lo);
-        unpack_i4_row(b, hi);
-    }
-    true
-}
 
 /// Widens two packed `i8` rows of `d = min(row0.len(), row1.len())`
 /// weights into `out`, interleaved by groups of four: group `g` of row 0 at
