@@ -116,6 +116,89 @@ pub fn decode_i16_row(bytes: &[u8], out: &mut [i16]) {
     }
 }
 
+/// The smallest and largest weight of the packed `i4` layout
+/// (`bits = 4`): a nibble is a 4-bit two's-complement integer.
+pub const I4_MIN: i8 = -8;
+/// See [`I4_MIN`].
+pub const I4_MAX: i8 = 7;
+
+/// Bytes of one packed `i4` row of `d_in` weights: two weights per byte,
+/// the last byte half used when `d_in` is odd.
+#[inline]
+pub const fn i4_row_bytes(d_in: usize) -> usize {
+    d_in.div_ceil(2)
+}
+
+/// The weight of input `k` of a packed `i4` row (0 past its end): the low
+/// nibble of byte `k / 2` for even `k`, the high nibble for odd `k`, each a
+/// 4-bit two's-complement integer (`0x8` is −8, `0xF` is −1).
+#[inline]
+pub fn i4_at(packed: &[u8], k: usize) -> i16 {
+    match packed.get(k / 2) {
+        Some(&b) if k.is_multiple_of(2) => i16::from(((b << 4) as i8) >> 4),
+        Some(&b) => i16::from((b as i8) >> 4),
+        None => 0,
+    }
+}
+
+/// Packs one row of `i4` weights (natural order, each in [`I4_MIN`] ..=
+/// [`I4_MAX`]) into the blob layout of `bits = 4` (`runtime/FORMAT.md`):
+/// weight `2i` in the low nibble of byte `i`, weight `2i + 1` in its high
+/// nibble; with an odd count the last high nibble is 0. Packs
+/// `min(natural.len(), 2 · out.len())` weights into the first
+/// [`i4_row_bytes`] of them bytes of `out`. Returns `false`, writing
+/// nothing, if a weight is out of range.
+pub fn pack_i4_row(natural: &[i8], out: &mut [u8]) -> bool {
+    let n = natural.len().min(2 * out.len());
+    let natural = &natural[..n];
+    if natural.iter().any(|&w| !(I4_MIN..=I4_MAX).contains(&w)) {
+        return false;
+    }
+    for (b, pair) in out.iter_mut().zip(natural.chunks(2)) {
+        let lo = pair[0] as u8 & 0x0F;
+        let hi = pair.get(1).map_or(0, |&w| w as u8 & 0x0F);
+        *b = lo | (hi << 4);
+    }
+    true
+}
+
+/// Rewrites one packed `i4` row of `d_in` weights as the packed `i8` row of
+/// the same weights ([`pack_i8_row`]'s layout), into `out[..d_in]`: per
+/// group of four, bytes `2g`, `2g + 1` hold `w[4g] … w[4g+3]` as nibbles
+/// and become `w[4g], w[4g+2], w[4g+1], w[4g+3]`; the last `d_in mod 4`
+/// weights in natural order. Writes `min(d_in, out.len(), 2 · packed.len())`
+/// weights.
+pub fn i4_row_as_packed_i8(packed: &[u8], d_in: usize, out: &mut [u8]) {
+    let d_in = d_in.min(out.len()).min(2 * packed.len());
+    let groups = d_in / PACK_GROUP;
+    let (g4, _) = packed.as_chunks::<2>();
+    let (g8, _) = out.as_chunks_mut::<PACK_GROUP>();
+    let lo = |b: u8| (((b << 4) as i8) >> 4) as u8;
+    let hi = |b: u8| ((b as i8) >> 4) as u8;
+    for (o, b) in g8.iter_mut().zip(g4).take(groups) {
+        *o = [lo(b[0]), lo(b[1]), hi(b[0]), hi(b[1])];
+    }
+    for k in PACK_GROUP * groups..d_in {
+        if let Some(o) = out.get_mut(k) {
+            *o = i4_at(packed, k) as i8 as u8;
+        }
+    }
+}
+
+/// Widens one packed `i4` row (the blob layout of `bits = 4`) into `i16`
+/// in natural order: `out[k]` for `k < min(out.len(), 2 · packed.len())`
+/// ([`i4_at`]). Portable on every target: no fast path takes `i4` rows.
+pub fn unpack_i4_row(packed: &[u8], out: &mut [i16]) {
+    let (pairs, tail) = out.as_chunks_mut::<2>();
+    for (o, &b) in pairs.iter_mut().zip(packed) {
+        // Sign-extend each nibble: shift it to the top of an i8, then back.
+        *o = [i16::from(((b << 4) as i8) >> 4), i16::from((b as i8) >> 4)];
+    }
+    if let (Some(o), Some(&b)) = (tail.first_mut(), packed.get(pairs.len())) {
+        *o = i16::from(((b << 4) as i8) >> 4);
+    }
+}
+
 /// `Σₖ w[k] · x[k]` over the common prefix, exact, for widened `i8`
 /// weights (`|w[k]| ≤ 255`, what [`unpack_i8_row`] produces).
 ///
