@@ -448,6 +448,17 @@ trait FastPaths {
     fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
         false
     }
+    /// Whether [`portable::dot_rows_w16_bounded`] has a kernel now.
+    #[inline]
+    fn w16_bounded() -> bool {
+        false
+    }
+    /// All of [`portable::dot_rows_w16_bounded`] (`xmax`: the rows'
+    /// [`portable::RowMaxima`]), or `false`.
+    #[inline]
+    fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> bool {
+        false
+    }
     /// All of [`portable::dot_rows_w16_i32`] (every sum fits `i32`), or
     /// `false`.
     #[inline]
@@ -810,6 +821,57 @@ mod tests {
         }
     }
 
+    /// `dot_rows_w16_bounded` (AVX2's one-`VPMADDWD` kernel where it runs)
+    /// against the exact sums, with the rows' true maxima: widths around
+    /// the vector width, every row count up to 11, activations from small
+    /// (one run per row) to full scale (many runs), and weights of
+    /// `-32768` against activations of `-32768` (a pair that breaks the
+    /// bound: the split kernel takes over).
+    #[test]
+    fn dot_rows_w16_bounded_vs_exact() {
+        let mut rng = Rng(28);
+        for d in [1usize, 15, 16, 17, 32, 250, 256, 257, 300, 1024, 1040] {
+            for rows in 0..12 {
+                for mode in 0..6 {
+                    let xr = [16i16, 4096, 20000, i16::MAX, i16::MAX, i16::MAX][mode];
+                    let w: Vec<i16> = match mode {
+                        3 => vec![i16::MIN; d],
+                        4 => (0..d).map(|k| [i16::MIN, i16::MAX][k % 2]).collect(),
+                        _ => (0..d).map(|_| rng.i16()).collect(),
+                    };
+                    let x: Vec<i16> = (0..rows * d + 5)
+                        .map(|_| match mode {
+                            3 | 4 => [i16::MIN, i16::MAX][rng.below(2) as usize],
+                            _ => (rng.i16() as i32 * i32::from(xr) / 32768) as i16,
+                        })
+                        .collect();
+                    let maxima = RowMaxima::of(&x, d, rows).unwrap();
+                    let mut sums = vec![7i64; rows + 1];
+                    dot_rows_w16_bounded(&w, &x, maxima.rows(0, rows), &mut sums[..rows]);
+                    for r in 0..rows {
+                        let exact: i128 = (0..d)
+                            .map(|k| i128::from(w[k]) * i128::from(x[r * d + k]))
+                            .sum();
+                        let want = x[r * d..(r + 1) * d]
+                            .iter()
+                            .map(|v| u32::from(v.unsigned_abs()))
+                            .max()
+                            .unwrap_or(0);
+                        assert_eq!(maxima.rows(r, 1), [want], "d {d} r {r}");
+                        assert_eq!(
+                            i128::from(sums[r]),
+                            exact,
+                            "d {d} rows {rows} r {r} mode {mode}"
+                        );
+                    }
+                    assert_eq!(sums[rows], 7, "d {d}: wrote past the rows");
+                }
+            }
+        }
+        assert!(RowMaxima::of(&[0; 66], 2, ROW_MAXIMA + 1).is_none());
+        assert!(RowMaxima::of(&[0; 4], 0, 2).is_none());
+    }
+
     /// `requant_block` (AVX2 where it runs) against the scalar formula of
     /// [`BlockRequant`], with sums whose biased value leaves `i32` (then
     /// nothing may be written) and every shift the fast form takes.
@@ -1043,6 +1105,7 @@ mod tests {
             pack_unpack_round_trip_random();
             dot_rows_w8_i32_vs_exact();
             dot_rows_w16_vs_exact();
+            dot_rows_w16_bounded_vs_exact();
             requant_block_vs_scalar();
             paired_rows_match_single_rows();
             dots_random_vs_i128();

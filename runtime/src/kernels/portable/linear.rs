@@ -13,11 +13,11 @@ use crate::layers::{acc_get, acc_set};
 
 use super::{
     block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w8_i32,
-    dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16,
-    dot_w8, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows, requant_block,
-    requant_quads, requantize_i32, split_w16, unpack_i8_row, unpack_i8_rows2, BlockRequant,
-    FastRequant, QuadRequant, SplitBlock, WideRequant, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS,
-    PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
+    dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_bounded, dot_rows_w16_i32, dot_rows_w8,
+    dot_rows_w8_i32, dot_w16, dot_w8, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows,
+    requant_block, requant_quads, requantize_i32, split_w16, unpack_i8_row, unpack_i8_rows2,
+    w16_bounded, BlockRequant, FastRequant, QuadRequant, RowMaxima, SplitBlock, WideRequant,
+    I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -155,6 +155,13 @@ pub fn linear(
     let Some(w) = scratch.get_mut(..d_in) else {
         return;
     };
+    // The activations' bound for the i16 rows of a target whose i32
+    // lanes are exact under it (AVX2), taken once for all outputs.
+    let maxima = if l.bits == 16 && w16_bounded() {
+        RowMaxima::of(x, d_in, rows)
+    } else {
+        None
+    };
     for o in o0_single..end {
         if widen(l, o, 0, w) < d_in {
             return;
@@ -175,7 +182,9 @@ pub fn linear(
                 requantize_into(&sums32[..m], b, rq, relu, out, at, stride);
             } else {
                 let sums = &mut sums[..m];
-                if l.bits == 16 {
+                if let Some(b) = &maxima {
+                    dot_rows_w16_bounded(w, xs, b.rows(r0, m), sums);
+                } else if l.bits == 16 {
                     dot_rows_w16(w, xs, sums);
                 } else {
                     dot_rows_w8(w, xs, sums);

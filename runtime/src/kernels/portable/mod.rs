@@ -729,6 +729,73 @@ pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
     }
 }
 
+/// The largest `|x[r][k]|` of each of the first `rows` rows of `x` (`[rows,
+/// d]`, `rows ≤ [`ROW_MAXIMA`]`; rows missing from `x` count 0): the bound
+/// that [`dot_rows_w16_bounded`] takes. Only [`RowMaxima::of`] makes one,
+/// from the activations themselves.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RowMaxima {
+    max: [u32; ROW_MAXIMA],
+}
+
+/// Rows a [`RowMaxima`] holds.
+pub(crate) const ROW_MAXIMA: usize = 32;
+
+impl RowMaxima {
+    /// The maxima of `x` (`[rows, d]`), or `None` for more than
+    /// [`ROW_MAXIMA`] rows or `d = 0`.
+    #[inline]
+    pub(crate) fn of(x: &[i16], d: usize, rows: usize) -> Option<Self> {
+        if d == 0 || rows > ROW_MAXIMA {
+            return None;
+        }
+        let mut max = [0u32; ROW_MAXIMA];
+        for (m, xr) in max.iter_mut().zip(x.chunks_exact(d)).take(rows) {
+            // The largest and the smallest value (i16 max and min, which
+            // vectorise on every target), then the larger magnitude.
+            let (hi, lo) = xr
+                .iter()
+                .fold((0i16, 0i16), |(h, l), &v| (h.max(v), l.min(v)));
+            *m = u32::from(hi.unsigned_abs()).max(u32::from(lo.unsigned_abs()));
+        }
+        Some(Self { max })
+    }
+
+    /// The maxima of rows `r0 .. r0 + n` (those that exist).
+    #[inline]
+    pub(crate) fn rows(&self, r0: usize, n: usize) -> &[u32] {
+        let end = r0.saturating_add(n).min(ROW_MAXIMA);
+        self.max.get(r0.min(end)..end).unwrap_or(&[])
+    }
+}
+
+/// Whether [`dot_rows_w16_bounded`] has a kernel now (x86-64 while the
+/// AVX2 kernels are in force; a constant `false` elsewhere, so callers
+/// that test it first compile none of it).
+#[inline]
+pub(crate) fn w16_bounded() -> bool {
+    Fast::w16_bounded()
+}
+
+/// [`dot_rows_w16`] given `xmax[r] ≥ |x[r][k]|` for every `k` (the
+/// [`RowMaxima`] of these rows; with fewer maxima than rows the fast path
+/// declines): the same exact `i64` sums. A 32-bit lane of a 16-wide
+/// `VPMADDWD` accumulates the products of the inputs `k ≡ 2l, 2l + 1
+/// (mod 16)`; over a run of inputs where each lane's `Σ |w[k]|` times
+/// `X = maxᵣ xmax[r]` is below `2³¹`, every partial sum of every lane
+/// (and each `VPMADDWD` result, two terms of one lane) is exact in `i32`,
+/// so one `i16 × i16` multiply-add per pair of inputs suffices (AVX2; the
+/// split of [`dot_rows_w16`] takes two), the lanes widened to `i64` at the
+/// end of each run. Where a single pair breaks the bound, or without a
+/// kernel, this is [`dot_rows_w16`].
+#[inline]
+pub(crate) fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) {
+    if Fast::dot_rows_w16_bounded(w, x, xmax, sums) {
+        return;
+    }
+    dot_rows_w16(w, x, sums);
+}
+
 /// [`dot_rows_w16`] as `i32`, where the build has a kernel for it (MVE on
 /// Cortex-M55; everywhere else this returns `false` at once): `sums[r] =
 /// Σₖ w[k] · x[r][k]` for `r < min(rows, sums.len())`, `true` only if

@@ -33,12 +33,12 @@
 #![allow(unsafe_code)]
 
 use core::arch::x86_64::{
-    __m128i, __m256i, _mm256_abs_epi32, _mm256_add_epi32, _mm256_add_epi64, _mm256_and_si256,
-    _mm256_andnot_si256, _mm256_blend_epi32, _mm256_blendv_epi8, _mm256_castsi256_ps,
-    _mm256_castsi256_si128, _mm256_cmpeq_epi64, _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32,
-    _mm256_cvtepi32_epi64, _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32,
-    _mm256_i32gather_epi32, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi32,
-    _mm256_min_epi32, _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32,
+    __m128i, __m256i, _mm256_abs_epi16, _mm256_abs_epi32, _mm256_add_epi32, _mm256_add_epi64,
+    _mm256_and_si256, _mm256_andnot_si256, _mm256_blend_epi32, _mm256_blendv_epi8,
+    _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cmpeq_epi64, _mm256_cmpgt_epi32,
+    _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64, _mm256_cvtepi8_epi16, _mm256_extracti128_si256,
+    _mm256_hadd_epi32, _mm256_i32gather_epi32, _mm256_loadu_si256, _mm256_madd_epi16,
+    _mm256_max_epi32, _mm256_min_epi32, _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32,
     _mm256_mullo_epi32, _mm256_permutevar8x32_epi32, _mm256_set1_epi32, _mm256_setr_epi32,
     _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi32, _mm256_slli_epi64,
     _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
@@ -291,6 +291,184 @@ fn rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
         }
     }
     true
+}
+
+/// Joints per pass of [`rows_w16_bounded`]: five `i32` and five `i64`
+/// accumulators, the weight vector and one activation vector.
+const W16B_JOINTS: usize = 5;
+
+/// Runs of [`rows_w16_bounded`] at most (one per 16-word block of a row
+/// of up to 1024 inputs).
+const W16B_RUNS: usize = 64;
+
+/// [`super::super::portable::dot_rows_w16_bounded`]: one `VPMADDWD` per
+/// 16 inputs and joint (the split form of [`dot_rows_w16`] needs two).
+/// With `X` the largest of `xmax` (each `≥ |x[r][k]|`), the row's whole
+/// 16-word blocks are cut into runs ([`w16_runs`]) over which every
+/// lane's `Σ |w|` is at most `t = ⌊(2³¹ − 1) / X⌋`: every partial sum of
+/// a lane within a run, and each `VPMADDWD` result (two terms of one
+/// lane), is then at most `t · X < 2³¹` in magnitude, exact in `i32`; at
+/// the end of each run the lanes are widened and added into `i64` lanes,
+/// summed at the end. The last `d mod 16` inputs are added in scalar
+/// `i64`. Returns `false`, having written nothing, for `d < 16` or more
+/// than [`W16B_RUNS`] blocks, for fewer maxima than joints, or where one
+/// block alone breaks the bound (the caller then takes [`dot_rows_w16`]).
+#[inline]
+pub(super) fn dot_rows_w16_bounded(
+    _: Avx2,
+    w: &[i16],
+    x: &[i16],
+    xmax: &[u32],
+    sums: &mut [i64],
+) -> bool {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { rows_w16_bounded(w, x, xmax, sums) }
+}
+
+#[target_feature(enable = "avx2")]
+fn rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> bool {
+    let d = w.len();
+    if d < LANES16 || d / LANES16 > W16B_RUNS {
+        return false;
+    }
+    let m = (x.len() / d).min(sums.len());
+    let (Some(x), Some(sums), Some(xmax)) = (x.get(..m * d), sums.get_mut(..m), xmax.get(..m))
+    else {
+        return false;
+    };
+    let whole = d / LANES16 * LANES16;
+    let wb = &w[..whole];
+    let top = xmax.iter().fold(1u32, |a, &v| a.max(v));
+    let mut ends = [0usize; W16B_RUNS];
+    let Some(n) = w16_runs(wb, i32::MAX as u32 / top, &mut ends) else {
+        return false;
+    };
+    let ends = &ends[..n];
+    let mut r = 0;
+    while r < m {
+        let nj = (m - r).min(W16B_JOINTS);
+        let xs = &x[r * d..(r + nj) * d];
+        let s = match nj {
+            5 => w16b_pass::<5>(wb, ends, xs, d),
+            4 => w16b_pass::<4>(wb, ends, xs, d),
+            3 => w16b_pass::<3>(wb, ends, xs, d),
+            2 => w16b_pass::<2>(wb, ends, xs, d),
+            _ => w16b_pass::<1>(wb, ends, xs, d),
+        };
+        for (dst, &v) in sums[r..r + nj].iter_mut().zip(&s) {
+            *dst = v;
+        }
+        r += nj;
+    }
+    if whole < d {
+        for (s, xr) in sums.iter_mut().zip(x.chunks_exact(d)) {
+            for (&a, &b) in w[whole..].iter().zip(&xr[whole..]) {
+                *s = s.wrapping_add(i64::from(i32::from(a) * i32::from(b)));
+            }
+        }
+    }
+    true
+}
+
+/// The runs of [`rows_w16_bounded`]: the 16-word blocks of `w` (at most
+/// [`W16B_RUNS`]) cut greedily so that over each run every lane's `Σ |w|`
+/// (per 16 words one `VPABSW`, read unsigned so that `|-32768|` is
+/// 32768, and the two halves of each 32-bit lane added: at most `2¹⁶`
+/// per block, `2²²` per row) is at most `t`. Writes the end (in
+/// words) of each run into `ends` and returns their number, or `None`
+/// where one block alone exceeds `t`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn w16_runs(w: &[i16], t: u32, ends: &mut [usize; W16B_RUNS]) -> Option<usize> {
+    let blocks = w.len() / LANES16;
+    if blocks > W16B_RUNS {
+        return None;
+    }
+    // Lane values are below 2²³ and t below 2³¹: signed compares are
+    // the unsigned ones.
+    let limit = _mm256_set1_epi32(t as i32);
+    let low = _mm256_set1_epi32(0xFFFF);
+    let over = |v: __m256i| _mm256_movemask_epi8(_mm256_cmpgt_epi32(v, limit)) != 0;
+    let mut n = 0;
+    let mut run = _mm256_setzero_si256();
+    for b in 0..blocks {
+        // SAFETY: `16 · b + 16 ≤ w.len()`: 16 words of `w`.
+        let v = unsafe { _mm256_loadu_si256(w.as_ptr().add(LANES16 * b).cast::<__m256i>()) };
+        let a = _mm256_abs_epi16(v);
+        let pair = _mm256_add_epi32(_mm256_and_si256(a, low), _mm256_srli_epi32::<16>(a));
+        if over(pair) {
+            return None;
+        }
+        let next = _mm256_add_epi32(run, pair);
+        if over(next) {
+            *ends.get_mut(n)? = LANES16 * b;
+            n += 1;
+            run = pair;
+        } else {
+            run = next;
+        }
+    }
+    *ends.get_mut(n)? = LANES16 * blocks;
+    Some(n + 1)
+}
+
+/// The whole 16-word blocks `w` (`kc` words) against inputs `0 .. kc` of
+/// each of the `NJ ≤ 5` rows of `xs` (`NJ · d` words, `kc ≤ d`), `i32`
+/// lanes per run (`ends`: the runs' ends, increasing, the last `kc`),
+/// widened into `i64` lanes after each: the sums (exact under the
+/// caller's bound), or zeros if the shapes disagree.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn w16b_pass<const NJ: usize>(
+    w: &[i16],
+    ends: &[usize],
+    xs: &[i16],
+    d: usize,
+) -> [i64; W16B_JOINTS] {
+    let kc = w.len();
+    let mut out = [0i64; W16B_JOINTS];
+    if NJ > W16B_JOINTS
+        || !kc.is_multiple_of(LANES16)
+        || kc > d
+        || xs.len() != NJ * d
+        || ends.last() != Some(&kc)
+        || ends.iter().any(|e| !e.is_multiple_of(LANES16))
+    {
+        return out;
+    }
+    let xp = xs.as_ptr();
+    let mut wide = [_mm256_setzero_si256(); NJ];
+    let mut k = 0;
+    for &end in ends {
+        let mut acc = [_mm256_setzero_si256(); NJ];
+        while k < end {
+            // SAFETY: `k + 16 ≤ end ≤ kc` (the ends are multiples of 16,
+            // the last `kc`): 16 words inside `w`; for `j < NJ`, `j · d +
+            // k + 16 ≤ j · d + d`: inside row `j` of `xs` (`NJ · d` words).
+            unsafe {
+                let wv = _mm256_loadu_si256(w.as_ptr().add(k).cast::<__m256i>());
+                for (j, a) in acc.iter_mut().enumerate() {
+                    let xv = _mm256_loadu_si256(xp.add(j * d + k).cast::<__m256i>());
+                    *a = _mm256_add_epi32(*a, _mm256_madd_epi16(wv, xv));
+                }
+            }
+            k += LANES16;
+        }
+        for (s, a) in wide.iter_mut().zip(&acc) {
+            let t = _mm256_add_epi64(
+                _mm256_cvtepi32_epi64(_mm256_castsi256_si128(*a)),
+                _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(*a)),
+            );
+            *s = _mm256_add_epi64(*s, t);
+        }
+    }
+    for (o, s) in out.iter_mut().zip(&wide) {
+        let mut lanes = [0i64; 4];
+        // SAFETY: 32 bytes into the 4-element `i64` array.
+        unsafe { _mm256_storeu_si256(lanes.as_mut_ptr().cast::<__m256i>(), *s) };
+        *o = lanes.iter().fold(0i64, |s, &v| s.wrapping_add(v));
+    }
+    out
 }
 
 /// One chunk (`hi`, `lo`: `kc` words, a multiple of 16) against inputs

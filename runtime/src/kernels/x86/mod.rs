@@ -52,6 +52,14 @@ impl FastPaths for X86 {
         cpu::avx2().is_some_and(|t| avx2::dot_rows_w16(t, w, x, sums))
     }
     #[inline]
+    fn w16_bounded() -> bool {
+        cpu::avx2().is_some()
+    }
+    #[inline]
+    fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> bool {
+        cpu::avx2().is_some_and(|t| avx2::dot_rows_w16_bounded(t, w, x, xmax, sums))
+    }
+    #[inline]
     fn requant_quads(
         sums: &[[i32; QUAD]],
         q: &QuadRequant,
