@@ -348,15 +348,13 @@ fn rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> boo
     while r < m {
         let nj = (m - r).min(W16B_JOINTS);
         let xs = &x[r * d..(r + nj) * d];
-        let s = match nj {
-            5 => w16b_pass::<5>(wb, ends, xs, d),
-            4 => w16b_pass::<4>(wb, ends, xs, d),
-            3 => w16b_pass::<3>(wb, ends, xs, d),
-            2 => w16b_pass::<2>(wb, ends, xs, d),
-            _ => w16b_pass::<1>(wb, ends, xs, d),
-        };
-        for (dst, &v) in sums[r..r + nj].iter_mut().zip(&s) {
-            *dst = v;
+        let out = &mut sums[r..r + nj];
+        match nj {
+            5 => w16b_pass::<5>(wb, ends, xs, d, out),
+            4 => w16b_pass::<4>(wb, ends, xs, d, out),
+            3 => w16b_pass::<3>(wb, ends, xs, d, out),
+            2 => w16b_pass::<2>(wb, ends, xs, d, out),
+            _ => w16b_pass::<1>(wb, ends, xs, d, out),
         }
         r += nj;
     }
@@ -416,17 +414,13 @@ fn w16_runs(w: &[i16], t: u32, ends: &mut [usize; W16B_RUNS]) -> Option<usize> {
 /// each of the `NJ ≤ 5` rows of `xs` (`NJ · d` words, `kc ≤ d`), `i32`
 /// lanes per run (`ends`: the runs' ends, increasing, the last `kc`),
 /// widened into `i64` lanes after each: the sums (exact under the
-/// caller's bound), or zeros if the shapes disagree.
+/// caller's bound) into `out` (`NJ` words), or zeros if the shapes
+/// disagree.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn w16b_pass<const NJ: usize>(
-    w: &[i16],
-    ends: &[usize],
-    xs: &[i16],
-    d: usize,
-) -> [i64; W16B_JOINTS] {
+fn w16b_pass<const NJ: usize>(w: &[i16], ends: &[usize], xs: &[i16], d: usize, out: &mut [i64]) {
     let kc = w.len();
-    let mut out = [0i64; W16B_JOINTS];
+    out.iter_mut().for_each(|v| *v = 0);
     if NJ > W16B_JOINTS
         || !kc.is_multiple_of(LANES16)
         || kc > d
@@ -434,7 +428,7 @@ fn w16b_pass<const NJ: usize>(
         || ends.last() != Some(&kc)
         || ends.iter().any(|e| !e.is_multiple_of(LANES16))
     {
-        return out;
+        return;
     }
     let xp = xs.as_ptr();
     let mut wide = [_mm256_setzero_si256(); NJ];
@@ -468,7 +462,6 @@ fn w16b_pass<const NJ: usize>(
         unsafe { _mm256_storeu_si256(lanes.as_mut_ptr().cast::<__m256i>(), *s) };
         *o = lanes.iter().fold(0i64, |s, &v| s.wrapping_add(v));
     }
-    out
 }
 
 /// One chunk (`hi`, `lo`: `kc` words, a multiple of 16) against inputs
@@ -534,8 +527,9 @@ fn w16_pass<const NJ: usize>(
 const ADJ_PASS: usize = 32;
 
 /// One output row of [`super::super::portable::matmul_adjacency`] whose coefficients have
-/// `Σⱼ |a_row[j]| < 2¹⁶` (so every partial sum of `a · h` is below `2³¹` in
-/// magnitude and `i32` lanes are exact): `out_row[c] = sat16(round(Σⱼ
+/// `Σⱼ |a_row[j]| < 2¹⁶`, or `Σⱼ |a_row[j]| · max |h| < 2³¹` (either way
+/// every partial sum of `a · h` is below `2³¹` in magnitude and `i32`
+/// lanes are exact): `out_row[c] = sat16(round(Σⱼ
 /// a_row[j] · h[j][c] / 2^frac_bits))`, round half up as `Acc::output`
 /// (`(v >> f) + (bit f − 1 of v)`), `h: [a_row.len(), d]`. Per pass 32 (or
 /// 8) channels: each coefficient broadcast once, the `h` values widened
