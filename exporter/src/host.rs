@@ -18,8 +18,11 @@ use crate::tensor::Clip;
 
 /// `i16` words of the host workspace (enough for `d_h = 1024`, `J = 25`).
 pub const HOST_I16: usize = 1 << 18;
-/// `i32` words of the host workspace.
-pub const HOST_I32: usize = 1 << 14;
+/// `i32` words of the host workspace: with room beyond the model's own for
+/// the G-GRU input layers' kept partial sums
+/// ([`interaug_runtime::format::Sizes::x_sums_i32`], 19 200 words for
+/// `cmu25-paper`), which make a rollout faster on x86-64 (the same bits).
+pub const HOST_I32: usize = 1 << 15;
 
 /// The runtime's model type on the host.
 pub type HostModel<'a> = Model<'a, HOST_I16, HOST_I32>;

@@ -457,6 +457,17 @@ impl Sizes {
         self.joints * self.condition
     }
 
+    /// `i32` words that a workspace may have **beyond**
+    /// [`Sizes::workspace_i32`] for a faster rollout on x86-64: the partial
+    /// sums of the three G-GRU input layers over the columns of `X` that
+    /// stay the same for a whole rollout, `3 · J · d_h` (`cmu25-paper`:
+    /// 19 200 words, 76 800 bytes). Optional: a workspace without them
+    /// (every firmware one) runs the same bits, with the whole input layers
+    /// at every step; other targets never use them.
+    pub const fn x_sums_i32(&self) -> usize {
+        3 * self.joints * self.hidden
+    }
+
     /// Bytes of RAM the workspace needs: `2 · i16 words + 4 · i32 words`.
     pub const fn workspace_bytes(&self) -> usize {
         2 * self.workspace_i16() + 4 * self.workspace_i32()

@@ -354,6 +354,114 @@ pub(crate) mod tests {
         }
     }
 
+    /// [`kernels::linear_sums`] then [`kernels::linear_tail`] against
+    /// [`linear`] on random layers: both widths, tails short enough for
+    /// the output-blocked path and longer ones, every split point, output
+    /// ranges; and the sums refused when one does not fit `i32`.
+    #[test]
+    pub(crate) fn tail_after_sums_is_linear() {
+        let mut rng = Rng(34);
+        for case in 0..300 {
+            let bits = if rng.below(2) == 0 { 8 } else { 16 };
+            let rows = 1 + rng.below(30) as usize;
+            let d_in = 1 + rng.below(if case % 3 == 0 { 80 } else { 30 }) as usize;
+            let d_out = 1 + rng.below(40) as usize;
+            let k0 = rng.below(d_in as u64 + 1) as usize;
+            let relu = rng.below(2) == 0;
+            let l = Layer::random(&mut rng, bits, d_out, d_in);
+            // Small activations before k0 (their sums fit i32), any after.
+            let x: Vec<i16> = (0..rows * d_in)
+                .map(|i| {
+                    if i % d_in < k0 {
+                        rng.i16() >> 6
+                    } else {
+                        rng.i16()
+                    }
+                })
+                .collect();
+            let mut scratch = vec![0i16; OUT_BLOCK * d_in.max(1)];
+            let mut want = vec![0i16; rows * d_out];
+            linear(&l.rec(), &x, rows, relu, &mut want, &mut scratch);
+            let mut sums = vec![0i32; rows * d_out];
+            assert!(
+                kernels::linear_sums(&l.rec(), &x, rows, k0, &mut sums, &mut scratch),
+                "case {case}"
+            );
+            let o0 = rng.below(d_out as u64) as usize;
+            let n = 1 + rng.below((d_out - o0) as u64) as usize;
+            let mut tile = vec![i16::MIN; rows * n];
+            kernels::linear_tail(
+                &l.rec(),
+                &sums,
+                k0,
+                &x,
+                rows,
+                o0,
+                n,
+                relu,
+                &mut tile,
+                n,
+                &mut scratch,
+            );
+            for r in 0..rows {
+                for k in 0..n {
+                    let w = want[r * d_out + o0 + k];
+                    assert_eq!(tile[r * n + k], w, "case {case} r {r} o {} k0 {k0}", o0 + k);
+                }
+            }
+        }
+        // 16-bit extremes over 3 inputs: 3 · 2³⁰ does not fit i32.
+        let mut l = Layer::random(&mut rng, 16, 2, 5);
+        l.w = [i16::MIN; 10]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let x = [i16::MIN; 10];
+        let mut sums = [0i32; 4];
+        assert!(!kernels::linear_sums(
+            &l.rec(),
+            &x,
+            2,
+            3,
+            &mut sums,
+            &mut [0; 5]
+        ));
+        assert!(kernels::linear_sums(
+            &l.rec(),
+            &x,
+            2,
+            1,
+            &mut sums,
+            &mut [0; 5]
+        ));
+        assert_eq!(sums, [1 << 30; 4]);
+        // Too few sums, inputs or scratch: refused.
+        assert!(!kernels::linear_sums(
+            &l.rec(),
+            &x,
+            2,
+            1,
+            &mut sums[..3],
+            &mut [0; 5]
+        ));
+        assert!(!kernels::linear_sums(
+            &l.rec(),
+            &x,
+            2,
+            6,
+            &mut sums,
+            &mut [0; 6]
+        ));
+        assert!(!kernels::linear_sums(
+            &l.rec(),
+            &x,
+            2,
+            2,
+            &mut sums,
+            &mut [0; 1]
+        ));
+    }
+
     /// The two-rows-per-pass path (Cortex-M4/M7's) against the model on any
     /// target: every output it computes is exact, and it stops at the right
     /// output for odd counts.

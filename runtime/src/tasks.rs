@@ -51,7 +51,9 @@ use crate::fixed::saturate_i16_i64;
 use crate::format::{
     read_i16, GGru, Linear, Sizes, Template, GATE_FRAC, H_FRAC, LINEAR_CHUNK, MAX_BLOCKS, REGIONS,
 };
-use crate::kernels::{gate_sigmoid, gate_tanh, gru_update, matmul_adjacency};
+use crate::kernels::{
+    gate_sigmoid, gate_tanh, gru_update, linear_sums, linear_tail, matmul_adjacency,
+};
 use crate::layers::{accumulate, affine_relu, convert, decode_i16, finish, linear, linear_range};
 use crate::model::{Model, Workspace};
 use crate::sampler::LatentLayout;
@@ -246,7 +248,21 @@ pub(crate) struct Regions<'w> {
     pub(crate) frame2: &'w mut [i16],
     /// `c_B`, `[J, d_c]` (playback only).
     pub(crate) cond: &'w mut [i16],
+    /// The constant partial sums of the G-GRU input layers
+    /// ([`Sizes::x_sums_i32`], `[3, J, d_h]`): on x86-64, in the `i32`
+    /// words a workspace has beyond [`Sizes::workspace_i32`], when it has
+    /// that many (empty otherwise, and in a playback).
+    pub(crate) xsum: &'w mut [i32],
+    /// Whether `xsum` holds the sums of the current `X` ([`Rollout::keep_x_sums`];
+    /// cleared whenever `X` is set for a rollout).
+    pub(crate) xsum_ready: bool,
 }
+
+/// Whether the whole-clip tasks keep the G-GRU input layers' constant
+/// partial sums when the workspace has room for them ([`Sizes::x_sums_i32`]):
+/// on x86-64 (hosts), where the input layers are a large share of a step's
+/// time and RAM is plentiful. Other targets never compile that path.
+const X_SUMS: bool = cfg!(target_arch = "x86_64");
 
 pub(crate) fn take<'w, T>(rest: &mut &'w mut [T], n: usize) -> &'w mut [T] {
     let (head, tail) = split(core::mem::take(rest), n);
@@ -325,8 +341,12 @@ impl<'w> Regions<'w> {
                 none(0),
             )
         };
-        let n32 = s.workspace_i32().min(w32.len());
-        let sum = w32.get_mut(..n32).unwrap_or(&mut []);
+        let (sum, rest32) = split(w32, s.workspace_i32());
+        let xsum = if X_SUMS && !play && rest32.len() >= s.x_sums_i32() {
+            split(rest32, s.x_sums_i32()).0
+        } else {
+            &mut []
+        };
         Self {
             h,
             g,
@@ -349,6 +369,8 @@ impl<'w> Regions<'w> {
             x2,
             frame2,
             cond,
+            xsum,
+            xsum_ready: false,
         }
     }
 
@@ -493,6 +515,7 @@ impl Rollout<'_, '_> {
     /// assumed: `cond` is copied in), `q̂⁰`, `q̂^{T−1}`, `Δ = 0`.
     pub(crate) fn init_x(&self, r: &mut Regions<'_>, cond: &[i16], q: &[u8], frames: usize) {
         let (j, d_in, c) = (self.j, self.d_in, self.cond);
+        r.xsum_ready = false;
         for jj in 0..j {
             let Some(row) = r.x.get_mut(jj * d_in..(jj + 1) * d_in) else {
                 return;
@@ -503,6 +526,26 @@ impl Rollout<'_, '_> {
             }
             position_columns(positions, q, frames, j, jj);
         }
+    }
+
+    /// After `X` is set for this rollout: the partial sums of the input
+    /// layers over `X`'s columns that stay the same for the whole rollout
+    /// (condition, `q̂⁰`, `q̂^{T−1}`; only `Δ` changes from step to step)
+    /// into `r.xsum`, where the workspace has room for them and every sum
+    /// fits `i32`; [`Rollout::step`] then adds only the `Δ` columns
+    /// ([`linear_tail`]), the same exact sums. Otherwise nothing is kept
+    /// and the steps run the whole input layers.
+    pub(crate) fn keep_x_sums(&self, r: &mut Regions<'_>) {
+        let (jd, k0) = (self.j * self.d, self.cond + 6);
+        r.xsum_ready = false;
+        if r.xsum.len() < 3 * jd {
+            return;
+        }
+        let mut ok = true;
+        for (l, sums) in self.g.x.iter().zip(r.xsum.chunks_exact_mut(jd)) {
+            ok &= linear_sums(l, r.x, self.j, k0, sums, r.scratch);
+        }
+        r.xsum_ready = ok;
     }
 
     /// One step: `H ← cell(X, H)`, `Δ ← head(H)`: every [`StepPart`] in
@@ -584,17 +627,28 @@ impl Rollout<'_, '_> {
             let lin = |l: &Linear<'_>, x: &[i16], out: &mut [i16], scratch: &mut [i16]| {
                 linear_range(l, x, j, o0, n, false, out, n, scratch);
             };
+            // The input layers: the whole of X, or only its Δ columns
+            // after the kept partial sums of the others.
+            let (k0, jd) = (self.cond + 6, j * d);
+            let xsum: &[i32] = if r.xsum_ready { r.xsum } else { &[] };
+            let lin_x = |i: usize, x: &[i16], out: &mut [i16], scratch: &mut [i16]| {
+                let l = &g.x[i];
+                match xsum.get(i * jd..(i + 1) * jd) {
+                    Some(sums) => linear_tail(l, sums, k0, x, j, o0, n, false, out, n, scratch),
+                    None => lin(l, x, out, scratch),
+                }
+            };
             // r = σ(x_r(X) + h_r'(G)) → t0
-            lin(&g.x[0], r.x, t0, r.scratch);
+            lin_x(0, r.x, t0, r.scratch);
             lin(&g.h[0], r.g, t1, r.scratch);
             gate_sigmoid(t0.get_mut(..jn).unwrap_or(&mut []), t1);
             // u = σ(x_u(X) + h_u'(G)) → t1
-            lin(&g.x[1], r.x, t1, r.scratch);
+            lin_x(1, r.x, t1, r.scratch);
             lin(&g.h[1], r.g, t2, r.scratch);
             gate_sigmoid(t1.get_mut(..jn).unwrap_or(&mut []), t2);
             // c = tanh(x_c(X) + r ⊙ h_c'(G)) → t2
             lin(&g.h[2], r.g, t2, r.scratch);
-            lin(&g.x[2], r.x, t3, r.scratch);
+            lin_x(2, r.x, t3, r.scratch);
             gate_tanh(t2.get_mut(..jn).unwrap_or(&mut []), t3, t0);
             // H' = u ⊙ H + (1 − u) ⊙ c, in place for these channels.
             for (jj, (u_row, c_row)) in t1.chunks_exact(n).zip(t2.chunks_exact(n)).enumerate() {
@@ -1063,6 +1117,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         decode_i16(g.adjacency.values, r.adj);
         fill_latent(r.h, &latents, &self.layout(), 1);
         self.init_b_x(r, tpl);
+        ro.keep_x_sums(r);
         let frames = tpl.frames as usize;
         let j3 = 3 * self.sizes.joints;
         for t in 0..frames {
@@ -1097,6 +1152,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         let sz = self.sizes;
         let jc = sz.joints * sz.condition;
         let ro = self.rollout(&self.tensors.ggru2, 2);
+        r.xsum_ready = false;
         // Spread c_B into X's rows in place, last element first (each
         // element moves to a higher or equal index).
         let (j, d_in, c) = (ro.j, ro.d_in, ro.cond.max(1));
@@ -1134,6 +1190,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         let ro = self.rollout(g, 2);
         decode_i16(g.adjacency.values, r.adj);
         self.init_a_x(r, tpl);
+        ro.keep_x_sums(r);
         let frames = tpl.frames as usize;
         fill_latent(r.h, &latents, &self.layout(), 2);
         let j3 = 3 * sz.joints;

@@ -12,6 +12,8 @@
 //! |---|---|
 //! | a linear layer over all joints, `i8` or `i16` weights, with its requantization | [`linear`] |
 //! | partial sums of a linear layer over a range of inputs (the G-GRU head's last layer) | [`linear_partial`] |
+//! | the `i32` partial sums of a linear layer over its first inputs (the G-GRU input columns that stay the same for a rollout) | [`linear_sums`] |
+//! | a linear layer over its last inputs after those sums, with its requantization | [`linear_tail`] |
 //! | the adjacency product `A·H` | [`matmul_adjacency`] |
 //! | the sigmoid gates `r`, `u` | [`gate_sigmoid`] |
 //! | the tanh candidate gate | [`gate_tanh`] |
@@ -527,7 +529,15 @@ trait FastPaths {
     fn gru_update_prefix(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
         0
     }
-    /// One output row of [`matmul_adjacency`] with `l1 = Σ|a| < 2¹⁶`
+    /// Whether [`matmul_adjacency`] also sums in `i32` the rows whose
+    /// `l1 = Σ|a|` times the largest `|h|` is below `2³¹` (the same
+    /// exact sums; `adjacency_row_i32` then takes those rows too).
+    #[inline]
+    fn adjacency_bounded() -> bool {
+        false
+    }
+    /// One output row of [`matmul_adjacency`] with `l1 = Σ|a| < 2¹⁶`, or
+    /// `l1 · max|h| < 2³¹` where [`FastPaths::adjacency_bounded`]
     /// (exact `i32` sums), or `false`.
     #[inline]
     fn adjacency_row_i32(
@@ -571,7 +581,10 @@ trait FastPaths {
 // The operations: one entry point each, the portable function of
 // `portable`, which is its specification and asks `Fast` for the target's
 // path inside.
-pub use portable::{gate_sigmoid, gate_tanh, gru_update, linear, linear_partial, matmul_adjacency};
+pub use portable::{
+    gate_sigmoid, gate_tanh, gru_update, linear, linear_partial, linear_sums, linear_tail,
+    matmul_adjacency,
+};
 
 // The packed `i8` layout (the exporter writes it, the operations read it)
 // and the constants the format's sizes follow.
@@ -1113,8 +1126,10 @@ mod tests {
             gates_vs_scalar();
             adjacency_random_vs_model();
             adjacency_i32_bound();
+            adjacency_bounded_by_h();
             crate::layers::tests::layers_random_vs_model();
             crate::layers::tests::quad_path_vs_model();
+            crate::layers::tests::tail_after_sums_is_linear();
             assert_eq!(active(), set, "another test forced a set");
             std::println!("kernel set {set}: ok");
         }
@@ -1194,6 +1209,29 @@ mod tests {
                 let want = round_ref(sum, 16) as i16;
                 assert!(out[..d].iter().all(|&v| v == want), "d {d} extra {extra}");
                 assert!(out[d..].iter().all(|&v| v == 0), "d {d} extra {extra}");
+            }
+        }
+    }
+
+    /// The `i32` rows past `Σ|a| = 2¹⁶` where `h` is small enough (AVX2:
+    /// `Σ|a| · max|h| < 2³¹`): at the bound (131 076 · 16 383 < 2³¹) and
+    /// one step past it (· 16 384 > 2³¹ − 1, a sum an `i32` cannot hold),
+    /// both exact, with `d` taking the vector rows and the portable tail.
+    #[test]
+    fn adjacency_bounded_by_h() {
+        for d in [3usize, 8, 40] {
+            for hv in [16383i16, 16384, -16384, -16385] {
+                let a = [
+                    32767, 32767, 32767, 32767, 8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                    0, 0, 0, 0,
+                ];
+                let h = vec![hv; 5 * d];
+                let mut out = vec![0i16; 5 * d];
+                matmul_adjacency(&a, 5, &h, 16, &mut out);
+                let sum = 131_076 * i128::from(hv);
+                let want = round_ref(sum, 16).clamp(-32768, 32767) as i16;
+                assert!(out[..d].iter().all(|&v| v == want), "d {d} h {hv}");
+                assert!(out[d..].iter().all(|&v| v == 0), "d {d} h {hv}");
             }
         }
     }

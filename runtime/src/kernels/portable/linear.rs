@@ -129,9 +129,9 @@ pub fn linear(
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
     {
         if l.bits == 16 && split_w16() {
-            blocked_split(l, x, rows, o0, end, relu, out, stride, scratch);
+            blocked_split(l, x, rows, o0, end, relu, out, stride, scratch, None);
         } else {
-            blocked(l, x, rows, o0, end, relu, out, stride, scratch, None);
+            blocked(l, x, rows, o0, end, relu, out, stride, scratch, None, None);
         }
         return;
     }
@@ -615,10 +615,14 @@ fn blocked(
     stride: usize,
     scratch: &mut [i16],
     mut split: Option<&mut SplitBlock>,
+    tail: Option<Tail<'_>>,
 ) {
     let d_in = usize::from(l.inputs);
+    // Inputs k0 .. d_in only, after partial sums of the others (a tail).
+    let k0 = tail.as_ref().map_or(0, |t| t.k0.min(d_in));
+    let nk = d_in - k0;
     let (tile, _) = scratch.as_chunks_mut::<OUT_BLOCK>();
-    let Some(tile) = tile.get_mut(..d_in) else {
+    let Some(tile) = tile.get_mut(..nk) else {
         return;
     };
     let mut ob = o0;
@@ -627,10 +631,10 @@ fn blocked(
         let mut bias = [0i32; OUT_BLOCK];
         let mut rq = [Requant::IDENTITY; OUT_BLOCK];
         let mut row = [0i16; SMALL_INPUTS];
-        let row = row.get_mut(..d_in).unwrap_or(&mut []);
+        let row = row.get_mut(..nk).unwrap_or(&mut []);
         for i in 0..OUT_BLOCK {
             if i < nb {
-                if widen(l, ob + i, 0, row) < d_in {
+                if widen(l, ob + i, k0, row) < nk {
                     return;
                 }
                 bias[i] = l.bias(ob + i);
@@ -652,13 +656,28 @@ fn blocked(
             n: nb,
             col: ob - o0,
         };
+        // The exact sums of a row over inputs k0 .. d_in, plus the given
+        // partial sums of the others for a tail.
+        let d_out = usize::from(l.outputs);
+        let add = |r: usize, mut s: [i64; OUT_BLOCK]| {
+            if let Some(t) = &tail {
+                let at = r * d_out + ob;
+                for (v, &p) in s.iter_mut().zip(t.sums.get(at..at + nb).unwrap_or(&[])) {
+                    *v = v.wrapping_add(i64::from(p));
+                }
+            }
+            s
+        };
         if let Some(block) = split.as_deref_mut() {
             block.load(tile);
-            block_rows(|xr| block.dot(xr), x, d_in, rows, &b, out, stride);
+            let f = |r, xr: &[i16]| add(r, block.dot(xr.get(k0..).unwrap_or(&[])));
+            block_rows(f, x, d_in, rows, &b, out, stride);
         } else if l.bits == 16 {
-            block_rows(|xr| block_dot_w16(tile, xr), x, d_in, rows, &b, out, stride);
+            let f = |r, xr: &[i16]| add(r, block_dot_w16(tile, xr.get(k0..).unwrap_or(&[])));
+            block_rows(f, x, d_in, rows, &b, out, stride);
         } else {
-            block_rows(|xr| block_dot_w8(tile, xr), x, d_in, rows, &b, out, stride);
+            let f = |r, xr: &[i16]| add(r, block_dot_w8(tile, xr.get(k0..).unwrap_or(&[])));
+            block_rows(f, x, d_in, rows, &b, out, stride);
         }
         ob += nb;
     }
@@ -676,11 +695,11 @@ struct Block {
     col: usize,
 }
 
-/// Every row of `x` against one output block: `sums(row)` its exact sums,
+/// Every row of `x` against one output block: `sums(r, row)` its exact sums,
 /// requantized into `out[r · stride + col ..]`.
 #[inline]
 fn block_rows(
-    sums: impl Fn(&[i16]) -> [i64; OUT_BLOCK],
+    sums: impl Fn(usize, &[i16]) -> [i64; OUT_BLOCK],
     x: &[i16],
     d_in: usize,
     rows: usize,
@@ -702,7 +721,7 @@ fn block_rows(
     };
     for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
         let at = r * stride + b.col;
-        let s = sums(xr);
+        let s = sums(r, xr);
         if let (Some(q), Some(dst)) = (&vector, out.get_mut(at..at + OUT_BLOCK)) {
             if requant_block(&s, q, dst) {
                 continue;
@@ -763,6 +782,7 @@ fn blocked_split(
     out: &mut [i16],
     stride: usize,
     scratch: &mut [i16],
+    tail: Option<Tail<'_>>,
 ) {
     let mut block = SplitBlock::default();
     blocked(
@@ -776,6 +796,7 @@ fn blocked_split(
         stride,
         scratch,
         Some(&mut block),
+        tail,
     );
 }
 
@@ -822,6 +843,116 @@ impl<const N: usize> Lanes<N> {
             y[i] = narrow(f.apply(v32), self.relu);
         }
         fits.then_some(y)
+    }
+}
+
+/// Partial sums of a layer given for a [`linear_tail`]: `sums[r · outputs
+/// + o]` is the exact sum of inputs `0 .. k0` of output `o` for row `r`.
+#[derive(Clone, Copy)]
+struct Tail<'s> {
+    k0: usize,
+    sums: &'s [i32],
+}
+
+/// **Operation: the `i32` partial sums of a linear layer over its first
+/// inputs** (the G-GRU input layers' columns that stay the same for a
+/// whole rollout; [`linear_tail`] adds the others): `sums[r · outputs + o]
+/// = Σ_{k < k1} x[r][k] · w[o][k]` for every output `o` and row `r <
+/// rows` of `x` (`[rows, inputs]`), exact. Returns `true` if every sum
+/// fits `i32` and was written; `false` (the contents of `sums` then
+/// unspecified) otherwise, or if `sums` holds fewer than `rows · outputs`
+/// words, `scratch` fewer than `k1`, or `k1` exceeds the inputs. Portable
+/// on every target (once per rollout, its work is small).
+pub fn linear_sums(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    k1: usize,
+    sums: &mut [i32],
+    scratch: &mut [i16],
+) -> bool {
+    let (d_in, d_out) = (usize::from(l.inputs), usize::from(l.outputs));
+    if k1 > d_in || sums.len() < rows * d_out || x.len() < rows * d_in {
+        return false;
+    }
+    let Some(w) = scratch.get_mut(..k1) else {
+        return false;
+    };
+    for o in 0..d_out {
+        if widen(l, o, 0, w) < k1 {
+            return false;
+        }
+        for (r, xr) in x.chunks_exact(d_in.max(1)).take(rows).enumerate() {
+            let v = dot(l, w, xr.get(..k1).unwrap_or(&[]));
+            let (Ok(v), Some(dst)) = (i32::try_from(v), sums.get_mut(r * d_out + o)) else {
+                return false;
+            };
+            *dst = v;
+        }
+    }
+    true
+}
+
+/// **Operation: a linear layer over its last inputs, after given partial
+/// sums of the first** ([`linear_sums`]), with its requantization: for
+/// outputs `o0 .. o0 + n` and rows `r < rows` of `x` (`[rows, inputs]`,
+/// whole rows; only inputs `k0 ..` are read),
+///
+/// ```text
+/// out[r · stride + (o − o0)] = sat16(requant[o](sums[r · outputs + o] + Σ_{k ≥ k0} x[r][k] · w[o][k] + b[o]))
+/// ```
+///
+/// then `max(·, 0)` if `relu`: where `sums` holds [`linear_sums`] of the
+/// same rows up to `k0`, exactly [`linear`] of the whole rows (the sum is
+/// the same exact integer). Layers whose last `inputs − k0` are at most
+/// [`SMALL_INPUTS`] run output-blocked (`scratch`: `OUT_BLOCK · (inputs −
+/// k0)` words), through the target's split blocks and vector
+/// requantization (AVX2); others row by row (`scratch`: `inputs − k0`
+/// words). Rows past `sums.len() / outputs` and mismatched lengths only
+/// shorten the work (never a panic).
+#[allow(clippy::too_many_arguments)]
+pub fn linear_tail(
+    l: &Linear<'_>,
+    sums: &[i32],
+    k0: usize,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    n: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
+    let (d_in, d_out) = (usize::from(l.inputs), usize::from(l.outputs));
+    let end = o0.saturating_add(n).min(d_out);
+    let rows = rows.min(sums.len() / d_out.max(1));
+    let k0 = k0.min(d_in);
+    let nk = d_in - k0;
+    let tail = Some(Tail { k0, sums });
+    if nk <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * nk {
+        if l.bits == 16 && split_w16() {
+            blocked_split(l, x, rows, o0, end, relu, out, stride, scratch, tail);
+        } else {
+            blocked(l, x, rows, o0, end, relu, out, stride, scratch, None, tail);
+        }
+        return;
+    }
+    let Some(w) = scratch.get_mut(..nk) else {
+        return;
+    };
+    for o in o0..end {
+        if widen(l, o, k0, w) < nk {
+            return;
+        }
+        let (b, rq) = (i64::from(l.bias(o)), l.requant(o));
+        for (r, xr) in x.chunks_exact(d_in.max(1)).take(rows).enumerate() {
+            let p = i64::from(sums.get(r * d_out + o).copied().unwrap_or(0));
+            let v = p.wrapping_add(dot(l, w, xr.get(k0..).unwrap_or(&[])));
+            if let Some(dst) = out.get_mut(r * stride + (o - o0)) {
+                *dst = requantize_one(v.wrapping_add(b), rq, relu);
+            }
+        }
     }
 }
 

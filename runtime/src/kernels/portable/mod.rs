@@ -12,7 +12,7 @@ use crate::activation::{sigmoid_q11, tanh_q11};
 use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64};
 
 pub(crate) mod linear;
-pub use linear::{linear, linear_partial};
+pub use linear::{linear, linear_partial, linear_sums, linear_tail};
 
 /// The portable set: no fast path at all (every [`FastPaths`] default).
 #[allow(dead_code)]
@@ -1236,7 +1236,9 @@ pub fn dot_w16(w: &[i16], x: &[i16]) -> i64 {
 /// Cortex-M4/M7 for d = 64, 128, 256 and 4 for other multiples of 4) at a time over all entries of its row of `a` (the G-GRUs'
 /// learned `A` is dense, so testing for zeros would cost more than it
 /// saves); a row whose `Σⱼ |a[i][j]|` is
-/// below `2¹⁶` (then `|Σⱼ a · h| < 2³¹`) is summed in `i32`, any other in
+/// below `2¹⁶` (then `|Σⱼ a · h| < 2³¹`) is summed in `i32` (on x86-64
+/// with AVX2 also a row with `Σⱼ |a[i][j]| · maxⱼ,c |h[j][c]| < 2³¹`, which
+/// bounds every partial sum the same way), any other in
 /// `i64` (on Cortex-M4/M7 as two exact `i32` sums of the coefficients'
 /// high and low bytes): the same exact integer either way.
 pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out: &mut [i16]) {
@@ -1249,13 +1251,23 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
     let Some(h) = h.get(..joints * d) else {
         return;
     };
+    // Where the target's i32 rows take a bound from `h` too (AVX2): the
+    // largest |h|, once (i16 max and min, then the larger magnitude).
+    let hmax = Fast::adjacency_bounded().then(|| {
+        let (hi, lo) = h
+            .iter()
+            .fold((0i16, 0i16), |(m, n), &v| (m.max(v), n.min(v)));
+        u64::from(hi.unsigned_abs().max(lo.unsigned_abs()))
+    });
     for (a_row, out_row) in a
         .chunks_exact(joints)
         .zip(out.chunks_exact_mut(d))
         .take(joints)
     {
         let l1: u32 = a_row.iter().map(|&v| u32::from(v.unsigned_abs())).sum();
-        if l1 < 1 << 16 {
+        // Every partial sum of the row is at most l1 · max|h| in magnitude.
+        let narrow = hmax.is_some_and(|m| u64::from(l1) * m <= i32::MAX as u64);
+        if l1 < 1 << 16 || narrow {
             adjacency_row::<i32>(a_row, l1, h, d, frac_bits, out_row);
         } else {
             adjacency_row::<i64>(a_row, l1, h, d, frac_bits, out_row);

@@ -98,6 +98,10 @@ impl FastPaths for X86 {
         cpu::avx2().map_or(0, |t| avx2::gru_update(t, h, u, c))
     }
     #[inline]
+    fn adjacency_bounded() -> bool {
+        cpu::avx2().is_some()
+    }
+    #[inline]
     fn adjacency_row_i32(
         a_row: &[i16],
         _l1: u32,
