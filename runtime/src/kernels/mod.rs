@@ -499,6 +499,15 @@ trait FastPaths {
     fn split_block_dot(parts: &portable::SplitParts, x: &[i16]) -> Option<[i64; OUT_BLOCK]> {
         None
     }
+    /// [`portable::SplitBlock::dot_from`], or `None`.
+    #[inline]
+    fn split_block_dot_from(
+        parts: &portable::SplitParts,
+        x: &[i16],
+        base: &[i32; OUT_BLOCK],
+    ) -> Option<[i64; OUT_BLOCK]> {
+        None
+    }
     /// All of [`portable::sigmoid_add_q11`], or `false`.
     #[inline]
     fn sigmoid_add_q11(a: &mut [i16], b: &[i16]) -> bool {
@@ -1034,6 +1043,16 @@ mod tests {
                 assert_eq!(i128::from(g), want, "case {case} d {d} o {o}");
             }
             assert_eq!(got, block_dot_w16(&t, &x[..d]), "case {case}");
+            // With given partial sums (extremes included).
+            let base: [i32; OUT_BLOCK] = core::array::from_fn(|o| match (case + o) % 5 {
+                0 => i32::MIN,
+                1 => i32::MAX,
+                _ => rng.next() as i32,
+            });
+            let from = b.dot_from(&x, &base);
+            for o in 0..OUT_BLOCK {
+                assert_eq!(from[o], got[o] + i64::from(base[o]), "case {case} o {o} from");
+            }
         }
     }
 

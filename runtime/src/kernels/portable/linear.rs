@@ -156,12 +156,16 @@ pub fn linear(
         return;
     };
     // The activations' bound for the i16 rows of a target whose i32
-    // lanes are exact under it (AVX2), taken once for all outputs.
+    // lanes are exact under it (AVX2), taken once for all outputs; with
+    // it, four outputs at a time and their vector requantization.
     let maxima = if l.bits == 16 && w16_bounded() {
         RowMaxima::of(x, d_in, rows)
     } else {
         None
     };
+    if let Some(b) = &maxima {
+        o0_single = quad16(l, x, rows, o0, o0_single, end, relu, out, stride, w, b);
+    }
     for o in o0_single..end {
         if widen(l, o, 0, w) < d_in {
             return;
@@ -339,6 +343,91 @@ pub(crate) fn quad(
                 requant_group(sums, lanes.as_ref(), &bias, &rq, relu, QUAD, out, at);
             }
             r += m;
+        }
+        o += QUAD;
+    }
+    o
+}
+
+/// The `i16` path of [`linear`] where the rows' maxima are known
+/// ([`w16_bounded`], AVX2): outputs `from, from + 1, …` by [`QUAD`], each
+/// row widened into `w` (`inputs` words) and run against every row of
+/// `x` ([`dot_rows_w16_bounded`], all rows in one pass, at most
+/// [`SUMS`]), then the four outputs of each joint requantized together:
+/// in vector form ([`requant_quads`]) where every sum fits `i32` and the
+/// four requantizers have the fast form, else as [`requant_group`] does.
+/// Returns the first output it did not compute (`end` less the last
+/// `(end − from) mod 4`, or earlier on a short record); the caller does
+/// the rest one row at a time. `o0` is the tile's first output.
+#[allow(clippy::too_many_arguments)]
+fn quad16(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    from: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    w: &mut [i16],
+    maxima: &RowMaxima,
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    if rows > SUMS || d_in == 0 || w.len() < d_in || x.len() < rows * d_in {
+        return from;
+    }
+    let (xs, mx) = (&x[..rows * d_in], maxima.rows(0, rows));
+    let mut s64 = [[0i64; QUAD]; SUMS];
+    let mut s32 = [[0i32; QUAD]; SUMS];
+    let mut col = [0i64; SUMS];
+    let mut o = from;
+    while o + QUAD <= end {
+        let mut bias = [0i32; QUAD];
+        let mut rq = [Requant::IDENTITY; QUAD];
+        for i in 0..QUAD {
+            if widen(l, o + i, 0, w) < d_in {
+                return o;
+            }
+            (bias[i], rq[i]) = (l.bias(o + i), l.requant(o + i));
+            dot_rows_w16_bounded(&w[..d_in], xs, mx, &mut col[..rows]);
+            for (g, &v) in s64.iter_mut().zip(&col[..rows]) {
+                g[i] = v;
+            }
+        }
+        let lanes = Lanes::<QUAD>::new(&rq, relu);
+        let at0 = o - o0;
+        let mut done = 0;
+        if let Some(q) = &lanes {
+            let mut fits = true;
+            for (n, g) in s32.iter_mut().zip(&s64[..rows]) {
+                for (d, &v) in n.iter_mut().zip(g) {
+                    *d = v as i32;
+                    fits &= i64::from(v as i32) == v;
+                }
+            }
+            if fits {
+                let q = QuadRequant {
+                    bias,
+                    mult: q.m,
+                    half: q.half,
+                    hs: q.hs,
+                    lo: if relu { 0 } else { i16::MIN },
+                };
+                done = requant_quads(&s32[..rows], &q, out, at0, stride);
+            }
+        }
+        for (k, sums) in s64[..rows].iter().enumerate().skip(done) {
+            requant_group(
+                sums,
+                lanes.as_ref(),
+                &bias,
+                &rq,
+                relu,
+                QUAD,
+                out,
+                k * stride + at0,
+            );
         }
         o += QUAD;
     }
@@ -670,7 +759,19 @@ fn blocked(
         };
         if let Some(block) = split.as_deref_mut() {
             block.load(tile);
-            let f = |r, xr: &[i16]| add(r, block.dot(xr.get(k0..).unwrap_or(&[])));
+            // A whole block's given sums go in with the dot products.
+            let base = |r: usize| -> Option<&[i32; OUT_BLOCK]> {
+                let at = r * d_out + ob;
+                let t = tail.as_ref().filter(|_| nb == OUT_BLOCK)?;
+                t.sums.get(at..at + OUT_BLOCK)?.try_into().ok()
+            };
+            let f = |r, xr: &[i16]| {
+                let xr = xr.get(k0..).unwrap_or(&[]);
+                match base(r) {
+                    Some(p) => block.dot_from(xr, p),
+                    None => add(r, block.dot(xr)),
+                }
+            };
             block_rows(f, x, d_in, rows, &b, out, stride);
         } else if l.bits == 16 {
             let f = |r, xr: &[i16]| add(r, block_dot_w16(tile, xr.get(k0..).unwrap_or(&[])));

@@ -1179,6 +1179,20 @@ impl SplitBlock {
         }
     }
 
+    /// [`SplitBlock::dot`] plus `base` (output by output, in `i64`): the
+    /// sums of a [`linear_tail`] block after its given partial sums.
+    pub fn dot_from(&self, x: &[i16], base: &[i32; OUT_BLOCK]) -> [i64; OUT_BLOCK] {
+        let x = x.get(..self.inputs).unwrap_or(x);
+        if let Some(s) = Fast::split_block_dot_from(&self.parts, x, base) {
+            return s;
+        }
+        let mut s = self.dot(x);
+        for (v, &b) in s.iter_mut().zip(base) {
+            *v = v.wrapping_add(i64::from(b));
+        }
+        s
+    }
+
     /// The block's exact sums with the input row `x` (its first `inputs`
     /// values; missing ones count as 0): the same integers as
     /// [`block_dot_w16`] of the loaded tile.

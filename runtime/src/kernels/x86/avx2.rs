@@ -623,12 +623,29 @@ pub(super) fn split_block_dot(
     x: &[i16],
 ) -> [i64; OUT_BLOCK] {
     // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
-    unsafe { split_dot(parts, x) }
+    unsafe { split_dot(parts, x, &[0; OUT_BLOCK]) }
+}
+
+/// [`split_block_dot`] plus `base` (widened and added in the `i64` lanes):
+/// [`super::super::portable::SplitBlock::dot_from`].
+#[inline]
+pub(super) fn split_block_dot_from(
+    _: Avx2,
+    parts: &[[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS],
+    x: &[i16],
+    base: &[i32; OUT_BLOCK],
+) -> [i64; OUT_BLOCK] {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { split_dot(parts, x, base) }
 }
 
 #[inline]
 #[target_feature(enable = "avx2")]
-fn split_dot(parts: &[[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS], x: &[i16]) -> [i64; OUT_BLOCK] {
+fn split_dot(
+    parts: &[[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS],
+    x: &[i16],
+    base: &[i32; OUT_BLOCK],
+) -> [i64; OUT_BLOCK] {
     let mut acc = [_mm256_setzero_si256(); 4];
     for (p, part) in parts.iter().enumerate().take(x.len().div_ceil(2)) {
         let x0 = x.get(2 * p).copied().unwrap_or(0) as u16;
@@ -659,8 +676,11 @@ fn split_dot(parts: &[[[i16; 2 * OUT_BLOCK]; 2]; SPLIT_PAIRS], x: &[i16]) -> [i6
             };
             let hi = _mm256_cvtepi32_epi64(pick(acc[half]));
             let lo = _mm256_cvtepi32_epi64(pick(acc[2 + half]));
-            let v = _mm256_add_epi64(_mm256_slli_epi64::<8>(hi), lo);
             let at = 8 * half + 4 * q;
+            // SAFETY: `at + 4 ≤ 16`: four i32 inside `base`.
+            let b = unsafe { _mm_loadu_si128(base.as_ptr().add(at).cast::<__m128i>()) };
+            let v = _mm256_add_epi64(_mm256_slli_epi64::<8>(hi), lo);
+            let v = _mm256_add_epi64(v, _mm256_cvtepi32_epi64(b));
             // SAFETY: `at + 4 ≤ 16`: four i64 inside `out`.
             unsafe { _mm256_storeu_si256(out.as_mut_ptr().add(at).cast::<__m256i>(), v) };
         }

@@ -86,6 +86,14 @@ impl FastPaths for X86 {
         cpu::avx2().map(|t| avx2::split_block_dot(t, parts, x))
     }
     #[inline]
+    fn split_block_dot_from(
+        parts: &SplitParts,
+        x: &[i16],
+        base: &[i32; OUT_BLOCK],
+    ) -> Option<[i64; OUT_BLOCK]> {
+        cpu::avx2().map(|t| avx2::split_block_dot_from(t, parts, x, base))
+    }
+    #[inline]
     fn gate_sigmoid_prefix(a: &mut [i16], b: &[i16]) -> usize {
         cpu::avx2().map_or(0, |t| avx2::gate_sigmoid(t, a, b))
     }
