@@ -538,7 +538,7 @@ impl Rollout<'_, '_> {
     pub(crate) fn keep_x_sums(&self, r: &mut Regions<'_>) {
         let (jd, k0) = (self.j * self.d, self.cond + 6);
         r.xsum_ready = false;
-        if r.xsum.len() < 3 * jd {
+        if !X_SUMS || r.xsum.len() < 3 * jd {
             return;
         }
         let mut ok = true;
@@ -630,10 +630,16 @@ impl Rollout<'_, '_> {
             // The input layers: the whole of X, or only its Δ columns
             // after the kept partial sums of the others.
             let (k0, jd) = (self.cond + 6, j * d);
-            let xsum: &[i32] = if r.xsum_ready { r.xsum } else { &[] };
+            let ready = X_SUMS && r.xsum_ready;
+            let xsum: &[i32] = r.xsum;
             let lin_x = |i: usize, x: &[i16], out: &mut [i16], scratch: &mut [i16]| {
                 let l = &g.x[i];
-                match xsum.get(i * jd..(i + 1) * jd) {
+                let sums = if ready {
+                    xsum.get(i * jd..(i + 1) * jd)
+                } else {
+                    None
+                };
+                match sums {
                     Some(sums) => linear_tail(l, sums, k0, x, j, o0, n, false, out, n, scratch),
                     None => lin(l, x, out, scratch),
                 }

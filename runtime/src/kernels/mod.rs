@@ -318,6 +318,11 @@ trait FastPaths {
     /// kernels, where a blocked form would keep sixteen `i64` sums; the
     /// same integers either way).
     const ROWS_FOR_W16: bool = cfg!(all(target_arch = "arm", target_feature = "dsp"));
+    /// Whether the target has kernels that take a bound from the
+    /// activations ([`FastPaths::w16_bounded`],
+    /// [`FastPaths::adjacency_bounded`]): a constant, so that the other
+    /// targets' layers compile none of the code that takes the bounds.
+    const BOUNDED: bool = false;
 
     /// A prefix of [`portable::unpack_i8_row`]; returns the weights done (a
     /// multiple of four).
@@ -1051,7 +1056,11 @@ mod tests {
             });
             let from = b.dot_from(&x, &base);
             for o in 0..OUT_BLOCK {
-                assert_eq!(from[o], got[o] + i64::from(base[o]), "case {case} o {o} from");
+                assert_eq!(
+                    from[o],
+                    got[o] + i64::from(base[o]),
+                    "case {case} o {o} from"
+                );
             }
         }
     }

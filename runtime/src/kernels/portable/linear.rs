@@ -17,7 +17,7 @@ use super::{
     dot_rows_w8_i32, dot_w16, dot_w8, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows,
     requant_block, requant_quads, requantize_i32, split_w16, unpack_i8_row, unpack_i8_rows2,
     w16_bounded, BlockRequant, FastRequant, QuadRequant, RowMaxima, SplitBlock, WideRequant,
-    I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
+    BOUNDED, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -129,9 +129,9 @@ pub fn linear(
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
     {
         if l.bits == 16 && split_w16() {
-            blocked_split(l, x, rows, o0, end, relu, out, stride, scratch, None);
+            blocked_split::<false>(l, x, rows, o0, end, relu, out, stride, scratch, None);
         } else {
-            blocked(l, x, rows, o0, end, relu, out, stride, scratch, None, None);
+            blocked::<false>(l, x, rows, o0, end, relu, out, stride, scratch, None, None);
         }
         return;
     }
@@ -158,12 +158,12 @@ pub fn linear(
     // The activations' bound for the i16 rows of a target whose i32
     // lanes are exact under it (AVX2), taken once for all outputs; with
     // it, four outputs at a time and their vector requantization.
-    let maxima = if l.bits == 16 && w16_bounded() {
+    let maxima = if BOUNDED && l.bits == 16 && w16_bounded() {
         RowMaxima::of(x, d_in, rows)
     } else {
         None
     };
-    if let Some(b) = &maxima {
+    if let (true, Some(b)) = (BOUNDED, &maxima) {
         o0_single = quad16(l, x, rows, o0, o0_single, end, relu, out, stride, w, b);
     }
     for o in o0_single..end {
@@ -186,7 +186,7 @@ pub fn linear(
                 requantize_into(&sums32[..m], b, rq, relu, out, at, stride);
             } else {
                 let sums = &mut sums[..m];
-                if let Some(b) = &maxima {
+                if let (true, Some(b)) = (BOUNDED, &maxima) {
                     dot_rows_w16_bounded(w, xs, b.rows(r0, m), sums);
                 } else if l.bits == 16 {
                     dot_rows_w16(w, xs, sums);
@@ -693,7 +693,7 @@ const SUMS: usize = 32;
 /// then every row of `x` against the whole block (through `split`, the
 /// [`SplitBlock`] form, when given).
 #[allow(clippy::too_many_arguments)]
-fn blocked(
+fn blocked<const TAIL: bool>(
     l: &Linear<'_>,
     x: &[i16],
     rows: usize,
@@ -706,8 +706,11 @@ fn blocked(
     mut split: Option<&mut SplitBlock>,
     tail: Option<Tail<'_>>,
 ) {
+    // TAIL: a [`linear_tail`] block (`tail` taken only then, so that the
+    // plain layers' instance compiles none of it).
     let d_in = usize::from(l.inputs);
     // Inputs k0 .. d_in only, after partial sums of the others (a tail).
+    let tail = if TAIL { tail } else { None };
     let k0 = tail.as_ref().map_or(0, |t| t.k0.min(d_in));
     let nk = d_in - k0;
     let (tile, _) = scratch.as_chunks_mut::<OUT_BLOCK>();
@@ -873,7 +876,7 @@ fn requant_group<S: Sum, const N: usize>(
 /// the 2 KB block on their stack.
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
-fn blocked_split(
+fn blocked_split<const TAIL: bool>(
     l: &Linear<'_>,
     x: &[i16],
     rows: usize,
@@ -886,7 +889,7 @@ fn blocked_split(
     tail: Option<Tail<'_>>,
 ) {
     let mut block = SplitBlock::default();
-    blocked(
+    blocked::<TAIL>(
         l,
         x,
         rows,
@@ -1033,9 +1036,9 @@ pub fn linear_tail(
     let tail = Some(Tail { k0, sums });
     if nk <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * nk {
         if l.bits == 16 && split_w16() {
-            blocked_split(l, x, rows, o0, end, relu, out, stride, scratch, tail);
+            blocked_split::<true>(l, x, rows, o0, end, relu, out, stride, scratch, tail);
         } else {
-            blocked(l, x, rows, o0, end, relu, out, stride, scratch, None, tail);
+            blocked::<true>(l, x, rows, o0, end, relu, out, stride, scratch, None, tail);
         }
         return;
     }

@@ -774,7 +774,7 @@ impl RowMaxima {
 /// that test it first compile none of it).
 #[inline]
 pub(crate) fn w16_bounded() -> bool {
-    Fast::w16_bounded()
+    BOUNDED && Fast::w16_bounded()
 }
 
 /// [`dot_rows_w16`] given `xmax[r] ≥ |x[r][k]|` for every `k` (the
@@ -933,6 +933,12 @@ pub const SMALL_INPUTS: usize = 32;
 /// `VMLALDAVA` (eight) and LLVM's blocked form spills its `i64` lanes. The
 /// same integers either way.
 pub const ROWS_FOR_W16: bool = <Fast as FastPaths>::ROWS_FOR_W16;
+
+/// Whether the target has kernels that take a bound from the activations
+/// ([`w16_bounded`], and `A·H`'s `i32` rows past `Σ|a| = 2¹⁶`): x86-64;
+/// a constant `false` elsewhere, so that no other target compiles the code
+/// that takes the bounds.
+pub(crate) const BOUNDED: bool = <Fast as FastPaths>::BOUNDED;
 
 /// `OUT_BLOCK` dot products at once for layers with few inputs: `tile[k]`
 /// holds input `k`'s widened weights of `OUT_BLOCK` outputs (the
@@ -1267,7 +1273,8 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
     };
     // Where the target's i32 rows take a bound from `h` too (AVX2): the
     // largest |h|, once (i16 max and min, then the larger magnitude).
-    let hmax = Fast::adjacency_bounded().then(|| {
+    let bounded = BOUNDED && Fast::adjacency_bounded();
+    let hmax = bounded.then(|| {
         let (hi, lo) = h
             .iter()
             .fold((0i16, 0i16), |(m, n), &v| (m.max(v), n.min(v)));

@@ -20,6 +20,7 @@ pub(super) struct X86;
 impl FastPaths for X86 {
     // The set of a build without run-time choice; x86-64 builds ask `cpu`.
     const SET: KernelSet = KernelSet::Portable;
+    const BOUNDED: bool = true;
 
     #[inline]
     fn unpack_i8_prefix(packed: &[u8], out: &mut [i16]) -> usize {
