@@ -30,8 +30,8 @@ use std::sync::OnceLock;
 use interaug_exporter::files::{Calibration, ModelDir, CALIBRATION_FILE};
 use interaug_exporter::host::{self, HostModel, HostWorkspace};
 use interaug_exporter::quant::{self, folded::Folded, Policy};
-use interaug_runtime::format::{self, crc32, read_i16, ConfigRecord, Linear, Tensors};
-use interaug_runtime::{Character, FrameSink, FrameSource, Latents};
+use interaug_runtime::format::{self, crc32, read_i16, ConfigRecord, Linear, Sizes, Tensors};
+use interaug_runtime::{Character, FrameSink, FrameSource, Latents, Model, Workspace};
 use interaug_tests::fixtures_dir;
 
 /// The blobs of this file.
@@ -359,7 +359,11 @@ const CASES: [Case; 6] = [
     },
 ];
 
-fn run(model: &HostModel<'_>, ws: &mut HostWorkspace, case: Case) -> Out {
+fn run<const N16: usize, const N32: usize>(
+    model: &Model<'_, N16, N32>,
+    ws: &mut Workspace<N16, N32>,
+    case: Case,
+) -> Out {
     let s = model.sizes();
     let tpl = model
         .template_index(case.template)
@@ -546,6 +550,25 @@ fn an_all_int8_blob_is_deterministic_too() {
 }
 
 /// Two threads, each with its own workspace, at the same time.
+/// The host workspace has room for the G-GRU input layers' kept partial
+/// sums (`Sizes::x_sums_i32`, which the whole-clip rollouts use on x86-64),
+/// a workspace of exactly the model's own words has none: every task gives
+/// the same bits in both.
+#[test]
+fn kept_input_sums_change_no_bits() {
+    const S: Sizes = Sizes::CMU25_SMALL;
+    const N16: usize = S.workspace_i16();
+    const N32: usize = S.workspace_i32();
+    assert!(host::HOST_I32 >= N32 + S.x_sums_i32());
+    let exact = Model::<N16, N32>::from_blob(&blobs().small).unwrap();
+    let host = small();
+    let mut ws = Box::new(Workspace::<N16, N32>::new());
+    for case in CASES {
+        let what = format!("{case:?}: exact workspace against the host's");
+        assert_same(&run(&exact, &mut ws, case), &fresh(&host, case), &what);
+    }
+}
+
 #[test]
 fn concurrent_runs_agree() {
     let m = small();
