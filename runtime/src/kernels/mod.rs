@@ -126,8 +126,10 @@ pub enum KernelSet {
     /// target features only).
     Portable,
     /// x86-64 AVX2 (`VPMADDWD`): the `i8` layers four rows at a time, the
-    /// split-byte `i16` blocks and rows, `A·H`, the gates, the
-    /// requantization of the `i8` layers and of whole `i16` blocks.
+    /// `i16` rows with one `VPMADDWD` per 16 inputs where the activations'
+    /// bound allows (split-byte otherwise), the split-byte `i16` blocks,
+    /// `A·H`, the gates, the requantization of the `i8` layers, of the
+    /// `i16` rows and of whole `i16` blocks.
     Avx2,
     /// x86-64 AVX-512 VNNI (`VPDPWSSD`) for the `i8` dot products and the
     /// widening of `i8` rows, AVX2 for the rest.
