@@ -12,6 +12,8 @@
 //! |---|---|
 //! | a linear layer over all joints, `i4`, `i8` or `i16` weights, with its requantization | [`linear`] |
 //! | partial sums of a linear layer over a range of inputs (the G-GRU head's last layer) | [`linear_partial`] |
+//! | the `i32` partial sums of a linear layer over its first inputs (the G-GRU input columns that stay the same for a rollout) | [`linear_sums`] |
+//! | a linear layer over its last inputs after those sums, with its requantization | [`linear_tail`] |
 //! | the adjacency product `A·H` | [`matmul_adjacency`] |
 //! | the sigmoid gates `r`, `u` | [`gate_sigmoid`] |
 //! | the tanh candidate gate | [`gate_tanh`] |
@@ -143,8 +145,10 @@ pub enum KernelSet {
     /// target features only).
     Portable,
     /// x86-64 AVX2 (`VPMADDWD`): the `i8` layers four rows at a time, the
-    /// split-byte `i16` blocks and rows, `A·H`, the gates, the
-    /// requantization of the `i8` layers and of whole `i16` blocks.
+    /// `i16` rows with one `VPMADDWD` per 16 inputs where the activations'
+    /// bound allows (split-byte otherwise), the split-byte `i16` blocks,
+    /// `A·H`, the gates, the requantization of the `i8` layers, of the
+    /// `i16` rows and of whole `i16` blocks.
     Avx2,
     /// x86-64 AVX-512 VNNI (`VPDPWSSD`) for the `i8` dot products and the
     /// widening of `i8` rows, AVX2 for the rest.
@@ -335,6 +339,11 @@ trait FastPaths {
     /// kernels, where a blocked form would keep sixteen `i64` sums; the
     /// same integers either way).
     const ROWS_FOR_W16: bool = cfg!(all(target_arch = "arm", target_feature = "dsp"));
+    /// Whether the target has kernels that take a bound from the
+    /// activations ([`FastPaths::w16_bounded`],
+    /// [`FastPaths::adjacency_bounded`]): a constant, so that the other
+    /// targets' layers compile none of the code that takes the bounds.
+    const BOUNDED: bool = false;
 
     /// A prefix of [`portable::unpack_i8_row`]; returns the weights done (a
     /// multiple of four).
@@ -467,6 +476,17 @@ trait FastPaths {
     fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
         false
     }
+    /// Whether [`portable::dot_rows_w16_bounded`] has a kernel now.
+    #[inline]
+    fn w16_bounded() -> bool {
+        false
+    }
+    /// All of [`portable::dot_rows_w16_bounded`] (`xmax`: the rows'
+    /// [`portable::RowMaxima`]), or `false`.
+    #[inline]
+    fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> bool {
+        false
+    }
     /// All of [`portable::dot_rows_w16_i32`] (every sum fits `i32`), or
     /// `false`.
     #[inline]
@@ -505,6 +525,15 @@ trait FastPaths {
     fn split_block_dot(parts: &portable::SplitParts, x: &[i16]) -> Option<[i64; OUT_BLOCK]> {
         None
     }
+    /// [`portable::SplitBlock::dot_from`], or `None`.
+    #[inline]
+    fn split_block_dot_from(
+        parts: &portable::SplitParts,
+        x: &[i16],
+        base: &[i32; OUT_BLOCK],
+    ) -> Option<[i64; OUT_BLOCK]> {
+        None
+    }
     /// All of [`portable::sigmoid_add_q11`], or `false`.
     #[inline]
     fn sigmoid_add_q11(a: &mut [i16], b: &[i16]) -> bool {
@@ -535,7 +564,15 @@ trait FastPaths {
     fn gru_update_prefix(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
         0
     }
-    /// One output row of [`matmul_adjacency`] with `l1 = Σ|a| < 2¹⁶`
+    /// Whether [`matmul_adjacency`] also sums in `i32` the rows whose
+    /// `l1 = Σ|a|` times the largest `|h|` is below `2³¹` (the same
+    /// exact sums; `adjacency_row_i32` then takes those rows too).
+    #[inline]
+    fn adjacency_bounded() -> bool {
+        false
+    }
+    /// One output row of [`matmul_adjacency`] with `l1 = Σ|a| < 2¹⁶`, or
+    /// `l1 · max|h| < 2³¹` where [`FastPaths::adjacency_bounded`]
     /// (exact `i32` sums), or `false`.
     #[inline]
     fn adjacency_row_i32(
@@ -579,7 +616,10 @@ trait FastPaths {
 // The operations: one entry point each, the portable function of
 // `portable`, which is its specification and asks `Fast` for the target's
 // path inside.
-pub use portable::{gate_sigmoid, gate_tanh, gru_update, linear, linear_partial, matmul_adjacency};
+pub use portable::{
+    gate_sigmoid, gate_tanh, gru_update, linear, linear_partial, linear_sums, linear_tail,
+    matmul_adjacency,
+};
 
 // The packed `i8` layout (the exporter writes it, the operations read it)
 // and the constants the format's sizes follow.
@@ -905,6 +945,57 @@ mod tests {
         }
     }
 
+    /// `dot_rows_w16_bounded` (AVX2's one-`VPMADDWD` kernel where it runs)
+    /// against the exact sums, with the rows' true maxima: widths around
+    /// the vector width, every row count up to 11, activations from small
+    /// (one run per row) to full scale (many runs), and weights of
+    /// `-32768` against activations of `-32768` (a pair that breaks the
+    /// bound: the split kernel takes over).
+    #[test]
+    fn dot_rows_w16_bounded_vs_exact() {
+        let mut rng = Rng(28);
+        for d in [1usize, 15, 16, 17, 32, 250, 256, 257, 300, 1024, 1040] {
+            for rows in 0..12 {
+                for mode in 0..6 {
+                    let xr = [16i16, 4096, 20000, i16::MAX, i16::MAX, i16::MAX][mode];
+                    let w: Vec<i16> = match mode {
+                        3 => vec![i16::MIN; d],
+                        4 => (0..d).map(|k| [i16::MIN, i16::MAX][k % 2]).collect(),
+                        _ => (0..d).map(|_| rng.i16()).collect(),
+                    };
+                    let x: Vec<i16> = (0..rows * d + 5)
+                        .map(|_| match mode {
+                            3 | 4 => [i16::MIN, i16::MAX][rng.below(2) as usize],
+                            _ => (rng.i16() as i32 * i32::from(xr) / 32768) as i16,
+                        })
+                        .collect();
+                    let maxima = RowMaxima::of(&x, d, rows).unwrap();
+                    let mut sums = vec![7i64; rows + 1];
+                    dot_rows_w16_bounded(&w, &x, maxima.rows(0, rows), &mut sums[..rows]);
+                    for r in 0..rows {
+                        let exact: i128 = (0..d)
+                            .map(|k| i128::from(w[k]) * i128::from(x[r * d + k]))
+                            .sum();
+                        let want = x[r * d..(r + 1) * d]
+                            .iter()
+                            .map(|v| u32::from(v.unsigned_abs()))
+                            .max()
+                            .unwrap_or(0);
+                        assert_eq!(maxima.rows(r, 1), [want], "d {d} r {r}");
+                        assert_eq!(
+                            i128::from(sums[r]),
+                            exact,
+                            "d {d} rows {rows} r {r} mode {mode}"
+                        );
+                    }
+                    assert_eq!(sums[rows], 7, "d {d}: wrote past the rows");
+                }
+            }
+        }
+        assert!(RowMaxima::of(&[0; 66], 2, ROW_MAXIMA + 1).is_none());
+        assert!(RowMaxima::of(&[0; 4], 0, 2).is_none());
+    }
+
     /// `requant_block` (AVX2 where it runs) against the scalar formula of
     /// [`BlockRequant`], with sums whose biased value leaves `i32` (then
     /// nothing may be written) and every shift the fast form takes.
@@ -1054,6 +1145,20 @@ mod tests {
                 assert_eq!(i128::from(g), want, "case {case} d {d} o {o}");
             }
             assert_eq!(got, block_dot_w16(&t, &x[..d]), "case {case}");
+            // With given partial sums (extremes included).
+            let base: [i32; OUT_BLOCK] = core::array::from_fn(|o| match (case + o) % 5 {
+                0 => i32::MIN,
+                1 => i32::MAX,
+                _ => rng.next() as i32,
+            });
+            let from = b.dot_from(&x, &base);
+            for o in 0..OUT_BLOCK {
+                assert_eq!(
+                    from[o],
+                    got[o] + i64::from(base[o]),
+                    "case {case} o {o} from"
+                );
+            }
         }
     }
 
@@ -1138,6 +1243,7 @@ mod tests {
             pack_unpack_round_trip_random();
             dot_rows_w8_i32_vs_exact();
             dot_rows_w16_vs_exact();
+            dot_rows_w16_bounded_vs_exact();
             requant_block_vs_scalar();
             paired_rows_match_single_rows();
             dots_random_vs_i128();
@@ -1145,10 +1251,12 @@ mod tests {
             gates_vs_scalar();
             adjacency_random_vs_model();
             adjacency_i32_bound();
+            adjacency_bounded_by_h();
             crate::layers::tests::layers_random_vs_model();
             crate::layers::tests::int4_layers_vs_model();
             int4_pack_unpack_round_trip();
             crate::layers::tests::quad_path_vs_model();
+            crate::layers::tests::tail_after_sums_is_linear();
             assert_eq!(active(), set, "another test forced a set");
             std::println!("kernel set {set}: ok");
         }
@@ -1228,6 +1336,29 @@ mod tests {
                 let want = round_ref(sum, 16) as i16;
                 assert!(out[..d].iter().all(|&v| v == want), "d {d} extra {extra}");
                 assert!(out[d..].iter().all(|&v| v == 0), "d {d} extra {extra}");
+            }
+        }
+    }
+
+    /// The `i32` rows past `Σ|a| = 2¹⁶` where `h` is small enough (AVX2:
+    /// `Σ|a| · max|h| < 2³¹`): at the bound (131 076 · 16 383 < 2³¹) and
+    /// one step past it (· 16 384 > 2³¹ − 1, a sum an `i32` cannot hold),
+    /// both exact, with `d` taking the vector rows and the portable tail.
+    #[test]
+    fn adjacency_bounded_by_h() {
+        for d in [3usize, 8, 40] {
+            for hv in [16383i16, 16384, -16384, -16385] {
+                let a = [
+                    32767, 32767, 32767, 32767, 8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                    0, 0, 0, 0,
+                ];
+                let h = vec![hv; 5 * d];
+                let mut out = vec![0i16; 5 * d];
+                matmul_adjacency(&a, 5, &h, 16, &mut out);
+                let sum = 131_076 * i128::from(hv);
+                let want = round_ref(sum, 16).clamp(-32768, 32767) as i16;
+                assert!(out[..d].iter().all(|&v| v == want), "d {d} h {hv}");
+                assert!(out[d..].iter().all(|&v| v == 0), "d {d} h {hv}");
             }
         }
     }

@@ -13,12 +13,12 @@ use crate::layers::{acc_get, acc_set};
 
 use super::{
     block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w8_i32,
-    dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16,
-    dot_w8, i4_at, i4_row_as_packed_i8, i4_row_bytes, packed_index, pairs_requant_w16,
-    pairs_requant_w8, quad_rows, requant_block, requant_quads, requantize_i32, split_w16,
-    unpack_i4_row, unpack_i8_row, unpack_i8_rows2, BlockRequant, FastRequant, QuadRequant,
-    SplitBlock, WideRequant, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16,
-    SMALL_INPUTS,
+    dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_bounded, dot_rows_w16_i32, dot_rows_w8,
+    dot_rows_w8_i32, dot_w16, dot_w8, i4_at, i4_row_as_packed_i8, i4_row_bytes, packed_index,
+    pairs_requant_w16, pairs_requant_w8, quad_rows, requant_block, requant_quads, requantize_i32,
+    split_w16, unpack_i4_row, unpack_i8_row, unpack_i8_rows2, w16_bounded, BlockRequant,
+    FastRequant, QuadRequant, RowMaxima, SplitBlock, WideRequant, BOUNDED, I8_CHUNK, MVE,
+    OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -175,9 +175,9 @@ fn linear_w8_w16(
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
     {
         if l.bits == 16 && split_w16() {
-            blocked_split(l, x, rows, o0, end, relu, out, stride, scratch);
+            blocked_split::<false>(l, x, rows, o0, end, relu, out, stride, scratch, None);
         } else {
-            blocked(l, x, rows, o0, end, relu, out, stride, scratch, None);
+            blocked::<false>(l, x, rows, o0, end, relu, out, stride, scratch, None, None);
         }
         return;
     }
@@ -201,6 +201,17 @@ fn linear_w8_w16(
     let Some(w) = scratch.get_mut(..d_in) else {
         return;
     };
+    // The activations' bound for the i16 rows of a target whose i32
+    // lanes are exact under it (AVX2), taken once for all outputs; with
+    // it, four outputs at a time and their vector requantization.
+    let maxima = if BOUNDED && l.bits == 16 && w16_bounded() {
+        RowMaxima::of(x, d_in, rows)
+    } else {
+        None
+    };
+    if let (true, Some(b)) = (BOUNDED, &maxima) {
+        o0_single = quad16(l, x, rows, o0, o0_single, end, relu, out, stride, w, b);
+    }
     for o in o0_single..end {
         if widen(l, o, 0, w) < d_in {
             return;
@@ -221,7 +232,9 @@ fn linear_w8_w16(
                 requantize_into(&sums32[..m], b, rq, relu, out, at, stride);
             } else {
                 let sums = &mut sums[..m];
-                if l.bits == 16 {
+                if let (true, Some(b)) = (BOUNDED, &maxima) {
+                    dot_rows_w16_bounded(w, xs, b.rows(r0, m), sums);
+                } else if l.bits == 16 {
                     dot_rows_w16(w, xs, sums);
                 } else {
                     dot_rows_w8(w, xs, sums);
@@ -499,6 +512,91 @@ pub(crate) fn quad(
     o
 }
 
+/// The `i16` path of [`linear`] where the rows' maxima are known
+/// ([`w16_bounded`], AVX2): outputs `from, from + 1, …` by [`QUAD`], each
+/// row widened into `w` (`inputs` words) and run against every row of
+/// `x` ([`dot_rows_w16_bounded`], all rows in one pass, at most
+/// [`SUMS`]), then the four outputs of each joint requantized together:
+/// in vector form ([`requant_quads`]) where every sum fits `i32` and the
+/// four requantizers have the fast form, else as [`requant_group`] does.
+/// Returns the first output it did not compute (`end` less the last
+/// `(end − from) mod 4`, or earlier on a short record); the caller does
+/// the rest one row at a time. `o0` is the tile's first output.
+#[allow(clippy::too_many_arguments)]
+fn quad16(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    from: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    w: &mut [i16],
+    maxima: &RowMaxima,
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    if rows > SUMS || d_in == 0 || w.len() < d_in || x.len() < rows * d_in {
+        return from;
+    }
+    let (xs, mx) = (&x[..rows * d_in], maxima.rows(0, rows));
+    let mut s64 = [[0i64; QUAD]; SUMS];
+    let mut s32 = [[0i32; QUAD]; SUMS];
+    let mut col = [0i64; SUMS];
+    let mut o = from;
+    while o + QUAD <= end {
+        let mut bias = [0i32; QUAD];
+        let mut rq = [Requant::IDENTITY; QUAD];
+        for i in 0..QUAD {
+            if widen(l, o + i, 0, w) < d_in {
+                return o;
+            }
+            (bias[i], rq[i]) = (l.bias(o + i), l.requant(o + i));
+            dot_rows_w16_bounded(&w[..d_in], xs, mx, &mut col[..rows]);
+            for (g, &v) in s64.iter_mut().zip(&col[..rows]) {
+                g[i] = v;
+            }
+        }
+        let lanes = Lanes::<QUAD>::new(&rq, relu);
+        let at0 = o - o0;
+        let mut done = 0;
+        if let Some(q) = &lanes {
+            let mut fits = true;
+            for (n, g) in s32.iter_mut().zip(&s64[..rows]) {
+                for (d, &v) in n.iter_mut().zip(g) {
+                    *d = v as i32;
+                    fits &= i64::from(v as i32) == v;
+                }
+            }
+            if fits {
+                let q = QuadRequant {
+                    bias,
+                    mult: q.m,
+                    half: q.half,
+                    hs: q.hs,
+                    lo: if relu { 0 } else { i16::MIN },
+                };
+                done = requant_quads(&s32[..rows], &q, out, at0, stride);
+            }
+        }
+        for (k, sums) in s64[..rows].iter().enumerate().skip(done) {
+            requant_group(
+                sums,
+                lanes.as_ref(),
+                &bias,
+                &rq,
+                relu,
+                QUAD,
+                out,
+                k * stride + at0,
+            );
+        }
+        o += QUAD;
+    }
+    o
+}
+
 /// The `i16` path of [`linear`] on Cortex-M4/M7 ([`PAIRED_ROWS`]):
 /// outputs `o0, o0 + 1, …` in pairs, each pair's dot products,
 /// requantization and stores in one pass over the rows of `x`
@@ -758,7 +856,7 @@ const SUMS: usize = 32;
 /// then every row of `x` against the whole block (through `split`, the
 /// [`SplitBlock`] form, when given).
 #[allow(clippy::too_many_arguments)]
-fn blocked(
+fn blocked<const TAIL: bool>(
     l: &Linear<'_>,
     x: &[i16],
     rows: usize,
@@ -769,10 +867,17 @@ fn blocked(
     stride: usize,
     scratch: &mut [i16],
     mut split: Option<&mut SplitBlock>,
+    tail: Option<Tail<'_>>,
 ) {
+    // TAIL: a [`linear_tail`] block (`tail` taken only then, so that the
+    // plain layers' instance compiles none of it).
     let d_in = usize::from(l.inputs);
+    // Inputs k0 .. d_in only, after partial sums of the others (a tail).
+    let tail = if TAIL { tail } else { None };
+    let k0 = tail.as_ref().map_or(0, |t| t.k0.min(d_in));
+    let nk = d_in - k0;
     let (tile, _) = scratch.as_chunks_mut::<OUT_BLOCK>();
-    let Some(tile) = tile.get_mut(..d_in) else {
+    let Some(tile) = tile.get_mut(..nk) else {
         return;
     };
     let mut ob = o0;
@@ -781,10 +886,10 @@ fn blocked(
         let mut bias = [0i32; OUT_BLOCK];
         let mut rq = [Requant::IDENTITY; OUT_BLOCK];
         let mut row = [0i16; SMALL_INPUTS];
-        let row = row.get_mut(..d_in).unwrap_or(&mut []);
+        let row = row.get_mut(..nk).unwrap_or(&mut []);
         for i in 0..OUT_BLOCK {
             if i < nb {
-                if widen(l, ob + i, 0, row) < d_in {
+                if widen(l, ob + i, k0, row) < nk {
                     return;
                 }
                 bias[i] = l.bias(ob + i);
@@ -806,13 +911,40 @@ fn blocked(
             n: nb,
             col: ob - o0,
         };
+        // The exact sums of a row over inputs k0 .. d_in, plus the given
+        // partial sums of the others for a tail.
+        let d_out = usize::from(l.outputs);
+        let add = |r: usize, mut s: [i64; OUT_BLOCK]| {
+            if let Some(t) = &tail {
+                let at = r * d_out + ob;
+                for (v, &p) in s.iter_mut().zip(t.sums.get(at..at + nb).unwrap_or(&[])) {
+                    *v = v.wrapping_add(i64::from(p));
+                }
+            }
+            s
+        };
         if let Some(block) = split.as_deref_mut() {
             block.load(tile);
-            block_rows(|xr| block.dot(xr), x, d_in, rows, &b, out, stride);
+            // A whole block's given sums go in with the dot products.
+            let base = |r: usize| -> Option<&[i32; OUT_BLOCK]> {
+                let at = r * d_out + ob;
+                let t = tail.as_ref().filter(|_| nb == OUT_BLOCK)?;
+                t.sums.get(at..at + OUT_BLOCK)?.try_into().ok()
+            };
+            let f = |r, xr: &[i16]| {
+                let xr = xr.get(k0..).unwrap_or(&[]);
+                match base(r) {
+                    Some(p) => block.dot_from(xr, p),
+                    None => add(r, block.dot(xr)),
+                }
+            };
+            block_rows(f, x, d_in, rows, &b, out, stride);
         } else if l.bits == 16 {
-            block_rows(|xr| block_dot_w16(tile, xr), x, d_in, rows, &b, out, stride);
+            let f = |r, xr: &[i16]| add(r, block_dot_w16(tile, xr.get(k0..).unwrap_or(&[])));
+            block_rows(f, x, d_in, rows, &b, out, stride);
         } else {
-            block_rows(|xr| block_dot_w8(tile, xr), x, d_in, rows, &b, out, stride);
+            let f = |r, xr: &[i16]| add(r, block_dot_w8(tile, xr.get(k0..).unwrap_or(&[])));
+            block_rows(f, x, d_in, rows, &b, out, stride);
         }
         ob += nb;
     }
@@ -830,11 +962,11 @@ struct Block {
     col: usize,
 }
 
-/// Every row of `x` against one output block: `sums(row)` its exact sums,
+/// Every row of `x` against one output block: `sums(r, row)` its exact sums,
 /// requantized into `out[r · stride + col ..]`.
 #[inline]
 fn block_rows(
-    sums: impl Fn(&[i16]) -> [i64; OUT_BLOCK],
+    sums: impl Fn(usize, &[i16]) -> [i64; OUT_BLOCK],
     x: &[i16],
     d_in: usize,
     rows: usize,
@@ -856,7 +988,7 @@ fn block_rows(
     };
     for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
         let at = r * stride + b.col;
-        let s = sums(xr);
+        let s = sums(r, xr);
         if let (Some(q), Some(dst)) = (&vector, out.get_mut(at..at + OUT_BLOCK)) {
             if requant_block(&s, q, dst) {
                 continue;
@@ -907,7 +1039,7 @@ fn requant_group<S: Sum, const N: usize>(
 /// the 2 KB block on their stack.
 #[inline(never)]
 #[allow(clippy::too_many_arguments)]
-fn blocked_split(
+fn blocked_split<const TAIL: bool>(
     l: &Linear<'_>,
     x: &[i16],
     rows: usize,
@@ -917,9 +1049,10 @@ fn blocked_split(
     out: &mut [i16],
     stride: usize,
     scratch: &mut [i16],
+    tail: Option<Tail<'_>>,
 ) {
     let mut block = SplitBlock::default();
-    blocked(
+    blocked::<TAIL>(
         l,
         x,
         rows,
@@ -930,6 +1063,7 @@ fn blocked_split(
         stride,
         scratch,
         Some(&mut block),
+        tail,
     );
 }
 
@@ -976,6 +1110,116 @@ impl<const N: usize> Lanes<N> {
             y[i] = narrow(f.apply(v32), self.relu);
         }
         fits.then_some(y)
+    }
+}
+
+/// Partial sums of a layer given for a [`linear_tail`]: `sums[r · outputs
+/// + o]` is the exact sum of inputs `0 .. k0` of output `o` for row `r`.
+#[derive(Clone, Copy)]
+struct Tail<'s> {
+    k0: usize,
+    sums: &'s [i32],
+}
+
+/// **Operation: the `i32` partial sums of a linear layer over its first
+/// inputs** (the G-GRU input layers' columns that stay the same for a
+/// whole rollout; [`linear_tail`] adds the others): `sums[r · outputs + o]
+/// = Σ_{k < k1} x[r][k] · w[o][k]` for every output `o` and row `r <
+/// rows` of `x` (`[rows, inputs]`), exact. Returns `true` if every sum
+/// fits `i32` and was written; `false` (the contents of `sums` then
+/// unspecified) otherwise, or if `sums` holds fewer than `rows · outputs`
+/// words, `scratch` fewer than `k1`, or `k1` exceeds the inputs. Portable
+/// on every target (once per rollout, its work is small).
+pub fn linear_sums(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    k1: usize,
+    sums: &mut [i32],
+    scratch: &mut [i16],
+) -> bool {
+    let (d_in, d_out) = (usize::from(l.inputs), usize::from(l.outputs));
+    if k1 > d_in || sums.len() < rows * d_out || x.len() < rows * d_in {
+        return false;
+    }
+    let Some(w) = scratch.get_mut(..k1) else {
+        return false;
+    };
+    for o in 0..d_out {
+        if widen(l, o, 0, w) < k1 {
+            return false;
+        }
+        for (r, xr) in x.chunks_exact(d_in.max(1)).take(rows).enumerate() {
+            let v = dot(l, w, xr.get(..k1).unwrap_or(&[]));
+            let (Ok(v), Some(dst)) = (i32::try_from(v), sums.get_mut(r * d_out + o)) else {
+                return false;
+            };
+            *dst = v;
+        }
+    }
+    true
+}
+
+/// **Operation: a linear layer over its last inputs, after given partial
+/// sums of the first** ([`linear_sums`]), with its requantization: for
+/// outputs `o0 .. o0 + n` and rows `r < rows` of `x` (`[rows, inputs]`,
+/// whole rows; only inputs `k0 ..` are read),
+///
+/// ```text
+/// out[r · stride + (o − o0)] = sat16(requant[o](sums[r · outputs + o] + Σ_{k ≥ k0} x[r][k] · w[o][k] + b[o]))
+/// ```
+///
+/// then `max(·, 0)` if `relu`: where `sums` holds [`linear_sums`] of the
+/// same rows up to `k0`, exactly [`linear`] of the whole rows (the sum is
+/// the same exact integer). Layers whose last `inputs − k0` are at most
+/// [`SMALL_INPUTS`] run output-blocked (`scratch`: `OUT_BLOCK · (inputs −
+/// k0)` words), through the target's split blocks and vector
+/// requantization (AVX2); others row by row (`scratch`: `inputs − k0`
+/// words). Rows past `sums.len() / outputs` and mismatched lengths only
+/// shorten the work (never a panic).
+#[allow(clippy::too_many_arguments)]
+pub fn linear_tail(
+    l: &Linear<'_>,
+    sums: &[i32],
+    k0: usize,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    n: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+    scratch: &mut [i16],
+) {
+    let (d_in, d_out) = (usize::from(l.inputs), usize::from(l.outputs));
+    let end = o0.saturating_add(n).min(d_out);
+    let rows = rows.min(sums.len() / d_out.max(1));
+    let k0 = k0.min(d_in);
+    let nk = d_in - k0;
+    let tail = Some(Tail { k0, sums });
+    if nk <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * nk {
+        if l.bits == 16 && split_w16() {
+            blocked_split::<true>(l, x, rows, o0, end, relu, out, stride, scratch, tail);
+        } else {
+            blocked::<true>(l, x, rows, o0, end, relu, out, stride, scratch, None, tail);
+        }
+        return;
+    }
+    let Some(w) = scratch.get_mut(..nk) else {
+        return;
+    };
+    for o in o0..end {
+        if widen(l, o, k0, w) < nk {
+            return;
+        }
+        let (b, rq) = (i64::from(l.bias(o)), l.requant(o));
+        for (r, xr) in x.chunks_exact(d_in.max(1)).take(rows).enumerate() {
+            let p = i64::from(sums.get(r * d_out + o).copied().unwrap_or(0));
+            let v = p.wrapping_add(dot(l, w, xr.get(k0..).unwrap_or(&[])));
+            if let Some(dst) = out.get_mut(r * stride + (o - o0)) {
+                *dst = requantize_one(v.wrapping_add(b), rq, relu);
+            }
+        }
     }
 }
 

@@ -12,7 +12,7 @@ use crate::activation::{sigmoid_q11, tanh_q11};
 use crate::fixed::{round_shift_i64, saturate_i16, saturate_i16_i64};
 
 pub(crate) mod linear;
-pub use linear::{linear, linear_partial};
+pub use linear::{linear, linear_partial, linear_sums, linear_tail};
 
 /// The portable set: no fast path at all (every [`FastPaths`] default).
 #[allow(dead_code)]
@@ -812,6 +812,73 @@ pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
     }
 }
 
+/// The largest `|x[r][k]|` of each of the first `rows` rows of `x` (`[rows,
+/// d]`, `rows ≤ [`ROW_MAXIMA`]`; rows missing from `x` count 0): the bound
+/// that [`dot_rows_w16_bounded`] takes. Only [`RowMaxima::of`] makes one,
+/// from the activations themselves.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RowMaxima {
+    max: [u32; ROW_MAXIMA],
+}
+
+/// Rows a [`RowMaxima`] holds.
+pub(crate) const ROW_MAXIMA: usize = 32;
+
+impl RowMaxima {
+    /// The maxima of `x` (`[rows, d]`), or `None` for more than
+    /// [`ROW_MAXIMA`] rows or `d = 0`.
+    #[inline]
+    pub(crate) fn of(x: &[i16], d: usize, rows: usize) -> Option<Self> {
+        if d == 0 || rows > ROW_MAXIMA {
+            return None;
+        }
+        let mut max = [0u32; ROW_MAXIMA];
+        for (m, xr) in max.iter_mut().zip(x.chunks_exact(d)).take(rows) {
+            // The largest and the smallest value (i16 max and min, which
+            // vectorise on every target), then the larger magnitude.
+            let (hi, lo) = xr
+                .iter()
+                .fold((0i16, 0i16), |(h, l), &v| (h.max(v), l.min(v)));
+            *m = u32::from(hi.unsigned_abs()).max(u32::from(lo.unsigned_abs()));
+        }
+        Some(Self { max })
+    }
+
+    /// The maxima of rows `r0 .. r0 + n` (those that exist).
+    #[inline]
+    pub(crate) fn rows(&self, r0: usize, n: usize) -> &[u32] {
+        let end = r0.saturating_add(n).min(ROW_MAXIMA);
+        self.max.get(r0.min(end)..end).unwrap_or(&[])
+    }
+}
+
+/// Whether [`dot_rows_w16_bounded`] has a kernel now (x86-64 while the
+/// AVX2 kernels are in force; a constant `false` elsewhere, so callers
+/// that test it first compile none of it).
+#[inline]
+pub(crate) fn w16_bounded() -> bool {
+    BOUNDED && Fast::w16_bounded()
+}
+
+/// [`dot_rows_w16`] given `xmax[r] ≥ |x[r][k]|` for every `k` (the
+/// [`RowMaxima`] of these rows; with fewer maxima than rows the fast path
+/// declines): the same exact `i64` sums. A 32-bit lane of a 16-wide
+/// `VPMADDWD` accumulates the products of the inputs `k ≡ 2l, 2l + 1
+/// (mod 16)`; over a run of inputs where each lane's `Σ |w[k]|` times
+/// `X = maxᵣ xmax[r]` is below `2³¹`, every partial sum of every lane
+/// (and each `VPMADDWD` result, two terms of one lane) is exact in `i32`,
+/// so one `i16 × i16` multiply-add per pair of inputs suffices (AVX2; the
+/// split of [`dot_rows_w16`] takes two), the lanes widened to `i64` at the
+/// end of each run. Where a single pair breaks the bound, or without a
+/// kernel, this is [`dot_rows_w16`].
+#[inline]
+pub(crate) fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) {
+    if Fast::dot_rows_w16_bounded(w, x, xmax, sums) {
+        return;
+    }
+    dot_rows_w16(w, x, sums);
+}
+
 /// [`dot_rows_w16`] as `i32`, where the build has a kernel for it (MVE on
 /// Cortex-M55; everywhere else this returns `false` at once): `sums[r] =
 /// Σₖ w[k] · x[r][k]` for `r < min(rows, sums.len())`, `true` only if
@@ -949,6 +1016,12 @@ pub const SMALL_INPUTS: usize = 32;
 /// `VMLALDAVA` (eight) and LLVM's blocked form spills its `i64` lanes. The
 /// same integers either way.
 pub const ROWS_FOR_W16: bool = <Fast as FastPaths>::ROWS_FOR_W16;
+
+/// Whether the target has kernels that take a bound from the activations
+/// ([`w16_bounded`], and `A·H`'s `i32` rows past `Σ|a| = 2¹⁶`): x86-64;
+/// a constant `false` elsewhere, so that no other target compiles the code
+/// that takes the bounds.
+pub(crate) const BOUNDED: bool = <Fast as FastPaths>::BOUNDED;
 
 /// `OUT_BLOCK` dot products at once for layers with few inputs: `tile[k]`
 /// holds input `k`'s widened weights of `OUT_BLOCK` outputs (the
@@ -1195,6 +1268,20 @@ impl SplitBlock {
         }
     }
 
+    /// [`SplitBlock::dot`] plus `base` (output by output, in `i64`): the
+    /// sums of a [`linear_tail`] block after its given partial sums.
+    pub fn dot_from(&self, x: &[i16], base: &[i32; OUT_BLOCK]) -> [i64; OUT_BLOCK] {
+        let x = x.get(..self.inputs).unwrap_or(x);
+        if let Some(s) = Fast::split_block_dot_from(&self.parts, x, base) {
+            return s;
+        }
+        let mut s = self.dot(x);
+        for (v, &b) in s.iter_mut().zip(base) {
+            *v = v.wrapping_add(i64::from(b));
+        }
+        s
+    }
+
     /// The block's exact sums with the input row `x` (its first `inputs`
     /// values; missing ones count as 0): the same integers as
     /// [`block_dot_w16`] of the loaded tile.
@@ -1252,7 +1339,9 @@ pub fn dot_w16(w: &[i16], x: &[i16]) -> i64 {
 /// Cortex-M4/M7 for d = 64, 128, 256 and 4 for other multiples of 4) at a time over all entries of its row of `a` (the G-GRUs'
 /// learned `A` is dense, so testing for zeros would cost more than it
 /// saves); a row whose `Σⱼ |a[i][j]|` is
-/// below `2¹⁶` (then `|Σⱼ a · h| < 2³¹`) is summed in `i32`, any other in
+/// below `2¹⁶` (then `|Σⱼ a · h| < 2³¹`) is summed in `i32` (on x86-64
+/// with AVX2 also a row with `Σⱼ |a[i][j]| · maxⱼ,c |h[j][c]| < 2³¹`, which
+/// bounds every partial sum the same way), any other in
 /// `i64` (on Cortex-M4/M7 as two exact `i32` sums of the coefficients'
 /// high and low bytes): the same exact integer either way.
 pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out: &mut [i16]) {
@@ -1265,13 +1354,24 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
     let Some(h) = h.get(..joints * d) else {
         return;
     };
+    // Where the target's i32 rows take a bound from `h` too (AVX2): the
+    // largest |h|, once (i16 max and min, then the larger magnitude).
+    let bounded = BOUNDED && Fast::adjacency_bounded();
+    let hmax = bounded.then(|| {
+        let (hi, lo) = h
+            .iter()
+            .fold((0i16, 0i16), |(m, n), &v| (m.max(v), n.min(v)));
+        u64::from(hi.unsigned_abs().max(lo.unsigned_abs()))
+    });
     for (a_row, out_row) in a
         .chunks_exact(joints)
         .zip(out.chunks_exact_mut(d))
         .take(joints)
     {
         let l1: u32 = a_row.iter().map(|&v| u32::from(v.unsigned_abs())).sum();
-        if l1 < 1 << 16 {
+        // Every partial sum of the row is at most l1 · max|h| in magnitude.
+        let narrow = hmax.is_some_and(|m| u64::from(l1) * m <= i32::MAX as u64);
+        if l1 < 1 << 16 || narrow {
             adjacency_row::<i32>(a_row, l1, h, d, frac_bits, out_row);
         } else {
             adjacency_row::<i64>(a_row, l1, h, d, frac_bits, out_row);

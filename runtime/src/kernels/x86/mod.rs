@@ -20,6 +20,7 @@ pub(super) struct X86;
 impl FastPaths for X86 {
     // The set of a build without run-time choice; x86-64 builds ask `cpu`.
     const SET: KernelSet = KernelSet::Portable;
+    const BOUNDED: bool = true;
 
     #[inline]
     fn unpack_i8_prefix(packed: &[u8], out: &mut [i16]) -> usize {
@@ -52,6 +53,14 @@ impl FastPaths for X86 {
         cpu::avx2().is_some_and(|t| avx2::dot_rows_w16(t, w, x, sums))
     }
     #[inline]
+    fn w16_bounded() -> bool {
+        cpu::avx2().is_some()
+    }
+    #[inline]
+    fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> bool {
+        cpu::avx2().is_some_and(|t| avx2::dot_rows_w16_bounded(t, w, x, xmax, sums))
+    }
+    #[inline]
     fn requant_quads(
         sums: &[[i32; QUAD]],
         q: &QuadRequant,
@@ -78,6 +87,14 @@ impl FastPaths for X86 {
         cpu::avx2().map(|t| avx2::split_block_dot(t, parts, x))
     }
     #[inline]
+    fn split_block_dot_from(
+        parts: &SplitParts,
+        x: &[i16],
+        base: &[i32; OUT_BLOCK],
+    ) -> Option<[i64; OUT_BLOCK]> {
+        cpu::avx2().map(|t| avx2::split_block_dot_from(t, parts, x, base))
+    }
+    #[inline]
     fn gate_sigmoid_prefix(a: &mut [i16], b: &[i16]) -> usize {
         cpu::avx2().map_or(0, |t| avx2::gate_sigmoid(t, a, b))
     }
@@ -88,6 +105,10 @@ impl FastPaths for X86 {
     #[inline]
     fn gru_update_prefix(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
         cpu::avx2().map_or(0, |t| avx2::gru_update(t, h, u, c))
+    }
+    #[inline]
+    fn adjacency_bounded() -> bool {
+        cpu::avx2().is_some()
     }
     #[inline]
     fn adjacency_row_i32(
