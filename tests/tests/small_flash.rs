@@ -170,6 +170,10 @@ fn layers_have_the_profile_widths() {
                 int4 += usize::from(l.bits == 4);
             }
         }
+        for (i, l) in t.mlp2.layers.iter().enumerate() {
+            let name = format!("mlp2.{i}");
+            assert_eq!(l.bits, policy.bits(&name), "{}: {name}", e.name);
+        }
         assert!(int4 > 0, "{}: no int4 layer", e.name);
     }
 }

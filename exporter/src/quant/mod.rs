@@ -536,12 +536,16 @@ impl Policy {
         Self::default()
     }
 
-    /// The `small-flash` profile: [`DEFAULT_INT16`] at 16 bits,
-    /// [`SMALL_FLASH_INT4`] at 4, the rest (`ggru1.head.0/1` among them)
-    /// at 8.
+    /// The `small-flash` profile: [`DEFAULT_INT16`] and
+    /// [`SMALL_FLASH_INT16_EXTRA`] at 16 bits, [`SMALL_FLASH_INT4`] at 4,
+    /// the rest (`ggru1.head.0/1`, `mlp2.0/1` among them) at 8.
     pub fn small_flash() -> Self {
         Self {
-            int16: DEFAULT_INT16.iter().map(|s| (*s).to_owned()).collect(),
+            int16: DEFAULT_INT16
+                .iter()
+                .chain(SMALL_FLASH_INT16_EXTRA.iter())
+                .map(|s| (*s).to_owned())
+                .collect(),
             int4: SMALL_FLASH_INT4.iter().map(|s| (*s).to_owned()).collect(),
         }
     }
@@ -1168,6 +1172,15 @@ pub const SMALL_FLASH_BOUNDS: Bounds = Bounds {
 /// 660 KB (660 · 1024 bytes), so that blob and runtime code leave at least
 /// 256 KB of a 1 MB part to the application.
 pub const SMALL_FLASH_BYTES: usize = 660 * 1024;
+
+/// The layers the `small-flash` profile keeps at 16 bits beyond
+/// [`DEFAULT_INT16`]: MLP2's last two layers (2,816 bytes more). With all
+/// of MLP2 at 8 bits the refit prior's `B_s` is up to 2.3e-3 off on the
+/// golden cases of `cmu25-paper` and a generation case's largest joint
+/// error 3.45 mm; with these two, 6.6e-4 (within the default bound of
+/// 0.001) at 666,611 bytes, still under 660 KB. All of MLP2 at 16 bits
+/// (+43,777 bytes) would not fit.
+pub const SMALL_FLASH_INT16_EXTRA: [&str; 2] = ["mlp2.2", "mlp2.3"];
 
 /// The layers the `small-flash` profile stores as packed int4 (name
 /// prefixes), chosen by the sensitivity search of `docs/QUANT.md`.
