@@ -5,7 +5,8 @@
 //! - [`TempDir`] is a self-deleting scratch folder.
 //! - [`rewrite_safetensors`] copies a safetensors file with tensors dropped,
 //!   replaced or added, to build malformed inputs.
-//! - [`max_abs_diff`] is the comparison the golden tests use.
+//! - [`max_abs_diff`] is the comparison the golden tests use; [`check_cases`]
+//!   holds every case of a verified blob to one bound.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use std::collections::HashMap;
@@ -211,4 +212,45 @@ pub fn max_abs_diff(a: &[f32], b: &[f32]) -> (f32, usize) {
         }
     }
     worst
+}
+
+/// One model's per-case accuracy figures, for [`check_cases`].
+pub struct ModelCases<'a> {
+    /// The model's name.
+    pub name: &'a str,
+    /// Its cases' figures (`interaug verify`'s per-case report).
+    pub cases: &'a [interaug_exporter::host::CaseReport],
+}
+
+/// Prints every case's value of `metric` (`get`) for each model, with the
+/// max and RMS; with a bound, fails listing each case above it (or NaN).
+/// `label` starts the summary lines (the profile, or empty).
+pub fn check_cases(
+    label: &str,
+    models: &[ModelCases<'_>],
+    metric: &str,
+    bound: Option<f64>,
+    get: fn(&interaug_exporter::host::CaseReport) -> f64,
+) {
+    let mut failures = Vec::new();
+    for m in models {
+        let values: Vec<f64> = m.cases.iter().map(get).collect();
+        let max = values.iter().copied().fold(0.0, f64::max);
+        let rms = (values.iter().map(|v| v * v).sum::<f64>() / values.len().max(1) as f64).sqrt();
+        let shown = bound.map_or_else(|| "none".to_owned(), |b| b.to_string());
+        println!(
+            "{}: {label}{metric} over {} cases: max {max:.4}, RMS {rms:.4} (bound {shown})",
+            m.name,
+            values.len()
+        );
+        for (c, v) in m.cases.iter().zip(&values) {
+            println!("  {:<44} {v:.4}", c.name);
+            if let Some(b) = bound {
+                if v.is_nan() || *v > b {
+                    failures.push(format!("{}: {}: {metric} = {v:.4} > {b}", m.name, c.name));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -26,7 +26,7 @@ use interaug_runtime::error::{Capacity, Error, Module, Section, Where};
 use interaug_runtime::format::{self, crc32, HEADER_LEN};
 use interaug_runtime::sampler::{mix, GAMMA};
 use interaug_runtime::Model;
-use interaug_tests::traced_model_dirs;
+use interaug_tests::{check_cases, traced_model_dirs, ModelCases};
 
 /// One exported model and its verify report.
 struct Exported {
@@ -98,27 +98,14 @@ fn small_blob() -> &'static [u8] {
 }
 
 fn check_bound(metric: &str, bound: f64, get: fn(&CaseReport) -> f64) {
-    let mut failures = Vec::new();
-    for e in exported() {
-        let values: Vec<f64> = e.cases.iter().map(get).collect();
-        let max = values.iter().copied().fold(0.0, f64::max);
-        let rms = (values.iter().map(|v| v * v).sum::<f64>() / values.len().max(1) as f64).sqrt();
-        println!(
-            "{}: {metric} over {} cases: max {max:.4}, RMS {rms:.4} (bound {bound})",
-            e.name,
-            values.len()
-        );
-        for (c, v) in e.cases.iter().zip(&values) {
-            println!("  {:<44} {v:.4}", c.name);
-            if v.is_nan() || *v > bound {
-                failures.push(format!(
-                    "{}: {}: {metric} = {v:.4} > {bound}",
-                    e.name, c.name
-                ));
-            }
-        }
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let models: Vec<ModelCases<'_>> = exported()
+        .iter()
+        .map(|e| ModelCases {
+            name: &e.name,
+            cases: &e.cases,
+        })
+        .collect();
+    check_cases("", &models, metric, Some(bound), get);
 }
 
 #[test]

@@ -24,7 +24,7 @@ use interaug_exporter::host::{self, CaseReport};
 use interaug_exporter::progress::Progress;
 use interaug_exporter::quant::{Policy, SMALL_FLASH_BOUNDS, SMALL_FLASH_BYTES};
 use interaug_runtime::format;
-use interaug_tests::traced_model_dirs;
+use interaug_tests::{check_cases, traced_model_dirs, ModelCases};
 
 /// The model whose blob the profile must fit into [`SMALL_FLASH_BYTES`].
 const PAPER: &str = "cmu25-paper";
@@ -83,27 +83,14 @@ fn exported() -> &'static [Exported] {
 /// Prints every case's value of `metric` with the max and RMS; with a
 /// bound, fails on each case above it (or NaN).
 fn check(metric: &str, bound: Option<f64>, get: fn(&CaseReport) -> f64) {
-    let mut failures = Vec::new();
-    for e in exported() {
-        let values: Vec<f64> = e.cases.iter().map(get).collect();
-        let max = values.iter().copied().fold(0.0, f64::max);
-        let rms = (values.iter().map(|v| v * v).sum::<f64>() / values.len().max(1) as f64).sqrt();
-        println!(
-            "{}: small-flash {metric} over {} cases: max {max:.4}, RMS {rms:.4} (bound {bound:?})",
-            e.name,
-            values.len()
-        );
-        for (c, v) in e.cases.iter().zip(&values) {
-            println!("  {:<44} {v:.4}", c.name);
-            if bound.is_some_and(|b| v.is_nan() || *v > b) {
-                failures.push(format!(
-                    "{}: {}: {metric} = {v:.4} > {bound:?}",
-                    e.name, c.name
-                ));
-            }
-        }
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let models: Vec<ModelCases<'_>> = exported()
+        .iter()
+        .map(|e| ModelCases {
+            name: &e.name,
+            cases: &e.cases,
+        })
+        .collect();
+    check_cases("small-flash ", &models, metric, bound, get);
 }
 
 #[test]

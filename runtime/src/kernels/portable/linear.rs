@@ -145,6 +145,27 @@ pub fn linear(
     }
 }
 
+/// A layer without inputs: every row of outputs `o0 .. end` is the
+/// requantized bias.
+fn bias_only(
+    l: &Linear<'_>,
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+) {
+    for o in o0..end {
+        let y = requantize(i64::from(l.bias(o)), l.requant(o), relu);
+        for r in 0..rows {
+            if let Some(dst) = out.get_mut(r * stride + (o - o0)) {
+                *dst = y;
+            }
+        }
+    }
+}
+
 /// [`linear`] of an `i8` or `i16` layer.
 #[allow(clippy::too_many_arguments)]
 fn linear_w8_w16(
@@ -161,15 +182,7 @@ fn linear_w8_w16(
     let d_in = usize::from(l.inputs);
     let end = o0.saturating_add(n).min(usize::from(l.outputs));
     if d_in == 0 {
-        // No inputs: every row is the requantized bias.
-        for o in o0..end {
-            let y = requantize(i64::from(l.bias(o)), l.requant(o), relu);
-            for r in 0..rows {
-                if let Some(dst) = out.get_mut(r * stride + (o - o0)) {
-                    *dst = y;
-                }
-            }
-        }
+        bias_only(l, rows, o0, end, relu, out, stride);
         return;
     }
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
@@ -332,14 +345,7 @@ fn linear_i4_rows(
 ) {
     let d_in = usize::from(l.inputs);
     if d_in == 0 {
-        for o in o0..end {
-            let y = requantize(i64::from(l.bias(o)), l.requant(o), relu);
-            for r in 0..rows {
-                if let Some(dst) = out.get_mut(r * stride + (o - o0)) {
-                    *dst = y;
-                }
-            }
-        }
+        bias_only(l, rows, o0, end, relu, out, stride);
         return;
     }
     let mut sums = [0i64; SUMS];
