@@ -7,6 +7,13 @@
 //! either, so this reads the flags cargo passes to the compiler. Building
 //! with `--cfg interaug_no_arm_asm` does the same by hand. The portable
 //! kernels that run instead give the same integers.
+//!
+//! It also sets `cfg(interaug_kernels = "…")`, the one choice of a build's
+//! fast kernels that `src/kernels/mod.rs` (and the tables only they read)
+//! go by: `"x86"` on x86-64 (the set itself is chosen at run time),
+//! `"cortex_m"` on Arm with the DSP extension and no MVE (Cortex-M4, M7,
+//! M33), `"mve"` on Arm M-profile with MVE (Cortex-M55), `"portable"`
+//! everywhere else and on Arm without the assembly (above).
 use std::env;
 
 fn main() {
@@ -25,4 +32,23 @@ fn main() {
     if r9_reserved {
         println!("cargo::rustc-cfg=interaug_no_arm_asm");
     }
+    println!(
+        "cargo::rustc-check-cfg=cfg(interaug_kernels, values(\"x86\", \"cortex_m\", \"mve\", \"portable\"))"
+    );
+    // The target's cfg as the compiler sees it (RUSTFLAGS' `--cfg`s included).
+    let arch = env::var("CARGO_CFG_TARGET_ARCH").unwrap_or_default();
+    let features = env::var("CARGO_CFG_TARGET_FEATURE").unwrap_or_default();
+    let has = |f: &str| features.split(',').any(|x| x == f);
+    let arm_asm =
+        arch == "arm" && !r9_reserved && env::var_os("CARGO_CFG_INTERAUG_NO_ARM_ASM").is_none();
+    let kernels = if arch == "x86_64" {
+        "x86"
+    } else if arm_asm && has("dsp") && !has("neon") {
+        "cortex_m"
+    } else if arm_asm && has("mclass") && has("neon") {
+        "mve"
+    } else {
+        "portable"
+    };
+    println!("cargo::rustc-cfg=interaug_kernels=\"{kernels}\"");
 }

@@ -150,15 +150,7 @@ pub(crate) const UNIFORM_STEPS: usize = (Y_SAT as usize >> 6) + 1;
 /// `y ≤ Y_SAT` (the test `uniform_table_matches` checks all of them). The
 /// Cortex-M4/M7 gate kernels read it (3078 bytes); other builds use it only
 /// in tests.
-#[cfg_attr(
-    not(all(
-        target_arch = "arm",
-        target_feature = "dsp",
-        not(target_feature = "neon"),
-        not(interaug_no_arm_asm)
-    )),
-    allow(dead_code)
-)]
+#[cfg_attr(not(interaug_kernels = "cortex_m"), allow(dead_code))]
 pub(crate) const fn uniform_q25() -> ([u32; UNIFORM_STEPS], [u16; UNIFORM_STEPS]) {
     let mut base = [0u32; UNIFORM_STEPS];
     let mut slope = [0u16; UNIFORM_STEPS];

@@ -253,21 +253,11 @@ const BUILD_SET: KernelSet = <Fast as FastPaths>::SET;
 pub(crate) mod portable;
 
 /// The Cortex-M4/M7/M33 fast paths (`SMLAD`/`SXTB16` assembly).
-#[cfg(all(
-    target_arch = "arm",
-    target_feature = "dsp",
-    not(target_feature = "neon"),
-    not(interaug_no_arm_asm)
-))]
+#[cfg(interaug_kernels = "cortex_m")]
 mod cortex_m;
 
 /// The Cortex-M55 fast paths (MVE assembly).
-#[cfg(all(
-    target_arch = "arm",
-    target_feature = "mclass",
-    target_feature = "neon",
-    not(interaug_no_arm_asm)
-))]
+#[cfg(interaug_kernels = "mve")]
 mod mve;
 
 /// The x86-64 fast paths (AVX2 and AVX-512 VNNI, chosen at run time) and
@@ -280,36 +270,12 @@ use x86::cpu;
 
 // The one place where a build's fast paths are chosen: `Fast` is the
 // target's implementation of `FastPaths` (the portable one, which has none,
-// where no other applies).
-#[cfg(all(
-    target_arch = "arm",
-    target_feature = "dsp",
-    not(target_feature = "neon"),
-    not(interaug_no_arm_asm)
-))]
+// where no other applies), by the `interaug_kernels` cfg of `build.rs`.
+#[cfg(interaug_kernels = "cortex_m")]
 use cortex_m::CortexM as Fast;
-#[cfg(all(
-    target_arch = "arm",
-    target_feature = "mclass",
-    target_feature = "neon",
-    not(interaug_no_arm_asm)
-))]
+#[cfg(interaug_kernels = "mve")]
 use mve::Mve as Fast;
-#[cfg(not(any(
-    all(
-        target_arch = "arm",
-        target_feature = "dsp",
-        not(target_feature = "neon"),
-        not(interaug_no_arm_asm)
-    ),
-    all(
-        target_arch = "arm",
-        target_feature = "mclass",
-        target_feature = "neon",
-        not(interaug_no_arm_asm)
-    ),
-    target_arch = "x86_64"
-)))]
+#[cfg(interaug_kernels = "portable")]
 use portable::Portable as Fast;
 #[cfg(target_arch = "x86_64")]
 use x86::X86 as Fast;
