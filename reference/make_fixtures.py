@@ -233,6 +233,11 @@ DEFAULT_SPLITS = {}
 LR_PEAK = {"cmu25-small": 2e-3, "cmu25-paper": 1e-3}
 
 
+#: training recipe per model (loss weights and the uniform scalings' repeat over
+#: `train.full_recipe()`'s defaults), for every split of the model
+RECIPE = {"cmu25-small": {}, "cmu25-paper": {}}
+
+
 def budget_for(name, split, override):
     if override is not None:
         return 60 * override
@@ -335,7 +340,8 @@ def main():
                     shutil.copyfile(committed, ck)
                     print(f"{name} {split}: resuming from {committed}", flush=True)
                 m, info = train(cfg, ds, pairs, splits[split][0], budget_for(name, split, args.budget_min),
-                                log=lambda x: print(x, flush=True), checkpoint=ck, lr=LR_PEAK[name])
+                                log=lambda x: print(x, flush=True), checkpoint=ck, lr=LR_PEAK[name],
+                                recipe=RECIPE[name])
                 if split == "random":
                     # the shipped model's MLP2 is refit for generation (train.fit_prior); the
                     # other splits' models are only evaluated on retargeting, which it leaves be

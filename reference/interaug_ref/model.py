@@ -348,8 +348,11 @@ class InterAug(nn.Module):
                 "qa": qa_pred, "kl_a": kl_a, "b_from_c": self.cond_head(c_b.reshape(B, -1)) + 1.0}
 
 
-# Eq. 6/8 weights: position, velocity, bone length, KL.
-W1, W2, W3, W4 = 0.75, 0.1, 0.5, 0.1
+#: Loss weights: Eq. 6/8's position (w1), velocity (w2), bone length (w3) and KL (w4), and
+#: the start-up (w_start) and acceleration (w_acc) terms of `motion_loss`. These are the
+#: defaults; a training run may override any of them (`train.train`'s `recipe`, recorded in
+#: its checkpoint and in REPORT.md).
+LOSS_WEIGHTS = {"w1": 0.75, "w2": 0.1, "w3": 0.5, "w4": 0.1, "w_start": 0.5, "w_acc": 0.5}
 #: The position and bone-length terms are L1 below a knee and quadratic above it
 #: (|e| + e² / (2·knee), metres). With a plain L1 the many clips where A barely moves (one
 #: bone of B changed a little) pulled G-GRU2's output to zero for every clip, uniform
@@ -378,34 +381,36 @@ def _l1_knee(e, knee):
 #: own inputs; with every frame weighted 1/T the first frames were the worst of a clip (a leg
 #: 74 mm off its asked length at frame 0, ~15 mm later) and their jump into frame 2 was most of
 #: the excess joint acceleration (103 mm/frame² at frame 0 against the template's 6.6, the
-#: median equal to the template's). W_START weighs the position and bone terms of the first
-#: START_FRAMES frames once more as a whole; W_ACC is an L1 acceleration term over all frames.
-W_START, START_FRAMES, W_ACC = 0.5, 3, 0.5
+#: median equal to the template's). w_start weighs the position and bone terms of the first
+#: START_FRAMES frames once more as a whole; w_acc is an L1 acceleration term over all frames.
+START_FRAMES = 3
 
 
 def _accel(q):
     return q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]
 
 
-def motion_loss(pred, target, kl, parents):
+def motion_loss(pred, target, kl, parents, w=LOSS_WEIGHTS):
     """Eq. 6/8: ω1·pos + ω2·L1(vel) + ω3·bone length + ω4·KL (means over elements and
     frames; pos and bone length as `_l1_knee`), plus the start-up and acceleration terms
-    above. The bone terms cover the zero-length bones too (target 0)."""
+    above, weighted by `w` (LOSS_WEIGHTS' keys). The bone terms cover the zero-length bones
+    too (target 0)."""
     e_bl = bone_len(pred, parents) - bone_len(target, parents)
     l_pos = _l1_knee(pred - target, POS_KNEE)
     l_vel = ((pred[:, 1:] - pred[:, :-1]) - (target[:, 1:] - target[:, :-1])).abs().mean()
     l_acc = (_accel(pred) - _accel(target)).abs().mean()
     l_bl = _l1_knee(e_bl, BONE_KNEE)
     k = START_FRAMES
-    l_start = W1 * _l1_knee(pred[:, :k] - target[:, :k], POS_KNEE) + W3 * _l1_knee(e_bl[:, :k], BONE_KNEE)
-    return W1 * l_pos + W2 * l_vel + W3 * l_bl + W4 * kl + W_START * l_start + W_ACC * l_acc
+    l_start = w["w1"] * _l1_knee(pred[:, :k] - target[:, :k], POS_KNEE) + w["w3"] * _l1_knee(e_bl[:, :k], BONE_KNEE)
+    return (w["w1"] * l_pos + w["w2"] * l_vel + w["w3"] * l_bl + w["w4"] * kl + w["w_start"] * l_start
+            + w["w_acc"] * l_acc)
 
 
-def loss(out, b_s, qa, qb, parents):
+def loss(out, b_s, qa, qb, parents, w=LOSS_WEIGHTS):
     rec = (out["b_rec"] - b_s).pow(2).sum(-1).mean() / (2 * BS_SIGMA ** 2)
     l_bs = rec + InterAug.kl(out["mu_s"], out["lv_s"])
-    l_bm = motion_loss(out["qb"], qb, out["kl_b"], parents)
-    l_am = motion_loss(out["qa"], qa, out["kl_a"], parents)
+    l_bm = motion_loss(out["qb"], qb, out["kl_b"], parents, w)
+    l_am = motion_loss(out["qa"], qa, out["kl_a"], parents, w)
     l_cb = W_COND * (out["b_from_c"] - b_s).pow(2).mean() / (2 * COND_SIGMA ** 2)
     # l_bs only reaches MLP1/MLP2, whose gradients are clipped apart; its scale (a VAE's
     # negative log-likelihood in nats) does not weigh against the motion terms

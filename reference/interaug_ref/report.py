@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import quality as Q
+from .train import recipe_changes
 
 # Targets of the model-quality issue; REPORT.md marks each figure against them.
 RATIO_TOL = {0.75: 0.02, 0.9: 0.02, 1.1: 0.02, 1.25: 0.02, 0.65: 0.05, 1.35: 0.05}
@@ -17,12 +18,13 @@ def mark(ok):
 
 def train_rows(splits, infos):
     lines = ["| split | train clips | test clips | epochs (uniform-only warm-up + full mix) | "
-             "training time | sittings |", "|---|---|---|---|---|---|"]
+             "training time | sittings | recipe (against `train.full_recipe()`) |",
+             "|---|---|---|---|---|---|---|"]
     for split, info in infos.items():
         tr, te = splits[split]
         lines.append(f"| {split} | {len(tr)} | {len(te)} | {info['warmup_epochs']} + "
                      f"{info['epochs'] - info['warmup_epochs']} | {info['seconds'] / 60:.1f} min | "
-                     f"{info.get('sittings', 1)} |")
+                     f"{info.get('sittings', 1)} | {recipe_changes(info['recipe'])} |")
     return lines + [""]
 
 

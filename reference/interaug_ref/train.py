@@ -9,19 +9,39 @@ import numpy as np
 import torch
 
 from . import data, quality
-from .model import InterAug, loss
+from .model import LOSS_WEIGHTS, InterAug, loss
 
 
+#: times each uniform scaling appears per epoch (default; a recipe may change it)
 UNIFORM_REPEAT = 10
 
 
-def _batches(idx, ds, batch, rng):
+def full_recipe(recipe=None):
+    """The recipe of a training run: the loss weights (`model.LOSS_WEIGHTS`' keys) and
+    `uniform_repeat`, the defaults with `recipe`'s entries over them. A checkpoint records
+    it, so a run cannot resume on another recipe (checkpoints from before the record were
+    trained on the defaults)."""
+    out = dict(LOSS_WEIGHTS, uniform_repeat=UNIFORM_REPEAT)
+    for k, v in (recipe or {}).items():
+        if k not in out:
+            raise ValueError(f"unknown recipe entry {k!r} (known: {', '.join(sorted(out))})")
+        out[k] = int(v) if k == "uniform_repeat" else float(v)
+    return out
+
+
+def recipe_changes(recipe):
+    """The entries of a full recipe that differ from the defaults, as `name value` text."""
+    base = full_recipe()
+    return ", ".join(f"{k} {v:g}" for k, v in recipe.items() if base[k] != v) or "defaults"
+
+
+def _batches(idx, ds, batch, rng, uniform_repeat=UNIFORM_REPEAT):
     """Mini-batches of up to `batch` clips of one template each (clips of a template share T)."""
     by_t = {}
     for i in idx:
         # Uniform scalings are a tenth of the clips but carry the largest motion changes;
-        # each appears UNIFORM_REPEAT times per epoch so the decoders learn to follow B_s.
-        reps = UNIFORM_REPEAT if ds["label"][i].startswith("uniform") else 1
+        # each appears `uniform_repeat` times per epoch so the decoders learn to follow B_s.
+        reps = uniform_repeat if ds["label"][i].startswith("uniform") else 1
         by_t.setdefault(ds["template"][i], []).extend([i] * reps)
     out = []
     for items in by_t.values():
@@ -81,11 +101,11 @@ def _others(ds, by_template, ids, rng):
     return out
 
 
-def _step(model, opt, ds, ids, templates, parents, by_template, rng):
+def _step(model, opt, ds, ids, templates, parents, by_template, rng, weights=LOSS_WEIGHTS):
     """One Adam step on the clips `ids`; returns the loss."""
     b_s, qa_hat, qb_hat, qa, qb = _tensors(ds, ids, templates)
     others = _others(ds, by_template, ids, rng)
-    l, _ = loss(model.forward_train(b_s, qa_hat, qb_hat, qa, qb, others), b_s, qa, qb, parents)
+    l, _ = loss(model.forward_train(b_s, qa_hat, qb_hat, qa, qb, others), b_s, qa, qb, parents, weights)
     opt.zero_grad()
     l.backward()
     # clip per top-level module: a global norm would let the large early KL
@@ -121,8 +141,10 @@ def _lr(frac, peak=LR):
 
 
 def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint=None,
-          checkpoint_every_s=120.0, lr=LR):
+          checkpoint_every_s=120.0, lr=LR, recipe=None):
     """Train for `budget_s` seconds of training time (warm-up included), resumable.
+
+    `recipe` overrides loss weights and the uniform scalings' repeat (`full_recipe`).
 
     Training time is the CPU time of this process (`time.process_time`, all its threads),
     not the wall clock: on a machine shared with other work a budget stretches in wall time
@@ -137,6 +159,8 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
     """
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
+    recipe = full_recipe(recipe)
+    weights = {k: recipe[k] for k in LOSS_WEIGHTS}
     model = InterAug(cfg)
     for m in model.stgcn3.modules():
         if isinstance(m, torch.nn.BatchNorm1d):
@@ -148,6 +172,10 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
     threads = {torch.get_num_threads()}   # torch threads of every sitting that trained
     if checkpoint is not None and os.path.exists(checkpoint):
         ck = torch.load(checkpoint, weights_only=False)
+        had = full_recipe(ck.get("recipe"))
+        if had != recipe:
+            raise ValueError(f"{checkpoint} was trained on the recipe {recipe_changes(had)}, "
+                             f"not {recipe_changes(recipe)}: move it away to train anew")
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["opt"])
         torch.set_rng_state(ck["torch_rng"])
@@ -173,7 +201,7 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
                     "torch_rng": torch.get_rng_state(), "np_rng": rng.bit_generator.state,
                     "seconds": elapsed(), "loss": history, "epoch": epoch,
                     "warm_epochs": warm_epochs, "sittings": sittings,
-                    "threads": sorted(threads)}, tmp)
+                    "threads": sorted(threads), "recipe": recipe}, tmp)
         os.replace(tmp, checkpoint)
 
     uniform_idx = [i for i in train_idx if ds["label"][i].startswith("uniform")]
@@ -198,12 +226,12 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
                 if isinstance(m, torch.nn.BatchNorm1d):
                     m.eval()
         tot, nb = 0.0, 0
-        for ids in _batches(uniform_idx if warm else train_idx, ds, BATCH, rng):
+        for ids in _batches(uniform_idx if warm else train_idx, ds, BATCH, rng, recipe["uniform_repeat"]):
             if not frozen and elapsed() >= freeze_at:
                 break   # the frozen-BatchNorm phase starts with a new epoch
             for g in opt.param_groups:
                 g["lr"] = lr_now()
-            tot += _step(model, opt, ds, ids, templates, parents, by_template, rng)
+            tot += _step(model, opt, ds, ids, templates, parents, by_template, rng, weights)
             nb += 1
             if time.time() - last_ck > checkpoint_every_s:
                 save()
@@ -219,7 +247,8 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
             f"{_probe(model, cfg, templates)}")
     save()
     model.eval()
-    return model, {"epochs": epoch, "warmup_epochs": warm_epochs, "sittings": sittings, "seconds": elapsed(), "loss": history,
+    return model, {"epochs": epoch, "warmup_epochs": warm_epochs, "sittings": sittings, "seconds": elapsed(),
+                   "loss": history, "recipe": recipe,
                    "machine": f"{platform.processor() or platform.machine()}, "
                               f"torch threads {'/'.join(map(str, sorted(threads))) or 'not recorded'}, "
                               f"torch {torch.__version__}"}
