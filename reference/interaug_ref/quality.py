@@ -117,8 +117,8 @@ BONE_SCALES = (0.8, 1.0, 1.2)
 
 def bone_keeping(model, cfg, templates):
     """Per template and scale: max over frames and bones with length of |length − asked|,
-    the largest within-clip std of a bone's length, and the largest length of a zero-length
-    bone (mm); plus the per-bone max and std over all templates and scales."""
+    the largest within-clip std of a bone's length, the largest length of a zero-length
+    bone, the first and the last of these from frame 1 on, and the mean error (mm); plus the per-bone max and std over all templates and scales."""
     parents, names = cfg["parents"], cfg["joint_names"]
     rows, per_bone_max, per_bone_std = [], np.zeros(len(parents) - 1), np.zeros(len(parents) - 1)
     for tpl, (qa_h, qb_h) in templates.items():
@@ -132,7 +132,8 @@ def bone_keeping(model, cfg, templates):
             std = ln.std(axis=0)
             rows.append((tpl, s, 1000 * err[:, nz].max(), 1000 * std[nz].max(),
                          1000 * err[:, ~nz].max() if (~nz).any() else 0.0,
-                         1000 * err[1:, nz].max(), 1000 * err[:, nz].mean()))
+                         1000 * err[1:, nz].max(), 1000 * err[:, nz].mean(),
+                         1000 * err[1:, ~nz].max() if (~nz).any() else 0.0))
             per_bone_max = np.maximum(per_bone_max, 1000 * err.max(axis=0))
             per_bone_std = np.maximum(per_bone_std, 1000 * std)
     bone_names = [f"{names[parents[j]]}→{names[j]}" for j in range(1, len(parents))]
@@ -148,19 +149,41 @@ def accel(q):
 SETTLED_FROM = 3
 
 
-def smoothness(model, cfg, templates, scales=(0.75, 1.0, 1.25)):
+def smoothness(model, cfg, templates, ds, scales=(0.75, 1.0, 1.25)):
     """Per template and scale: mean joint acceleration of A and B ÷ the template's, over the
-    whole clip and from frame SETTLED_FROM on (the start-up frames' share of the excess)."""
+    whole clip and from frame SETTLED_FROM on (the start-up frames' share of the excess);
+    then the same whole-clip ratios of the InteractionMesh target of that uniform scaling
+    (A, B; the dataset's clip labelled `uniform {s:.2f}`) and of the naive baseline's B."""
     parents = cfg["parents"]
     k = SETTLED_FROM
     rows = []
     for tpl, (qa_h, qb_h) in templates.items():
         qa_h64, qb_h64 = (np.asarray(x, np.float64) for x in (qa_h, qb_h))
         for s in scales:
-            qa_p, qb_p = retarget(model, qa_h, qb_h, uniform_bs(qb_h, parents, s))
+            b_s = uniform_bs(qb_h, parents, s)
+            qa_p, qb_p = retarget(model, qa_h, qb_h, b_s)
+            i = next(i for i in range(len(ds["label"]))
+                     if ds["template"][i] == tpl and ds["label"][i] == f"uniform {s:.2f}")
+            qa_t, qb_t = (np.asarray(ds[key][i], np.float64) for key in ("q_a", "q_b"))
             rows.append((tpl, s, accel(qa_p) / accel(qa_h64), accel(qb_p) / accel(qb_h64),
-                         accel(qa_p[k:]) / accel(qa_h64[k:]), accel(qb_p[k:]) / accel(qb_h64[k:])))
+                         accel(qa_p[k:]) / accel(qa_h64[k:]), accel(qb_p[k:]) / accel(qb_h64[k:]),
+                         accel(qa_t) / accel(qa_h64), accel(qb_t) / accel(qb_h64),
+                         accel(naive(qb_h, parents, b_s)) / accel(qb_h64)))
     return rows
+
+
+def first_frame_shift(cfg, ds, templates, scales=(0.75, 1.25)):
+    """How far the InteractionMesh targets of uniform scalings move B's root in frame 0 (mm,
+    min and max over templates and `scales`), and how many joints' first output cannot
+    depend on B_s with zero latents (the root and the ends of zero-length bones)."""
+    parents = cfg["parents"]
+    d = []
+    for i, lab in enumerate(ds["label"]):
+        if lab in {f"uniform {s:.2f}" for s in scales}:
+            qb_h = np.asarray(templates[ds["template"][i]][1], np.float64)
+            d.append(1000 * np.linalg.norm(np.asarray(ds["q_b"][i], np.float64)[0, 0] - qb_h[0, 0]))
+    nz = nonzero_bones(next(iter(templates.values()))[1], parents)
+    return {"min": min(d), "max": max(d), "joints": 1 + int((~nz).sum())}
 
 
 @torch.no_grad()

@@ -108,12 +108,14 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
           f"length within {BONE_MAX_MM:.0f} mm of its asked length, zero-length bones within "
           f"{ZERO_BONE_MM:.0f} mm of 0.", "",
           "| template | scale | max \\|length − asked\\| (mm) | the same from frame 1 on | mean "
-          "(mm) | largest within-clip std (mm) | largest zero-length bone (mm) |",
-          "|---|---|---|---|---|---|---|"]
-    for t, s, e, sd, z, e1, em in rows:
-        L.append(f"| {t} | {s:.1f} | {e:.1f} | {e1:.1f} | {em:.1f} | {sd:.1f} | {z:.1f} |")
-    L += ["", "Frame 0 is emitted after a single cell step from H⁰ = z = 0; the first two "
-          "columns show how much of the worst case is that frame.", "",
+          "(mm) | largest within-clip std (mm) | largest zero-length bone (mm) | the same from "
+          "frame 1 on |",
+          "|---|---|---|---|---|---|---|---|"]
+    for t, s, e, sd, z, e1, em, z1 in rows:
+        L.append(f"| {t} | {s:.1f} | {e:.1f} | {e1:.1f} | {em:.1f} | {sd:.1f} | {z:.1f} | {z1:.1f} |")
+    L += ["", "Frame 0 is emitted after a single cell step from H⁰ = z = 0; the columns "
+          "'from frame 1 on' show how much of the worst case is that frame (in frame 0 the "
+          "joints at the end of a zero-length bone cannot follow B_s: see \"Still smooth?\").", "",
           f"Worst bone error {worst_len:.1f} mm: {mark(worst_len <= BONE_MAX_MM)}; worst "
           f"zero-length bone {worst_zero:.1f} mm: {mark(worst_zero <= ZERO_BONE_MM)}.", "",
           "Per bone, over all templates and these scales (mm):", "",
@@ -122,20 +124,33 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
         L.append(f"| {name} | {'yes' if nz[k] else 'no'} | {bmax[k]:.1f} | {bstd[k]:.1f} |")
     L.append("")
 
-    sm = Q.smoothness(model, cfg, templates)
-    worst = max(max(a, b) for _, _, a, b, _, _ in sm)
-    worst_late = max(max(a, b) for _, _, _, _, a, b in sm)
+    sm = Q.smoothness(model, cfg, templates, ds)
+    worst = max(max(r[2], r[3]) for r in sm)
+    worst_late = max(max(r[4], r[5]) for r in sm)
+    worst_target = max(max(r[6], r[7]) for r in sm)
     k = Q.SETTLED_FROM
+    shift = Q.first_frame_shift(cfg, ds, templates)
     L += ["### Still smooth?", "",
           "Mean joint acceleration of the output ÷ the template's (1.0 = as smooth), over the "
           f"whole clip (the target, ≤ {ACCEL_MAX}) and from frame {k} on (without the start-up "
           "frames, where the first cell step from H⁰ = 0 lands off the motion and the next "
-          "steps pull it back).", "",
-          f"| template | scale | A | B | A from frame {k} | B from frame {k} |",
-          "|---|---|---|---|---|---|"]
-    L += [f"| {t} | {s:.2f} | {a:.3f} | {b:.3f} | {a2:.3f} | {b2:.3f} |" for t, s, a, b, a2, b2 in sm]
+          "steps pull it back); beside them the same whole-clip ratio of the InteractionMesh "
+          "target of that scaling (A and B) and of the naive baseline's B.", "",
+          f"| template | scale | A | B | A from frame {k} | B from frame {k} | target A | target B | naive B |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    L += [f"| {r[0]} | {r[1]:.2f} | " + " | ".join(f"{x:.3f}" for x in r[2:]) + " |" for r in sm]
     L += ["", f"Worst {worst:.3f}: {mark(worst <= ACCEL_MAX)}; from frame {k} on "
-          f"{worst_late:.3f}.", ""]
+          f"{worst_late:.3f}; the InteractionMesh targets themselves reach {worst_target:.3f}.", "",
+          "Two things bound this figure whatever the weights. A body scaled by s moves its "
+          "joints about s times as far, so a faithful B at 1.25 accelerates about 1.25 times "
+          "as much as the template (the targets' column). And with zero latents the first "
+          "output frame is one cell step from H⁰ = 0, where A·H·W_gᵀ = 0, so joint j's first Δ "
+          "depends only on its own inputs (s_j, q̂⁰_j, q̂^{T−1}_j, MODEL.md §2–3): the root "
+          "(s_0 = 1) and the joints at the end of a zero-length bone (scale 1, as in "
+          f"training), {shift['joints']} joints, emit the same first frame for every B_s, "
+          f"while the targets move B's root by {shift['min']:.0f}–{shift['max']:.0f} mm in "
+          "frame 0 at scales 0.75 and 1.25. The network's B jumps there in frame 1, which "
+          "is most of its excess over the whole clip.", ""]
 
     gen = Q.generation(model, cfg, templates)
     gen_many = Q.generation(model, cfg, templates, seeds=range(1, 1025))
