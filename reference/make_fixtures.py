@@ -233,9 +233,22 @@ DEFAULT_SPLITS = {}
 LR_PEAK = {"cmu25-small": 2e-3, "cmu25-paper": 1e-3}
 
 
-#: training recipe per model (loss weights and the uniform scalings' repeat over
-#: `train.full_recipe()`'s defaults), for every split of the model
-RECIPE = {"cmu25-small": {}, "cmu25-paper": {}}
+#: training recipe per model and split (loss weights and the uniform scalings' repeat over
+#: `train.full_recipe()`'s defaults; a split not named trains on the defaults). The small
+#: model's random split, from scratch on the defaults but each uniform scaling 20 times an
+#: epoch instead of 10 (45 CPU-min, one thread), against the earlier model of the defaults
+#: (two sittings, before the frozen-BatchNorm phase): E_r 3.34 against 3.57 mm, A 2.10
+#: against 2.35, E_b 0.80 against 0.81, JPD 3.48 against 3.84; uniform-scale clips E_r
+#: 12.1 against 15.7; B's ratio at 1.25 1.226-1.238 against 1.208-1.229, at 0.75
+#: 0.758-0.776 against 0.762-0.788; worst bone 58.6 against 78.4 mm. Raising the bone
+#: weight w3 to 2 (w_start 1) from scratch made B's bones better (worst 50 mm, zero-length
+#: 24 mm) but left A at the template (A's E_r 3.44 against the template's 3.43): the
+#: stronger bone term on A keeps G-GRU2 from moving A at all.
+RECIPE = {"cmu25-small": {"random": {"uniform_repeat": 20}}, "cmu25-paper": {}}
+
+
+def recipe_for(name, split):
+    return RECIPE.get(name, {}).get(split, {})
 
 
 def budget_for(name, split, override):
@@ -263,14 +276,14 @@ TRAINING_NOTES = {
                     "minutes 4.55, 4.08, 5.01, 1.21, 7.01): longer training alone moved A further "
                     "from its targets. A run from scratch uses the current recipe throughout and "
                     "counts CPU time."],
-    "cmu25-small": ["The random-split model trained in two sittings: 20.3 minutes of wall-clock "
-                    "time (on a machine shared with other jobs, so fewer steps than 20.3 CPU "
-                    "minutes), then CPU time of the training process up to the budget. It was "
-                    "trained before the frozen-BatchNorm phase (`train.BN_FREEZE_SHARE`) was part "
-                    "of the recipe; for this model the phase matters little (A's E_r on the test "
-                    "clips, c_B from the target motions, is 2.32 mm with the saved running "
-                    "statistics and 2.22 mm with training-mode batch statistics), and a run from "
-                    "scratch includes it."],
+    "cmu25-small": ["The random-split model trained from scratch in one sitting of 45 CPU "
+                    "minutes on the current recipe with every uniform scaling 20 times an epoch "
+                    "(`make_fixtures.RECIPE`). The other splits' models are earlier runs on the "
+                    "defaults, before the frozen-BatchNorm phase (`train.BN_FREEZE_SHARE`) was "
+                    "part of the recipe. The model this one replaced (the defaults, two sittings: "
+                    "20.3 minutes of wall-clock time, then CPU time up to 45 minutes) gave E_r "
+                    "3.57, E_r of A 2.35, E_b 0.81 and JPD 3.84 mm on the random split, B's ratio "
+                    "1.208-1.229 at 1.25 and a worst bone error of 78.4 mm."],
 }
 
 
@@ -341,7 +354,7 @@ def main():
                     print(f"{name} {split}: resuming from {committed}", flush=True)
                 m, info = train(cfg, ds, pairs, splits[split][0], budget_for(name, split, args.budget_min),
                                 log=lambda x: print(x, flush=True), checkpoint=ck, lr=LR_PEAK[name],
-                                recipe=RECIPE[name])
+                                recipe=recipe_for(name, split))
                 if split == "random":
                     # the shipped model's MLP2 is refit for generation (train.fit_prior); the
                     # other splits' models are only evaluated on retargeting, which it leaves be
