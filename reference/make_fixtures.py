@@ -96,11 +96,11 @@ def trace_cases(ds, templates, parents):
                         ("stumble", [0.65, 1.0, 1.3])):
         for s in scales:
             cases.append((f"retarget-{tpl}-u{s:.2f}-zero", "retarget", tpl, "zero", None,
-                          f"uniform {s:.2f}", uni(s)))
+                          dataset.uniform_label(s), uni(s)))
     for tpl, s, seed in (("pull", 1.25, 3), ("handshake", 0.75, 11), ("highfive", 1.1, 5),
                          ("stumble", 0.9, 8)):
         cases.append((f"retarget-{tpl}-u{s:.2f}-seed{seed}", "retarget", tpl, "seeded", seed,
-                      f"uniform {s:.2f}", uni(s)))
+                      dataset.uniform_label(s), uni(s)))
     for tpl, b, bname, s, lat, seed in (("pull", 22, "RightForeArm", 1.25, "zero", None),
                                         ("handshake", 17, "LeftArm", 0.8, "seeded", 21),
                                         ("highfive", 11, "Spine", 0.75, "zero", None),
@@ -132,11 +132,11 @@ def calibration_cases(ds, templates, parents):
         # training scales only saturated the paper model's activations at 1.3 (E_r 0.33 mm)
         for s in (0.6, 0.7, 0.8, 0.95, 1.05, 1.2, 1.4):
             cases.append((f"cal-retarget-{tpl}-u{s:.2f}-zero", "retarget", tpl, "zero", None,
-                          f"uniform {s:.2f}", uni(s)))
+                          dataset.uniform_label(s), uni(s)))
         seed = 500 + k
         s = (0.85, 1.15, 1.0, 0.9)[k]
         cases.append((f"cal-retarget-{tpl}-u{s:.2f}-seed{seed}", "retarget", tpl, "seeded", seed,
-                      f"uniform {s:.2f}", uni(s)))
+                      dataset.uniform_label(s), uni(s)))
         cases.append((f"cal-generate-{tpl}-seed{600 + k}", "generate", tpl, "seeded", 600 + k,
                       "from the prior", None))
         for label, lat, seed in (("uniform 0.90", "zero", None), ("bone RightForeArm 0.80", "seeded", 700 + k)):

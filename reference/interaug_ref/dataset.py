@@ -26,11 +26,16 @@ BONE_NAMES = {11: "Spine", 12: "Spine1", 14: "Neck1", 15: "Head", 17: "LeftArm",
               23: "RightHand"}
 
 
+def uniform_label(s):
+    """The label of the uniform scaling `s` in the dataset (`variations`)."""
+    return f"uniform {s:.2f}"
+
+
 def variations(J):
     """List of (label, b_s [J-1], scale) — scale is the one scale value the variation uses."""
     out = []
     for s in SCALES:
-        out.append((f"uniform {s:.2f}", np.full(J - 1, s), s))
+        out.append((uniform_label(s), np.full(J - 1, s), s))
     for b in UPPER_BONES:
         for s in SCALES:
             if s == 1.0:

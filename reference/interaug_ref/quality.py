@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from . import data, sampler
+from .dataset import uniform_label
 
 
 def nonzero_bones(q_b_hat, parents):
@@ -116,9 +117,11 @@ BONE_SCALES = (0.8, 1.0, 1.2)
 
 
 def bone_keeping(model, cfg, templates):
-    """Per template and scale: max over frames and bones with length of |length − asked|,
-    the largest within-clip std of a bone's length, the largest length of a zero-length
-    bone, the first and the last of these from frame 1 on, and the mean error (mm); plus the per-bone max and std over all templates and scales."""
+    """Per template and scale (mm): the max over frames and bones with length of
+    |length − asked|, the largest within-clip std of a bone's length, the largest length
+    of a zero-length bone, the first of these from frame 1 on, the mean of the first, and
+    the third from frame 1 on; plus the per-bone max and std over all templates and
+    scales."""
     parents, names = cfg["parents"], cfg["joint_names"]
     rows, per_bone_max, per_bone_std = [], np.zeros(len(parents) - 1), np.zeros(len(parents) - 1)
     for tpl, (qa_h, qb_h) in templates.items():
@@ -153,7 +156,7 @@ def smoothness(model, cfg, templates, ds, scales=(0.75, 1.0, 1.25)):
     """Per template and scale: mean joint acceleration of A and B ÷ the template's, over the
     whole clip and from frame SETTLED_FROM on (the start-up frames' share of the excess);
     then the same whole-clip ratios of the InteractionMesh target of that uniform scaling
-    (A, B; the dataset's clip labelled `uniform {s:.2f}`) and of the naive baseline's B."""
+    (A, B; the dataset's clip of `uniform_label(s)`) and of the naive baseline's B."""
     parents = cfg["parents"]
     k = SETTLED_FROM
     rows = []
@@ -163,7 +166,7 @@ def smoothness(model, cfg, templates, ds, scales=(0.75, 1.0, 1.25)):
             b_s = uniform_bs(qb_h, parents, s)
             qa_p, qb_p = retarget(model, qa_h, qb_h, b_s)
             i = next(i for i in range(len(ds["label"]))
-                     if ds["template"][i] == tpl and ds["label"][i] == f"uniform {s:.2f}")
+                     if ds["template"][i] == tpl and ds["label"][i] == uniform_label(s))
             qa_t, qb_t = (np.asarray(ds[key][i], np.float64) for key in ("q_a", "q_b"))
             rows.append((tpl, s, accel(qa_p) / accel(qa_h64), accel(qb_p) / accel(qb_h64),
                          accel(qa_p[k:]) / accel(qa_h64[k:]), accel(qb_p[k:]) / accel(qb_h64[k:]),
@@ -179,7 +182,7 @@ def first_frame_shift(cfg, ds, templates, scales=(0.75, 1.25)):
     parents = cfg["parents"]
     d = []
     for i, lab in enumerate(ds["label"]):
-        if lab in {f"uniform {s:.2f}" for s in scales}:
+        if lab in {uniform_label(s) for s in scales}:
             qb_h = np.asarray(templates[ds["template"][i]][1], np.float64)
             d.append(1000 * np.linalg.norm(np.asarray(ds["q_b"][i], np.float64)[0, 0] - qb_h[0, 0]))
     nz = nonzero_bones(next(iter(templates.values()))[1], parents)
