@@ -28,7 +28,7 @@ from safetensors.torch import load_file, save_file
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from interaug_ref import data, dataset, quality, report, sampler  # noqa: E402
 from interaug_ref.model import InterAug  # noqa: E402
-from interaug_ref.train import evaluate, fit_prior, train  # noqa: E402
+from interaug_ref.train import evaluate, fit_prior, full_recipe, train  # noqa: E402
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 CACHE = os.path.join(ROOT, "reference", ".cache")
@@ -66,9 +66,9 @@ def load_inference_weights(model, path):
     model.identity_input_norm()   # saved weights take the raw inputs (normalisation folded)
 
 
-def _uniform_scales(templates, parents):
-    """s ↦ B_s of a uniform scaling (zero-length bones stay at 1, as in the training data)."""
-    return lambda s: quality.uniform_bs(templates["handshake"][1], parents, s)
+def _uniform_scales(templates, parents, rule):
+    """s ↦ B_s of a uniform scaling (zero-length bones by the model's `rule`, as in training)."""
+    return lambda s: quality.uniform_bs(templates["handshake"][1], parents, s, rule)
 
 
 def _adapt_case(ds, prefix, tpl, label, lat, seed):
@@ -80,16 +80,18 @@ def _adapt_case(ds, prefix, tpl, label, lat, seed):
             f"B motion solved for {label}", idx[0])
 
 
-def trace_cases(ds, templates, parents):
-    """The golden cases: (name, task, template, latents, seed, scale words, b_s or dataset index)."""
+def trace_cases(ds, templates, parents, rule="one"):
+    """The golden cases: (name, task, template, latents, seed, scale words, b_s or dataset index);
+    B_s by the model's zero-length bone `rule` (`dataset.ZERO_BONE_RULES`)."""
     J = 25
     cases = []
-    uni = _uniform_scales(templates, parents)
+    uni = _uniform_scales(templates, parents, rule)
+    lengths = data.bone_lengths(np.asarray(templates["handshake"][1][0], dtype=np.float64), parents)
 
     def bone(b, s):
         v = np.ones(J - 1, dtype=np.float32)
         v[b] = s
-        return v
+        return dataset.zero_bone_scales(v, lengths, parents, rule)
 
     full = [0.65, 0.75, 0.9, 1.0, 1.1, 1.25, 1.3]
     for tpl, scales in (("pull", full), ("handshake", full), ("highfive", [0.65, 1.0, 1.3]),
@@ -121,11 +123,11 @@ def trace_cases(ds, templates, parents):
     return cases
 
 
-def calibration_cases(ds, templates, parents):
+def calibration_cases(ds, templates, parents, rule="one"):
     """Inputs for the exporter's calibration, disjoint from the golden cases of `trace_cases`:
     other scales, seeds and adapted motions, so the golden tests measure inputs that
     calibration never saw."""
-    uni = _uniform_scales(templates, parents)
+    uni = _uniform_scales(templates, parents, rule)
     cases = []
     for k, tpl in enumerate(data.PAIRS):
         # 0.6 and 1.4 bracket the golden cases' 0.65 … 1.3: ranges calibrated inside the
@@ -161,7 +163,7 @@ def write_traces(model, cfg, ds, templates, path, cases=None, inputs_only=False)
     J, d_h, d_z = cfg["joints"], cfg["hidden"], cfg["skeleton_latent"]
     tensors, meta = {}, []
     if cases is None:
-        cases = trace_cases(ds, templates, cfg["parents"])
+        cases = trace_cases(ds, templates, cfg["parents"], quality.zero_bone_rule(cfg))
     for name, task, tpl, lat, seed, words, arg in cases:
         steps = STEPS_TRACED if (name in TRACED and not inputs_only) else 0
         if lat == "seeded":
@@ -243,12 +245,31 @@ LR_PEAK = {"cmu25-small": 2e-3, "cmu25-paper": 1e-3}
 #: 0.758-0.776 against 0.762-0.788; worst bone 58.6 against 78.4 mm. Raising the bone
 #: weight w3 to 2 (w_start 1) from scratch made B's bones better (worst 50 mm, zero-length
 #: 24 mm) but left A at the template (A's E_r 3.44 against the template's 3.43): the
-#: stronger bone term on A keeps G-GRU2 from moving A at all.
+#: stronger bone term on A keeps G-GRU2 from moving A at all. The same recipe with
+#: zero_bone_scale "parent" (`dataset.ZERO_BONE_RULES`), from scratch: zero-length bones
+#: within 0.99 mm in every frame (50.4 in frame 0, 7.4 later), worst bone from frame 1 on
+#: 50.4 against 58.6 mm but 85.4 in frame 0 (the root's neighbours), whole-clip smoothness
+#: 1.23 against 1.41, E_r 3.36, E_b 0.84, JPD 3.80 mm; not shipped until the exporter, the C
+#: API and the blob carry the rule (README.md). On "parent", uniform_repeat 30 instead of 20
+#: gave E_r 3.55, E_b 1.06 mm and no better ratios (0.761-0.789 at 0.75); the cross-scale split
+#: on parent with uniform_repeat 20 gave E_r 9.52, E_b 3.43, JPD 7.76 mm (the defaults' run:
+#: 9.01, 3.06, 7.35).
 RECIPE = {"cmu25-small": {"random": {"uniform_repeat": 20}}, "cmu25-paper": {}}
 
 
 def recipe_for(name, split):
     return RECIPE.get(name, {}).get(split, {})
+
+
+def config_with_rule(cfg, recipe):
+    """`cfg` with `zero_bone_scale` set where `recipe`'s rule is not the default "one"."""
+    rule = full_recipe(recipe)["zero_bone_scale"]
+    return cfg if rule == "one" else dict(cfg, zero_bone_scale=rule)
+
+
+def config_for(cfg, name, split):
+    """The config of `name`'s model of `split` (config.json carries the shipped model's)."""
+    return config_with_rule(cfg, recipe_for(name, split))
 
 
 def budget_for(name, split, override):
@@ -327,7 +348,7 @@ def main():
     for name in args.model or list(MODELS):
         out = os.path.join(ROOT, "fixtures", name)
         os.makedirs(out, exist_ok=True)
-        cfg = make_config(name, names, parents)
+        cfg = config_for(make_config(name, names, parents), name, "random")
         with open(os.path.join(out, "config.json"), "w") as f:
             json.dump(cfg, f, indent=1)
         tpl = {}
@@ -352,16 +373,18 @@ def main():
                     os.makedirs(CACHE, exist_ok=True)
                     shutil.copyfile(committed, ck)
                     print(f"{name} {split}: resuming from {committed}", flush=True)
-                m, info = train(cfg, ds, pairs, splits[split][0], budget_for(name, split, args.budget_min),
+                cfg_s = config_for(cfg, name, split)
+                m, info = train(cfg_s, ds, pairs, splits[split][0], budget_for(name, split, args.budget_min),
                                 log=lambda x: print(x, flush=True), checkpoint=ck, lr=LR_PEAK[name],
                                 recipe=recipe_for(name, split))
                 if split == "random":
                     # the shipped model's MLP2 is refit for generation (train.fit_prior); the
                     # other splits' models are only evaluated on retargeting, which it leaves be
-                    info["prior"] = fit_prior(m, ds, splits[split][0])
+                    info["prior"] = fit_prior(m, dataset.with_zero_bone_rule(
+                        ds, pairs, parents, quality.zero_bone_rule(cfg_s)), splits[split][0])
                     print(f"{name} {split}: MLP2 refit {info['prior']}", flush=True)
                 models[split], infos[split] = m, info
-                print(name, split, evaluate(m, cfg, ds, pairs, splits[split][1]), flush=True)
+                print(name, split, evaluate(m, cfg_s, ds, pairs, splits[split][1]), flush=True)
             save_file(models["random"].inference_state_dict(), os.path.join(out, "weights.safetensors"))
             # traces from the saved (folded) weights, exactly what every other implementation loads
             model = InterAug(cfg)
@@ -376,7 +399,7 @@ def main():
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "traces.safetensors"))
         print(f"{name}: {n} trace cases written", flush=True)
         n = write_traces(model, cfg, ds, pairs, os.path.join(out, "calibration.safetensors"),
-                         calibration_cases(ds, pairs, parents), inputs_only=True)
+                         calibration_cases(ds, pairs, parents, quality.zero_bone_rule(cfg)), inputs_only=True)
         print(f"{name}: {n} calibration cases written", flush=True)
 
 

@@ -26,6 +26,38 @@ BONE_NAMES = {11: "Spine", 12: "Spine1", 14: "Neck1", 15: "Head", 17: "LeftArm",
               23: "RightHand"}
 
 
+#: What B_s holds on a zero-length bone, where a scale changes no length (MODEL.md is silent):
+#: "one" keeps it at 1 (every clip of `build`, and the models trained before 2026-12-23);
+#: "parent" gives it the scale of its parent joint, s_j = s_parent(j) (1 under the root), so
+#: the joint at its end, which sits on its parent, gets the parent's G-GRU1 input. With zero
+#: latents the first cell step sees no neighbour (A·H = 0 at H⁰ = 0), so under "one" such a
+#: joint cannot follow B_s in frame 0 while its parent does. A training recipe names the rule
+#: (`train.full_recipe`) and the model's config.json records it (`zero_bone_scale`).
+ZERO_BONE_RULES = ("one", "parent")
+
+
+def zero_bone_scales(b_s, lengths, parents, rule):
+    """`b_s` [J-1] with every zero-length bone (template length ≤ 1e-6 m in `lengths`) set by
+    `rule` (ZERO_BONE_RULES); a chain of zero-length bones inherits down the chain."""
+    if rule not in ZERO_BONE_RULES:
+        raise ValueError(f"unknown zero-length bone rule {rule!r} (known: {', '.join(ZERO_BONE_RULES)})")
+    b = np.array(b_s, dtype=np.float32, copy=True)
+    for j in range(1, len(parents)):
+        if lengths[j - 1] <= 1e-6:
+            p = parents[j]
+            b[j - 1] = 1.0 if rule == "one" or p == 0 else b[p - 1]
+    return b
+
+
+def with_zero_bone_rule(ds, templates, parents, rule):
+    """`ds` with every clip's B_s under `rule` (a new dict; the other lists are shared)."""
+    lengths = {t: data.bone_lengths(np.asarray(qb[0], dtype=np.float64), parents)
+               for t, (_, qb) in templates.items()}
+    out = dict(ds)
+    out["b_s"] = [zero_bone_scales(b, lengths[t], parents, rule) for b, t in zip(ds["b_s"], ds["template"])]
+    return out
+
+
 def uniform_label(s):
     """The label of the uniform scaling `s` in the dataset (`variations`)."""
     return f"uniform {s:.2f}"

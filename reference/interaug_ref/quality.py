@@ -15,16 +15,23 @@ import numpy as np
 import torch
 
 from . import data, sampler
-from .dataset import uniform_label
+from .dataset import uniform_label, with_zero_bone_rule, zero_bone_scales
 
 
 def nonzero_bones(q_b_hat, parents):
     return data.bone_lengths(np.asarray(q_b_hat[0], dtype=np.float64), parents) > 1e-6
 
 
-def uniform_bs(q_b_hat, parents, s):
-    """B_s of a uniform scaling: bones with length at s, zero-length bones at 1 (as in training)."""
-    return np.where(nonzero_bones(q_b_hat, parents), s, 1.0).astype(np.float32)
+def zero_bone_rule(cfg):
+    """The model's rule for zero-length bones in B_s (`dataset.ZERO_BONE_RULES`)."""
+    return cfg.get("zero_bone_scale", "one")
+
+
+def uniform_bs(q_b_hat, parents, s, rule="one"):
+    """B_s of a uniform scaling: bones with length at s, zero-length bones by `rule` (as the
+    model was trained: `dataset.zero_bone_scales`)."""
+    lengths = data.bone_lengths(np.asarray(q_b_hat[0], dtype=np.float64), parents)
+    return zero_bone_scales(np.full(len(parents) - 1, s, dtype=np.float32), lengths, parents, rule)
 
 
 def naive(q_b_hat, parents, b_s):
@@ -69,15 +76,17 @@ METRIC_NAMES = ["E_r", "E_r A", "E_r B", "E_b", "JPD"]
 
 def split_table(model, cfg, ds, templates, test_idx, only=None):
     """Mean metrics over `test_idx` (optionally filtered by `only(label)`) for the network,
-    the template and the naive baseline: {method: array of METRIC_NAMES}, n."""
+    the template and the naive baseline: {method: array of METRIC_NAMES}, n. Each clip's B_s
+    follows the model's zero-length bone rule (`zero_bone_rule(cfg)`)."""
     parents, pairs = cfg["parents"], cfg["contact_pairs"]
+    ds = with_zero_bone_rule(ds, templates, parents, zero_bone_rule(cfg))
     acc = {"network": [], "template": [], "naive": []}
     for i in test_idx:
         if only is not None and not only(ds["label"][i]):
             continue
         qa_h, qb_h = templates[ds["template"][i]]
         qa_t, qb_t = (np.asarray(ds[k][i], dtype=np.float64) for k in ("q_a", "q_b"))
-        b_s = np.asarray(ds["b_s"][i], dtype=np.float32)
+        b_s = ds["b_s"][i]
         qa_p, qb_p = retarget(model, qa_h, qb_h, b_s)
         acc["network"].append(metrics(qa_p, qb_p, qa_t, qb_t, parents, pairs))
         qa_h64, qb_h64 = (np.asarray(x, dtype=np.float64) for x in (qa_h, qb_h))
@@ -107,7 +116,7 @@ def ratio_table(model, cfg, templates):
         lb = data.bone_lengths(np.asarray(qb_h[0], dtype=np.float64), parents)
         row = []
         for s in RATIO_SCALES:
-            _, qb_p = retarget(model, qa_h, qb_h, uniform_bs(qb_h, parents, s))
+            _, qb_p = retarget(model, qa_h, qb_h, uniform_bs(qb_h, parents, s, zero_bone_rule(cfg)))
             row.append(float((data.bone_lengths(qb_p, parents)[:, nz] / lb[nz]).mean()))
         out[tpl] = row
     return out
@@ -128,7 +137,7 @@ def bone_keeping(model, cfg, templates):
         nz = nonzero_bones(qb_h, parents)
         lb = data.bone_lengths(np.asarray(qb_h[0], dtype=np.float64), parents)
         for s in BONE_SCALES:
-            b_s = uniform_bs(qb_h, parents, s)
+            b_s = uniform_bs(qb_h, parents, s, zero_bone_rule(cfg))
             _, qb_p = retarget(model, qa_h, qb_h, b_s)
             ln = data.bone_lengths(qb_p, parents)               # [T, J-1]
             err = np.abs(ln - lb * b_s)                          # zero-length: |len − 0|
@@ -163,7 +172,7 @@ def smoothness(model, cfg, templates, ds, scales=(0.75, 1.0, 1.25)):
     for tpl, (qa_h, qb_h) in templates.items():
         qa_h64, qb_h64 = (np.asarray(x, np.float64) for x in (qa_h, qb_h))
         for s in scales:
-            b_s = uniform_bs(qb_h, parents, s)
+            b_s = uniform_bs(qb_h, parents, s, zero_bone_rule(cfg))
             qa_p, qb_p = retarget(model, qa_h, qb_h, b_s)
             i = next(i for i in range(len(ds["label"]))
                      if ds["template"][i] == tpl and ds["label"][i] == uniform_label(s))
@@ -178,7 +187,9 @@ def smoothness(model, cfg, templates, ds, scales=(0.75, 1.0, 1.25)):
 def first_frame_shift(cfg, ds, templates, scales=(0.75, 1.25)):
     """How far the InteractionMesh targets of uniform scalings move B's root in frame 0 (mm,
     min and max over templates and `scales`), and how many joints' first output cannot
-    depend on B_s with zero latents (the root and the ends of zero-length bones)."""
+    depend on B_s with zero latents: the root (s_0 = 1) and the ends of zero-length bones
+    whose scale is 1 whatever B_s (every one under the rule "one"; under "parent" those on
+    the root or on such a joint)."""
     parents = cfg["parents"]
     d = []
     for i, lab in enumerate(ds["label"]):
@@ -186,7 +197,10 @@ def first_frame_shift(cfg, ds, templates, scales=(0.75, 1.25)):
             qb_h = np.asarray(templates[ds["template"][i]][1], np.float64)
             d.append(1000 * np.linalg.norm(np.asarray(ds["q_b"][i], np.float64)[0, 0] - qb_h[0, 0]))
     nz = nonzero_bones(next(iter(templates.values()))[1], parents)
-    return {"min": min(d), "max": max(d), "joints": 1 + int((~nz).sum())}
+    fixed = [True] + [False] * (len(parents) - 1)
+    for j in range(1, len(parents)):
+        fixed[j] = not nz[j - 1] and (zero_bone_rule(cfg) == "one" or fixed[parents[j]])
+    return {"min": min(d), "max": max(d), "joints": sum(fixed)}
 
 
 @torch.no_grad()

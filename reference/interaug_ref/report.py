@@ -33,6 +33,11 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
     model's training history printed under the training table."""
     model = models["random"]
     parents = cfg["parents"]
+
+    def cfg_of(split):
+        """The config of a split's model: its recipe's zero-length bone rule."""
+        return dict(cfg, zero_bone_scale=infos[split]["recipe"]["zero_bone_scale"])
+
     L = list(header_lines)
     L += ["## Training", ""] + train_rows(splits, infos)
     L += [f"Machine: {machine}. Budgets are training time, the CPU time of the training process (a cosine learning-rate schedule "
@@ -61,7 +66,7 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
           f"{mark(res_u['network'][0] <= 0.5 * res_u['template'][0])} "
           f"({res_u['network'][0] / max(res_u['template'][0], 1e-9):.2f} ×).", ""]
     if "cross-scale" in models:
-        res_c, n_c = Q.split_table(models["cross-scale"], cfg, ds, templates, splits["cross-scale"][1])
+        res_c, n_c = Q.split_table(models["cross-scale"], cfg_of("cross-scale"), ds, templates, splits["cross-scale"][1])
         L += Q.table_lines("### Cross-scale split (trained on scales 0.95–1.05, tested on ≤ 0.85 "
                            "and ≥ 1.15)", res_c, n_c)
         L += [f"Targets: E_r below the template's: {mark(res_c['network'][0] < res_c['template'][0])}; "
@@ -72,7 +77,7 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
               "| held out | clips | network E_r | template E_r | naive E_r | network E_b | template E_b "
               "| naive E_b | network JPD | template JPD | naive JPD |", "|---|" + "---|" * 10]
         for s in cross:
-            r, n_x = Q.split_table(models[s], cfg, ds, templates, splits[s][1])
+            r, n_x = Q.split_table(models[s], cfg_of(s), ds, templates, splits[s][1])
             L.append(f"| {s[6:]} | {n_x} | " + " | ".join(
                 f"{r[m][k]:.2f}" for k in (0, 3, 4) for m in ("network", "template", "naive")) + " |")
         L += ["", "No bar is set for this split yet (a held-out interaction is a motion the "
@@ -83,9 +88,12 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
 
     # B follows B_s
     ratios = Q.ratio_table(model, cfg, templates)
+    rule = Q.zero_bone_rule(cfg)
+    zero_rule = ("zero-length bones stay at 1" if rule == "one" else
+                 "zero-length bones take their parent joint's scale (`dataset.ZERO_BONE_RULES`)")
     L += ["### Does B follow B_s?", "",
           "B's mean bone-length ratio reached (over frames and bones with length) for a uniform "
-          "scale asked; zero-length bones stay at 1. Target: within 2 % at 0.75–1.25, 5 % at "
+          f"scale asked; {zero_rule}. Target: within 2 % at 0.75–1.25, 5 % at "
           "0.65 and 1.35 (outside the training range).", "",
           "| template | " + " | ".join(f"{s:.2f}" for s in Q.RATIO_SCALES) + " |",
           "|---|" + "---|" * len(Q.RATIO_SCALES)]
@@ -114,8 +122,10 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
     for t, s, e, sd, z, e1, em, z1 in rows:
         L.append(f"| {t} | {s:.1f} | {e:.1f} | {e1:.1f} | {em:.1f} | {sd:.1f} | {z:.1f} | {z1:.1f} |")
     L += ["", "Frame 0 is emitted after a single cell step from H⁰ = z = 0; the columns "
-          "'from frame 1 on' show how much of the worst case is that frame (in frame 0 the "
-          "joints at the end of a zero-length bone cannot follow B_s: see \"Still smooth?\").", "",
+          "'from frame 1 on' show how much of the worst case is that frame (in frame 0 "
+          + ("the joints at the end of a zero-length bone cannot follow B_s" if rule == "one" else
+             "the joints at the end of a zero-length bone under the root cannot follow B_s")
+          + ": see \"Still smooth?\").", "",
           f"Worst bone error {worst_len:.1f} mm: {mark(worst_len <= BONE_MAX_MM)}; worst "
           f"zero-length bone {worst_zero:.1f} mm: {mark(worst_zero <= ZERO_BONE_MM)}.", "",
           "Per bone, over all templates and these scales (mm):", "",
@@ -146,8 +156,11 @@ def write(path, cfg, ds, splits, models, infos, templates, header_lines, machine
           "as much as the template (the targets' column). And with zero latents the first "
           "output frame is one cell step from H⁰ = 0, where A·H·W_gᵀ = 0, so joint j's first Δ "
           "depends only on its own inputs (s_j, q̂⁰_j, q̂^{T−1}_j, MODEL.md §2–3): the root "
-          "(s_0 = 1) and the joints at the end of a zero-length bone (scale 1, as in "
-          f"training), {shift['joints']} joints, emit the same first frame for every B_s, "
+          + ("(s_0 = 1) and the joints at the end of a zero-length bone (scale 1, as in training), "
+             if rule == "one" else
+             "(s_0 = 1) and the joints at the end of a zero-length bone on the root (their "
+             "parent's scale, 1), ")
+          + f"{shift['joints']} joints, emit the same first frame for every B_s, "
           f"while the targets move B's root by {shift['min']:.0f}–{shift['max']:.0f} mm in "
           "frame 0 at scales 0.75 and 1.25. The network's B jumps there in frame 1, which "
           "is most of its excess over the whole clip.", ""]

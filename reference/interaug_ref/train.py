@@ -8,7 +8,7 @@ import time
 import numpy as np
 import torch
 
-from . import data, quality
+from . import data, dataset, quality
 from .model import LOSS_WEIGHTS, InterAug, loss
 
 
@@ -17,22 +17,29 @@ UNIFORM_REPEAT = 10
 
 
 def full_recipe(recipe=None):
-    """The recipe of a training run: the loss weights (`model.LOSS_WEIGHTS`' keys) and
-    `uniform_repeat`, the defaults with `recipe`'s entries over them. A checkpoint records
-    it, so a run cannot resume on another recipe (checkpoints from before the record were
-    trained on the defaults)."""
-    out = dict(LOSS_WEIGHTS, uniform_repeat=UNIFORM_REPEAT)
+    """The recipe of a training run: the loss weights (`model.LOSS_WEIGHTS`' keys),
+    `uniform_repeat` and `zero_bone_scale` (what B_s holds on a zero-length bone,
+    `dataset.ZERO_BONE_RULES`), the defaults with `recipe`'s entries over them. A checkpoint
+    records it, so a run cannot resume on another recipe (checkpoints from before the record
+    were trained on the defaults)."""
+    out = dict(LOSS_WEIGHTS, uniform_repeat=UNIFORM_REPEAT, zero_bone_scale="one")
     for k, v in (recipe or {}).items():
         if k not in out:
             raise ValueError(f"unknown recipe entry {k!r} (known: {', '.join(sorted(out))})")
-        out[k] = int(v) if k == "uniform_repeat" else float(v)
+        if k == "zero_bone_scale":
+            if v not in dataset.ZERO_BONE_RULES:
+                raise ValueError(f"zero_bone_scale {v!r}: one of {', '.join(dataset.ZERO_BONE_RULES)}")
+            out[k] = v
+        else:
+            out[k] = int(v) if k == "uniform_repeat" else float(v)
     return out
 
 
 def recipe_changes(recipe):
     """The entries of a full recipe that differ from the defaults, as `name value` text."""
     base = full_recipe()
-    return ", ".join(f"{k} {v:g}" for k, v in recipe.items() if base[k] != v) or "defaults"
+    return ", ".join(f"{k} {v:g}" if not isinstance(v, str) else f"{k} {v}"
+                     for k, v in recipe.items() if base[k] != v) or "defaults"
 
 
 def _batches(idx, ds, batch, rng, uniform_repeat=UNIFORM_REPEAT):
@@ -72,7 +79,8 @@ def _probe(model, cfg, templates):
     nz = lb > 1e-6
     out = []
     for s in (0.8, 1.2):
-        b_s = torch.tensor(np.where(nz, s, 1.0), dtype=torch.float32).unsqueeze(0)
+        b_s = torch.tensor(quality.uniform_bs(templates["handshake"][1], cfg["parents"], s,
+                                              quality.zero_bone_rule(cfg))).unsqueeze(0)
         q, _ = model.retarget_b(torch.zeros(1, cfg["joints"], cfg["hidden"]), b_s, qb_hat)
         ratio = data.bone_lengths(q[0].numpy().astype(np.float64), cfg["parents"])[:, nz] / lb[nz]
         out.append(f"{s}: {ratio.mean():.3f}")
@@ -160,6 +168,11 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     recipe = full_recipe(recipe)
+    if quality.zero_bone_rule(cfg) != recipe["zero_bone_scale"]:
+        raise ValueError(f"the recipe's zero_bone_scale is {recipe['zero_bone_scale']!r}, the "
+                         f"config's {quality.zero_bone_rule(cfg)!r}")
+    # every clip's B_s under the recipe's zero-length bone rule (the dataset keeps them at 1)
+    ds = dataset.with_zero_bone_rule(ds, templates, cfg["parents"], recipe["zero_bone_scale"])
     weights = {k: recipe[k] for k in LOSS_WEIGHTS}
     model = InterAug(cfg)
     for m in model.stgcn3.modules():
@@ -258,6 +271,7 @@ def evaluate(model, cfg, ds, templates, test_idx):
     """Retargeting with zero latents (B_s given) against the InteractionMesh targets: mean
     E_r, E_b and JPD over `test_idx` in mm (`quality.metrics` defines them)."""
     model.eval()
+    ds = dataset.with_zero_bone_rule(ds, templates, cfg["parents"], quality.zero_bone_rule(cfg))
     m = np.mean([quality.metrics(*quality.retarget(model, *templates[ds["template"][i]], ds["b_s"][i]),
                                  np.asarray(ds["q_a"][i], np.float64), np.asarray(ds["q_b"][i], np.float64),
                                  cfg["parents"], cfg["contact_pairs"]) for i in test_idx], axis=0)

@@ -1,0 +1,41 @@
+"""Train (or resume) one model's random split on a given recipe into a given checkpoint, as
+make_fixtures.py would with that recipe in its RECIPE (LR_PEAK, BUDGET_MIN, seed 0), without
+writing any fixture: for a run on a recipe that does not ship yet.
+
+usage: python3 reference/train_recipe.py MODEL CHECKPOINT RECIPE_JSON [--threads N]
+e.g.   python3 reference/train_recipe.py cmu25-paper reference/.cache/cmu25-paper-random.next.ckpt \\
+           '{"uniform_repeat": 20, "zero_bone_scale": "parent"}'
+"""
+import argparse
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import torch  # noqa: E402
+
+import make_fixtures as MF  # noqa: E402
+from interaug_ref import data, dataset  # noqa: E402
+from interaug_ref.train import train  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("model", choices=list(MF.MODELS))
+    ap.add_argument("checkpoint")
+    ap.add_argument("recipe", type=json.loads)
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    pairs, names, parents = data.load_pairs()
+    ds = dataset.build(os.path.join(MF.CACHE, "dataset.npz"))
+    splits = dataset.splits(ds)
+    cfg = MF.config_with_rule(MF.make_config(args.model, names, parents), args.recipe)
+    _, info = train(cfg, ds, pairs, splits["random"][0], MF.budget_for(args.model, "random", None),
+                    log=lambda x: print(x, flush=True), checkpoint=args.checkpoint,
+                    lr=MF.LR_PEAK[args.model], recipe=args.recipe)
+    print(f"{args.model}: {info['seconds'] / 60:.1f} min of training, {info['epochs']} epochs", flush=True)
+
+
+if __name__ == "__main__":
+    main()
