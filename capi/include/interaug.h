@@ -605,8 +605,10 @@ interaug_status interaug_playback_retarget(interaug_playback_t *pb,
  * Starts a retargeting with every bone of B scaled by `scale`, except the
  * zero-length bones (a joint on its parent in B's template at frame 0:
  * in the CMU skeleton the hip joints, lower back, neck and shoulders),
- * which keep 1, as in training and in `interaug run --scale`. Otherwise
- * as [`interaug_playback_retarget`].
+ * which get what the model was trained with, as in `interaug run
+ * --scale`: 1, or for a blob whose `zero_bone_scale` is `parent` their
+ * parent joint's scale (`scale`, or 1 on the root). Otherwise as
+ * [`interaug_playback_retarget`].
  *
  * # Safety
  * As [`interaug_playback_generate`].

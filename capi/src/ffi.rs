@@ -965,8 +965,10 @@ pub unsafe extern "C" fn interaug_playback_retarget(
 /// Starts a retargeting with every bone of B scaled by `scale`, except the
 /// zero-length bones (a joint on its parent in B's template at frame 0:
 /// in the CMU skeleton the hip joints, lower back, neck and shoulders),
-/// which keep 1, as in training and in `interaug run --scale`. Otherwise
-/// as [`interaug_playback_retarget`].
+/// which get what the model was trained with, as in `interaug run
+/// --scale`: 1, or for a blob whose `zero_bone_scale` is `parent` their
+/// parent joint's scale (`scale`, or 1 on the root). Otherwise as
+/// [`interaug_playback_retarget`].
 ///
 /// # Safety
 /// As [`interaug_playback_generate`].
@@ -992,14 +994,23 @@ pub unsafe extern "C" fn interaug_playback_retarget_uniform(
             .template(template_index as usize)
             .ok_or(INTERAUG_ERR_TEMPLATE)?;
         let parents = m.config().parents;
+        let inherit = m.config().zero_bone_scale == format::ZERO_BONE_PARENT;
         let bones = m.sizes().joints.saturating_sub(1);
         let (one, x) = (to_fixed(1.0, frac), to_fixed(scale, frac));
         let at = |j: usize, c: usize| read_i16(tpl.q_b, 3 * j + c);
         let mut q = [0i16; MAX_JOINTS];
-        for (k, d) in q.iter_mut().enumerate().take(bones) {
+        for k in 0..bones.min(MAX_JOINTS) {
             let p = usize::from(parents.get(k + 1).copied().unwrap_or(0));
             let zero = (0..3).all(|c| at(k + 1, c) == at(p, c));
-            *d = if zero { one } else { x };
+            // In bone order: a parent joint's bone (p − 1 < k) is set first.
+            let v = match (zero, inherit) {
+                (false, _) => x,
+                (true, true) if p > 0 => q.get(p - 1).copied().unwrap_or(one),
+                (true, _) => one,
+            };
+            if let Some(d) = q.get_mut(k) {
+                *d = v;
+            }
         }
         let v = q.get(..bones).ok_or(INTERAUG_ERR_BONE_SCALES)?;
         // SAFETY: the caller's contract, forwarded.

@@ -24,12 +24,12 @@ use std::ptr;
 use std::sync::OnceLock;
 
 use interaug_capi::*;
-use interaug_exporter::bone_scales::TemplateBones;
-use interaug_exporter::files::{Calibration, ModelDir, CALIBRATION_FILE};
+use interaug_exporter::bone_scales::{TemplateBones, ZeroBoneRule};
+use interaug_exporter::files::{Calibration, Config, ModelDir, CALIBRATION_FILE};
 use interaug_exporter::host;
 use interaug_exporter::quant::{self, folded::Folded, Policy};
 use interaug_runtime::digest::Digest;
-use interaug_runtime::format::{read_i16, Sizes};
+use interaug_runtime::format::{self, read_i16, Sizes};
 use interaug_runtime::{Character, FrameSink, FrameSource, Latents};
 
 fn fixtures() -> PathBuf {
@@ -41,21 +41,47 @@ fn small_dir() -> &'static ModelDir {
     CELL.get_or_init(|| ModelDir::load(&fixtures().join("cmu25-small")).unwrap())
 }
 
-/// cmu25-small, calibrated on four cases (the code paths matter here).
+/// `dir`'s model calibrated on the first four calibration cases of
+/// cmu25-small (the code paths matter here), as a blob.
+fn blob_of(dir: &ModelDir) -> Vec<u8> {
+    let path = fixtures().join("cmu25-small");
+    let mut cal = Calibration::load(&path.join(CALIBRATION_FILE), &dir.config, &dir.templates)
+        .unwrap_or_else(|e| panic!("{e}"));
+    cal.cases.truncate(4);
+    let folded = Folded::new(&dir.config, &dir.weights);
+    let ranges = quant::calibrate(dir, &folded, &cal, |_, _| {});
+    quant::quantize(dir, &folded, ranges, &Policy::default_int16())
+        .and_then(|q| q.to_blob())
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// cmu25-small, calibrated on four cases.
 fn blob() -> &'static [u8] {
     static CELL: OnceLock<Vec<u8>> = OnceLock::new();
+    CELL.get_or_init(|| blob_of(small_dir()))
+}
+
+/// The same model and calibration for a config whose zero-length bone rule
+/// is `parent` (the rule changes no weight, only the blob's byte).
+fn parent_blob() -> &'static [u8] {
+    static CELL: OnceLock<Vec<u8>> = OnceLock::new();
     CELL.get_or_init(|| {
-        let dir = small_dir();
-        let path = fixtures().join("cmu25-small");
-        let mut cal = Calibration::load(&path.join(CALIBRATION_FILE), &dir.config, &dir.templates)
-            .unwrap_or_else(|e| panic!("{e}"));
-        cal.cases.truncate(4);
-        let folded = Folded::new(&dir.config, &dir.weights);
-        let ranges = quant::calibrate(dir, &folded, &cal, |_, _| {});
-        quant::quantize(dir, &folded, ranges, &Policy::default_int16())
-            .and_then(|q| q.to_blob())
-            .unwrap_or_else(|e| panic!("{e}"))
+        let mut dir = small_dir().clone();
+        dir.config.zero_bone_scale = ZeroBoneRule::Parent;
+        blob_of(&dir)
     })
+}
+
+/// The exporter's B_s of a uniform `scale` for template `tpl` under
+/// `config` (its zero-length bone rule), in fixed point at `frac`.
+fn uniform_q(tpl: u32, config: &Config, scale: f32, frac: u8) -> Vec<i16> {
+    let t = small_dir().templates.iter().nth(tpl as usize).unwrap();
+    TemplateBones::of_template(t, config)
+        .unwrap()
+        .uniform(scale)
+        .iter()
+        .map(|&x| host::to_fixed(x, frac))
+        .collect()
 }
 
 /// A workspace buffer, 4-aligned.
@@ -68,8 +94,11 @@ fn ws_ptr(w: &mut [u32]) -> *mut c_void {
 }
 
 fn load() -> Box<interaug_model_t> {
+    load_blob(blob())
+}
+
+fn load_blob(b: &'static [u8]) -> Box<interaug_model_t> {
     let mut m = Box::new(interaug_model_t::new());
-    let b = blob();
     // SAFETY: a live handle, and the blob is 'static.
     let s = unsafe { interaug_model_load(&mut *m, b.as_ptr(), b.len()) };
     assert_eq!(s, INTERAUG_OK, "{}", status(s));
@@ -310,13 +339,7 @@ fn every_task_matches_the_whole_clip_runtime() {
             "retarget (float)",
         );
         // Uniform: the exporter's B_s for the same scale.
-        let t = small_dir().templates.iter().nth(tpl as usize).unwrap();
-        let bones = TemplateBones::of_template(t, &small_dir().config).unwrap();
-        let uq: Vec<i16> = bones
-            .uniform(1.2)
-            .iter()
-            .map(|&x| host::to_fixed(x, frac))
-            .collect();
+        let uq = uniform_q(tpl, &small_dir().config, 1.2, frac);
         let mut whole = Whole::default();
         model
             .retarget(&mut rws, tpl as usize, &uq, frac, Latents::Zero, &mut whole)
@@ -362,6 +385,48 @@ fn every_task_matches_the_whole_clip_runtime() {
         assert_eq!(s, INTERAUG_OK);
         check(&drive(&mut pb, budget, i.pos_frac), &whole, "adapt");
     }
+}
+
+/// `interaug_playback_retarget_uniform` on a blob of the `parent` rule gives
+/// the zero-length bones their parent joint's scale, as the exporter's
+/// `TemplateBones::uniform` does for that config (and not the rule `one`'s
+/// B_s, which gives other frames).
+#[test]
+fn the_uniform_retargeting_follows_the_blobs_zero_length_bone_rule() {
+    let b = parent_blob();
+    let m = load_blob(b);
+    let i = info(&m);
+    let model = CModel::from_blob(b).unwrap();
+    assert_eq!(model.config().zero_bone_scale, format::ZERO_BONE_PARENT);
+    let mut rws = Box::new(CWorkspace::new());
+    let mut w = workspace();
+    let mut pb = Box::new(interaug_playback_t::new());
+    let frac = i.scale_frac;
+    let tpl = 2u32;
+    let mut config = small_dir().config.clone();
+    let mut whole_for = |rule: ZeroBoneRule| {
+        config.zero_bone_scale = rule;
+        let uq = uniform_q(tpl, &config, 1.2, frac);
+        let mut whole = Whole::default();
+        model
+            .retarget(&mut rws, tpl as usize, &uq, frac, Latents::Zero, &mut whole)
+            .unwrap();
+        whole
+    };
+    let (parent, one) = (
+        whole_for(ZeroBoneRule::Parent),
+        whole_for(ZeroBoneRule::One),
+    );
+    let (len, wl) = (w.len() * 4, ws_ptr(&mut w));
+    // SAFETY: live handles and buffers.
+    let s = unsafe {
+        interaug_playback_retarget_uniform(&mut *pb, &*m, wl, len, tpl, 1.2, ptr::null())
+    };
+    assert_eq!(s, INTERAUG_OK);
+    let r = drive(&mut pb, INTERAUG_BUDGET_UNBOUNDED, i.pos_frac);
+    check(&r, &parent, "retarget_uniform, rule parent");
+    assert_ne!(r.b_s, one.1, "the rule one's B_s is the same");
+    assert_ne!(r.digest, one.0, "the rule one's B_s gives the same frames");
 }
 
 #[test]

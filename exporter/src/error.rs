@@ -194,17 +194,21 @@ pub enum Error {
     },
 
     /// A given `B_s` scales a bone of zero length (its joint sits on its
-    /// parent), which must stay 1 as in training
+    /// parent) otherwise than the model was trained
     /// ([`crate::bone_scales`]).
     #[error(
-        "{input}: bone scales other than 1 on zero-length bones of template `{template}` \
-         (the joint sits on its parent; the model was trained with scale 1 there): {bones}"
+        "{input}: bone scales on zero-length bones of template `{template}` that the model \
+         was not trained with (the joint sits on its parent; the model was trained with \
+         {trained} there): {bones}"
     )]
     ZeroLengthBones {
         /// Where the scales came from (a file, an option).
         input: String,
         /// The template whose B skeleton has the zero-length bones.
         template: String,
+        /// The model's rule, as [`crate::bone_scales::ZeroBoneRule::describe`]
+        /// writes it.
+        trained: &'static str,
         /// The offending bones and their scales, e.g. `bone 10
         /// (Hips→LowerBack) = 1.2`.
         bones: String,

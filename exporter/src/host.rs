@@ -8,7 +8,7 @@ use interaug_runtime::format::{Linear, Sizes, H_FRAC};
 use interaug_runtime::{Character, FrameSink, FrameSource, Latents, Model, Workspace};
 use serde::Serialize;
 
-use crate::bone_scales::TemplateBones;
+use crate::bone_scales::{TemplateBones, ZeroBoneRule};
 use crate::error::{Error, Result};
 use crate::files::{ModelDir, Template, TraceCase, Traces};
 use crate::float::Task;
@@ -287,7 +287,13 @@ pub fn template_bones(
         .map(|b| to_f32(i16::from_le_bytes([b[0], b[1]]), frac))
         .collect();
     let frame0 = Clip::from_vec(1, j, q_b)?;
-    TemplateBones::new(name, &frame0, &parents(model), names)
+    TemplateBones::new(
+        name,
+        &frame0,
+        &parents(model),
+        names,
+        ZeroBoneRule::from_blob(model.config().zero_bone_scale),
+    )
 }
 
 /// The blob's `parents` as the exporter's `i64` (`-1` for the root).
@@ -612,6 +618,9 @@ pub struct InspectReport {
     pub fps: f32,
     /// Position fraction bits.
     pub pos_frac: u8,
+    /// What `B_s` holds on a zero-length bone (`one` or `parent`,
+    /// [`ZeroBoneRule`]).
+    pub zero_bone_scale: &'static str,
     /// Tensors.
     pub tensors: Vec<TensorInfo>,
     /// Templates.
@@ -728,6 +737,7 @@ pub fn inspect(model: &HostModel<'_>) -> InspectReport {
         strides: model.config().strides.to_vec(),
         fps: model.config().fps,
         pos_frac: model.pos_frac(),
+        zero_bone_scale: ZeroBoneRule::from_blob(model.config().zero_bone_scale).name(),
         weight_bytes: v.iter().map(|t| t.bytes).sum(),
         template_bytes: templates.iter().map(|t| t.bytes).sum(),
         tensors: v,

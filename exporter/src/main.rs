@@ -42,7 +42,7 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use interaug_exporter::bone_scales::TemplateBones;
+use interaug_exporter::bone_scales::{TemplateBones, ZeroBoneRule};
 use interaug_exporter::files::ModelDir;
 use interaug_exporter::float::{FloatModel, Latents, Output};
 use interaug_exporter::progress::Progress;
@@ -117,8 +117,10 @@ enum Command {
         #[arg(long)]
         seed: Option<u64>,
         /// Uniform bone scale of B: for `retarget` the B_s of every bone with
-        /// length (zero-length bones, where a joint sits on its parent, stay at
-        /// 1 as in training), or for `adapt` the factor by which B's template
+        /// length (zero-length bones, where a joint sits on its parent, get
+        /// what the model was trained with: 1, or their parent joint's scale
+        /// where its config says `"zero_bone_scale": "parent"`), or for `adapt`
+        /// the factor by which B's template
         /// is scaled about its root each frame (a stand-in for a keyframed
         /// motion). Default 1; within the bone-scale range of the blob this
         /// model folder exports to (from its calibration.safetensors).
@@ -174,12 +176,14 @@ enum Command {
         #[arg(long)]
         latents: Option<PathBuf>,
         /// Uniform bone scale for retarget: every bone with length gets it;
-        /// zero-length bones (a joint on its parent) stay at 1 as in training.
+        /// zero-length bones (a joint on its parent) get what the model was
+        /// trained with (1, or their parent joint's scale: `inspect` says).
         /// Within the blob's bone-scale range (`inspect`; an error names it).
         #[arg(long, conflicts_with = "scales", allow_negative_numbers = true)]
         scale: Option<f32>,
         /// Safetensors with `b_s` (J − 1 values, f32) for retarget; its
-        /// zero-length bones must be 1 (an error names any that is not).
+        /// zero-length bones must be what the model was trained with, 1 or
+        /// their parent joint's scale (an error names any that is not).
         #[arg(long)]
         scales: Option<PathBuf>,
         /// B's motion for adapt (T × J × 3, T ≥ 1, f32 metres, within the
@@ -773,7 +777,7 @@ fn demo(
     say!();
     say!("E_r A, E_r B, max: fixed point against float, mean and largest joint position difference (mm).");
     say!("E_b B: B's bone lengths against the template's × B_s (mm). JPD: contact-pair distances against the template's (mm).");
-    say!("B scale: asked (mean B_s) and reached (mean bone length ÷ template length, over all frames), both over the bones with length; zero-length bones keep scale 1.");
+    say!("B scale: asked (mean B_s) and reached (mean bone length ÷ template length, over all frames), both over the bones with length; zero-length bones get the scale the model was trained with there (1, or their parent joint's: `inspect` says which).");
     say!("Key contact pair: {}.", r.contact.1);
     say!();
     say!("files in {}:", r.out_dir.display());
@@ -1141,8 +1145,12 @@ fn asked_line(bones: &TemplateBones, b_s: &[f32]) -> String {
     );
     if !zero.is_empty() {
         let names: Vec<String> = zero.iter().map(|&k| bones.name(k)).collect();
+        let at = match bones.rule() {
+            ZeroBoneRule::One => "at 1",
+            ZeroBoneRule::Parent => "at their parent joint's scale",
+        };
         line.push_str(&format!(
-            "; the {} zero-length bones ({}) at 1",
+            "; the {} zero-length bones ({}) {at}",
             zero.len(),
             names.join(", ")
         ));
@@ -1173,7 +1181,8 @@ fn inspect(path: &std::path::Path, json: bool) -> Result<(), Error> {
         r.format_version
     );
     say!(
-        "J = {}, d_h = {}, d_z = {}, d_c = {}, k_t = {}, strides {:?}, {} fps, positions Q{}",
+        "J = {}, d_h = {}, d_z = {}, d_c = {}, k_t = {}, strides {:?}, {} fps, positions Q{}, \
+         zero-length bones' scale: {}",
         r.joints,
         r.hidden,
         r.skeleton_latent,
@@ -1181,7 +1190,8 @@ fn inspect(path: &std::path::Path, json: bool) -> Result<(), Error> {
         r.temporal_kernel,
         r.strides,
         r.fps,
-        r.pos_frac
+        r.pos_frac,
+        r.zero_bone_scale
     );
     say!(
         "{:<32} {:>8} {:>12} {:>9}",

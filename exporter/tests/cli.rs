@@ -258,6 +258,22 @@ fn safetensors_f32(path: &Path, key: &str) -> (Vec<usize>, Vec<f32>) {
     (v.shape().to_vec(), data)
 }
 
+/// `interaug run BLOB --task retarget --template pull --out OUT` and `extra`.
+fn retarget_pull(blob: &str, out: &str, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "run",
+        blob,
+        "--task",
+        "retarget",
+        "--template",
+        "pull",
+        "--out",
+        out,
+    ];
+    args.extend_from_slice(extra);
+    interaug(&args)
+}
+
 /// The zero-length bones of B in `template` of the model folder `dir`
 /// (six in the 25-joint fixture skeleton).
 fn zero_length_bones(dir: &Path, template: &str) -> Vec<usize> {
@@ -294,20 +310,7 @@ fn zero_length_bones_keep_scale_one() {
     let cfg = config.to_str().unwrap();
     let out = tmp.join("m.safetensors");
     let o = out.to_str().unwrap();
-    let run = |extra: &[&str]| {
-        let mut args = vec![
-            "run",
-            b,
-            "--task",
-            "retarget",
-            "--template",
-            "pull",
-            "--out",
-            o,
-        ];
-        args.extend_from_slice(extra);
-        interaug(&args)
-    };
+    let run = |extra: &[&str]| retarget_pull(b, o, extra);
 
     // --scale: asked is the mean over the bones with length.
     let printed = ok(&run(&["--scale", "1.2", "--config", cfg]));
@@ -373,6 +376,103 @@ fn zero_length_bones_keep_scale_one() {
         printed.contains("B_s over the 18 bones with length: min 1.2000, mean 1.2000, max 1.2000"),
         "{printed}"
     );
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// A model trained on the `parent` rule (`config.json`'s `zero_bone_scale`):
+/// the blob carries it, `inspect` prints it, `--scale` gives a zero-length
+/// bone its parent joint's scale (1 on the root), and a `--scales` file must
+/// too. The fixture's weights stand in for such a model (the rule changes no
+/// weight, only the B_s the command line builds).
+#[test]
+fn the_parent_rule_travels_from_config_json_to_the_command_line() {
+    let Some(dir) = fixture() else {
+        panic!("fixtures/cmu25-small is needed");
+    };
+    let tmp = tmp_dir("zero-rule");
+    let model = tmp.join("model");
+    std::fs::create_dir_all(&model).unwrap();
+    for f in [
+        "weights.safetensors",
+        "templates.safetensors",
+        "calibration.safetensors",
+    ] {
+        std::fs::copy(dir.join(f), model.join(f)).unwrap();
+    }
+    let mut cfg: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("config.json")).unwrap()).unwrap();
+    cfg["zero_bone_scale"] = "parent".into();
+    std::fs::write(model.join("config.json"), cfg.to_string()).unwrap();
+    let blob = tmp.join("parent.postcard");
+    let b = blob.to_str().unwrap();
+    ok(&interaug(&[
+        "export",
+        model.to_str().unwrap(),
+        "-o",
+        b,
+        "--int16",
+        "none",
+    ]));
+    let printed = ok(&interaug(&["inspect", b]));
+    assert!(
+        printed.contains("zero-length bones' scale: parent"),
+        "{printed}"
+    );
+    let json = ok(&interaug(&["inspect", b, "--json"]));
+    assert!(json.contains("\"zero_bone_scale\": \"parent\""), "{json}");
+
+    // B's zero-length bones: three on the root (Hips), three on Spine1.
+    let zero = zero_length_bones(&dir, "pull");
+    let parents: Vec<i64> = cfg["parents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_i64().unwrap())
+        .collect();
+    let on_root: Vec<usize> = zero
+        .iter()
+        .copied()
+        .filter(|&k| parents[k + 1] == 0)
+        .collect();
+    assert_eq!(on_root.len(), 3, "{zero:?}");
+    let out = tmp.join("m.safetensors");
+    let o = out.to_str().unwrap();
+    let run = |extra: &[&str]| retarget_pull(b, o, extra);
+    let printed = ok(&run(&["--scale", "1.2"]));
+    assert!(
+        printed.contains("at their parent joint's scale"),
+        "{printed}"
+    );
+    let (_, b_s) = safetensors_f32(&out, "b_s");
+    for (k, &v) in b_s.iter().enumerate() {
+        let want = if on_root.contains(&k) { 1.0 } else { 1.2 };
+        assert!((v - want).abs() < 1e-3, "bone {k}: {v}, not {want}");
+    }
+
+    // A --scales file: the zero-length bones on Spine1 must carry Spine1's
+    // scale, so the rule "one"'s 1 there is an error naming the value.
+    let mut given = vec![1.1f32; 24];
+    for &k in &on_root {
+        given[k] = 1.0;
+    }
+    let good = tmp.join("good.safetensors");
+    write_b_s(&good, &given);
+    ok(&run(&["--scales", good.to_str().unwrap()]));
+    let neck = zero.iter().copied().find(|k| !on_root.contains(k)).unwrap();
+    given[neck] = 1.0;
+    let bad = tmp.join("bad.safetensors");
+    write_b_s(&bad, &given);
+    let out_bad = run(&["--scales", bad.to_str().unwrap()]);
+    assert!(!out_bad.status.success());
+    let e = err(&out_bad);
+    for needle in [
+        "bad.safetensors",
+        "the parent joint's scale",
+        &format!("bone {neck} ("),
+        "= 1 (not 1.1)",
+    ] {
+        assert!(e.contains(needle), "{needle:?} not in {e}");
+    }
     let _ = std::fs::remove_dir_all(&tmp);
 }
 

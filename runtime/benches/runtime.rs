@@ -279,6 +279,7 @@ fn synthetic_blob() -> Vec<u8> {
         contact_pairs: &[24, 24],
         templates: 1,
         workspace_bytes: sizes.workspace_bytes() as u32,
+        zero_bone_scale: interaug_runtime::format::ZERO_BONE_ONE,
     };
     let mut out = vec![0u8; 4 << 20];
     let n = format::write(&config, &tensors, &mut out).expect("the blob fits");

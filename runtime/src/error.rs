@@ -85,6 +85,9 @@ pub enum Field {
     Shift,
     /// The frames per second.
     Fps,
+    /// The zero-length bone rule (`format::ZERO_BONE_ONE` or
+    /// `format::ZERO_BONE_PARENT`).
+    ZeroBoneScale,
 }
 
 impl Field {
@@ -104,6 +107,7 @@ impl Field {
             Field::FracBits => "fraction bits",
             Field::Shift => "shift",
             Field::Fps => "fps",
+            Field::ZeroBoneScale => "zero_bone_scale",
         }
     }
 }

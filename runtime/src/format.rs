@@ -30,13 +30,14 @@ use crate::kernels::{OUT_BLOCK, SMALL_INPUTS};
 pub const MAGIC: [u8; 4] = *b"IAUG";
 
 /// The format version this runtime writes and the newest it reads.
-pub const FORMAT_VERSION: u16 = 3;
+pub const FORMAT_VERSION: u16 = 4;
 
 /// The oldest format version this runtime reads. Version 1 stored `i8`
 /// weights in natural order and declared the larger version-1 workspace;
 /// version 2 declared the workspace before the kernel scratch grew to two
-/// weight rows. Re-export such a blob (the same integer outputs).
-pub const OLDEST_VERSION: u16 = 3;
+/// weight rows; version 3 had no [`ConfigRecord::zero_bone_scale`]. Re-export
+/// such a blob (the same integer outputs).
+pub const OLDEST_VERSION: u16 = 4;
 
 /// Bytes of the fixed header.
 pub const HEADER_LEN: usize = 16;
@@ -115,7 +116,20 @@ pub struct ConfigRecord<'a> {
     pub templates: u16,
     /// Workspace bytes the model needs ([`Sizes::workspace_bytes`]).
     pub workspace_bytes: u32,
+    /// What `B_s` holds on a zero-length bone (a joint on its parent in B's
+    /// template), as the model was trained: [`ZERO_BONE_ONE`] or
+    /// [`ZERO_BONE_PARENT`]. Only code that builds `B_s` for the caller
+    /// reads it (a uniform scale); the tasks take `B_s` as given.
+    pub zero_bone_scale: u8,
 }
+
+/// [`ConfigRecord::zero_bone_scale`]: a zero-length bone's scale is 1.
+pub const ZERO_BONE_ONE: u8 = 0;
+
+/// [`ConfigRecord::zero_bone_scale`]: a zero-length bone's scale is its
+/// parent joint's, `s_j = s_parent(j)` (1 under the root), so the joint at
+/// its end gets its parent's G-GRU1 input.
+pub const ZERO_BONE_PARENT: u8 = 1;
 
 /// A linear layer `y = x Wᵀ + b`, quantized.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -906,6 +920,12 @@ pub fn validate(
             value: config.fps.to_bits(),
         });
     }
+    if !matches!(config.zero_bone_scale, ZERO_BONE_ONE | ZERO_BONE_PARENT) {
+        return Err(Error::BadSize {
+            field: Field::ZeroBoneScale,
+            value: u32::from(config.zero_bone_scale),
+        });
+    }
     for &st in config.strides {
         size(Field::Stride, usize::from(st), 1, MAX_STRIDE)?;
     }
@@ -1118,19 +1138,24 @@ mod tests {
         assert_eq!(parse(&b), Err(Error::BadMagic { found: [0; 4] }));
         b[..4].copy_from_slice(&MAGIC);
         assert_eq!(parse(&b), Err(Error::UnsupportedVersion { found: 0 }));
-        b[4] = 4;
+        b[4] = 5;
         assert_eq!(
             parse(&b),
             Err(Error::NewerVersion {
-                found: 4,
-                supported: 3
+                found: 5,
+                supported: 4
             })
         );
-        b[4] = 1;
-        assert_eq!(parse(&b), Err(Error::UnsupportedVersion { found: 1 }));
-        b[4] = 2;
-        assert_eq!(parse(&b), Err(Error::UnsupportedVersion { found: 2 }));
-        b[4] = 3;
+        for v in 1..4 {
+            b[4] = v;
+            assert_eq!(
+                parse(&b),
+                Err(Error::UnsupportedVersion {
+                    found: u16::from(v)
+                })
+            );
+        }
+        b[4] = 4;
         b[6] = 1;
         assert_eq!(parse(&b), Err(Error::Reserved { found: 1 }));
         b[6] = 0;

@@ -1405,6 +1405,7 @@ pub(crate) mod tests {
             contact_pairs: &[2, 2],
             templates: 1,
             workspace_bytes: sizes.workspace_bytes() as u32,
+            zero_bone_scale: format::ZERO_BONE_ONE,
         };
         let mut out = vec![0u8; 1 << 18];
         let n = format::write(&config, &tensors, &mut out).unwrap();

@@ -283,6 +283,7 @@ fn config_end(blob: &[u8]) -> usize {
         + config.contact_pairs.len()
         + varint_len(u64::from(config.templates))
         + varint_len(u64::from(config.workspace_bytes))
+        + 1 // zero_bone_scale, a u8
 }
 
 /// Every structure boundary: the header fields, the end of the config,
@@ -302,14 +303,17 @@ fn boundaries(blob: &[u8]) -> Vec<usize> {
     at
 }
 
-/// Records with every fixed-point format field (fracs, shifts, fps) set to
-/// one value: two blobs that differ only in such fields compare equal.
+/// Records with every fixed-point format field (fracs, shifts, fps) and the
+/// zero-length bone rule set to one value: two blobs that differ only in
+/// such fields compare equal.
 fn formats_masked<'a>(
     mut c: ConfigRecord<'a>,
     mut t: Tensors<'a>,
 ) -> (ConfigRecord<'a>, Tensors<'a>) {
     c.fps = 1.0;
     c.pos_frac = 0;
+    // the zero-length bone rule: either value is a valid model
+    c.zero_bone_scale = 0;
     t.mlp2.in_frac = 0;
     for l in t.mlp2.layers.iter_mut() {
         l.out_frac = 0;
@@ -918,6 +922,16 @@ fn inconsistent_records_give_the_specific_error() {
                 "fps inf",
                 |c| c.fps = f32::INFINITY,
                 (Field::Fps, f32::INFINITY.to_bits()),
+            ),
+            (
+                "zero_bone_scale 2",
+                |c| c.zero_bone_scale = 2,
+                (Field::ZeroBoneScale, 2),
+            ),
+            (
+                "zero_bone_scale 255",
+                |c| c.zero_bone_scale = 0xFF,
+                (Field::ZeroBoneScale, 255),
             ),
         ] {
             let mut cc = config;

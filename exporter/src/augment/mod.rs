@@ -226,7 +226,9 @@ fn crc_of_file(path: &Path) -> Result<String> {
 }
 
 /// `B_s` of a retarget motion: the uniform scale on every bone with
-/// length, 1 on the zero-length ones, the changed bone × its factor.
+/// length, the changed bone × its factor, and the zero-length bones by the
+/// model's rule (1, or under `parent` their parent joint's scale, so those
+/// below the changed bone's joint follow it).
 fn motion_b_s(m: &Motion, bones: &TemplateBones) -> Option<Vec<f32>> {
     let s = m.scale?;
     let mut b_s = bones.uniform(s);
@@ -235,6 +237,7 @@ fn motion_b_s(m: &Motion, bones: &TemplateBones) -> Option<Vec<f32>> {
             *v = s * b.factor;
         }
     }
+    bones.fill(&mut b_s);
     Some(b_s)
 }
 
@@ -259,6 +262,7 @@ fn check_motions(
             return Err(Error::ZeroLengthBones {
                 input: format!("{input} (bones)"),
                 template: t.clone(),
+                trained: data.bones.rule().describe(),
                 bones: bad.join(", "),
             });
         }

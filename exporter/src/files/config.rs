@@ -5,6 +5,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::bone_scales::ZeroBoneRule;
 use crate::error::{Error, Result};
 
 /// The contents of a model's `config.json`.
@@ -39,6 +40,11 @@ pub struct Config {
     pub contact_pairs: Vec<[usize; 2]>,
     /// Template names in `templates.safetensors`, in order.
     pub templates: Vec<String>,
+    /// What `B_s` holds on a zero-length bone, as the model was trained
+    /// (`"one"` or `"parent"`; `"one"` when absent, as in every config
+    /// written before the key).
+    #[serde(default)]
+    pub zero_bone_scale: ZeroBoneRule,
 }
 
 impl Config {

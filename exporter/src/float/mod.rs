@@ -338,6 +338,7 @@ mod tests {
             fps: 30.0,
             contact_pairs: vec![[2, 2]],
             templates: vec!["t".into()],
+            zero_bone_scale: Default::default(),
         }
     }
 

@@ -480,6 +480,8 @@ pub struct Quantized {
     pub strides: Vec<u8>,
     /// Contact pairs bytes.
     pub contact_pairs: Vec<u8>,
+    /// The zero-length bone rule's byte ([`ConfigRecord::zero_bone_scale`]).
+    pub zero_bone_scale: u8,
     /// MLP2 input frac.
     pub mlp2_in_frac: u8,
     /// MLP2.
@@ -904,6 +906,7 @@ pub fn quantize(
             .iter()
             .flat_map(|&[a, b]| [a as u8, b as u8])
             .collect(),
+        zero_bone_scale: config.zero_bone_scale.to_blob(),
         mlp2_in_frac,
         mlp2: [m0, m1, m2, m3],
         ggru: [g1, g2],
@@ -964,6 +967,7 @@ impl Quantized {
             contact_pairs: &self.contact_pairs,
             templates: self.templates.len() as u16,
             workspace_bytes: self.sizes().workspace_bytes() as u32,
+            zero_bone_scale: self.zero_bone_scale,
         };
         fn ggru(g: &QGGru) -> format::GGru<'_> {
             format::GGru {

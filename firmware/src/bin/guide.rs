@@ -24,7 +24,7 @@ use interaug_runtime::{Character, FrameSink};
 use interaug_runtime::{Model, Workspace};
 
 // `interaug inspect <blob> --json`: workspace_i16_words and
-// workspace_i32_words (here cmu25-small's, blob format version 3); take the
+// workspace_i32_words (here cmu25-small's, blob format version 4); take the
 // largest if several blobs must fit one build. Too small a value is
 // `Error::Capacity { needed, .. }` at load time, never a fault later.
 const N16: usize = 21_038;

@@ -311,6 +311,7 @@ pub fn blob(data: &[u8]) -> Vec<u8> {
         contact_pairs: &contact,
         templates: n_templates as u16,
         workspace_bytes: sizes.workspace_bytes() as u32,
+        zero_bone_scale: interaug_runtime::format::ZERO_BONE_ONE,
     };
     let mut block_recs = HVec::new();
     for blk in &enc {
