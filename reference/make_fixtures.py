@@ -249,12 +249,13 @@ LR_PEAK = {"cmu25-small": 2e-3, "cmu25-paper": 1e-3}
 #: zero_bone_scale "parent" (`dataset.ZERO_BONE_RULES`), from scratch: zero-length bones
 #: within 0.99 mm in every frame (50.4 in frame 0, 7.4 later), worst bone from frame 1 on
 #: 50.4 against 58.6 mm but 85.4 in frame 0 (the root's neighbours), whole-clip smoothness
-#: 1.23 against 1.41, E_r 3.36, E_b 0.84, JPD 3.80 mm; not shipped until the exporter, the C
-#: API and the blob carry the rule (README.md). On "parent", uniform_repeat 30 instead of 20
+#: 1.23 against 1.41, E_r 3.36, E_b 0.84, JPD 3.80 mm; that is the shipped small model now
+#: (the blob's format 4, the exporter and the C API carry the rule). On "parent", uniform_repeat 30 instead of 20
 #: gave E_r 3.55, E_b 1.06 mm and no better ratios (0.761-0.789 at 0.75); the cross-scale split
 #: on parent with uniform_repeat 20 gave E_r 9.52, E_b 3.43, JPD 7.76 mm (the defaults' run:
 #: 9.01, 3.06, 7.35).
-RECIPE = {"cmu25-small": {"random": {"uniform_repeat": 20}}, "cmu25-paper": {}}
+RECIPE = {"cmu25-small": {"random": {"uniform_repeat": 20, "zero_bone_scale": "parent"}},
+          "cmu25-paper": {}}
 
 
 def recipe_for(name, split):
@@ -262,9 +263,11 @@ def recipe_for(name, split):
 
 
 def config_with_rule(cfg, recipe):
-    """`cfg` with `zero_bone_scale` set where `recipe`'s rule is not the default "one"."""
+    """`cfg` with `zero_bone_scale` set to `recipe`'s rule, or without it for the default "one"
+    (config.json names the rule only where it is not the default)."""
     rule = full_recipe(recipe)["zero_bone_scale"]
-    return cfg if rule == "one" else dict(cfg, zero_bone_scale=rule)
+    base = {k: v for k, v in cfg.items() if k != "zero_bone_scale"}
+    return base if rule == "one" else dict(base, zero_bone_scale=rule)
 
 
 def config_for(cfg, name, split):
@@ -299,12 +302,13 @@ TRAINING_NOTES = {
                     "counts CPU time."],
     "cmu25-small": ["The random-split model trained from scratch in one sitting of 45 CPU "
                     "minutes on the current recipe with every uniform scaling 20 times an epoch "
-                    "(`make_fixtures.RECIPE`). The other splits' models are earlier runs on the "
-                    "defaults, before the frozen-BatchNorm phase (`train.BN_FREEZE_SHARE`) was "
-                    "part of the recipe. The model this one replaced (the defaults, two sittings: "
-                    "20.3 minutes of wall-clock time, then CPU time up to 45 minutes) gave E_r "
-                    "3.57, E_r of A 2.35, E_b 0.81 and JPD 3.84 mm on the random split, B's ratio "
-                    "1.208-1.229 at 1.25 and a worst bone error of 78.4 mm."],
+                    "and the zero-length bone rule `parent` (a bone of length 0 takes its "
+                    "parent's scale; `make_fixtures.RECIPE`). The other splits' models are runs "
+                    "on the defaults (rule `one`), before the frozen-BatchNorm phase "
+                    "(`train.BN_FREEZE_SHARE`) was part of the recipe. The model this one "
+                    "replaced (the same recipe on rule `one`, 45 CPU minutes) gave E_r 3.34, E_r "
+                    "of A 2.10, E_b 0.80 and JPD 3.48 mm on the random split, zero-length bones "
+                    "up to 50.4 mm open in later frames and a worst bone error of 58.6 mm."],
 }
 
 

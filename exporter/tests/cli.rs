@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 
 mod common;
-use common::{interaug, ok};
+use common::{config_parents, interaug, ok, uniform_b_s, zero_bone_rule};
 
 fn fixture() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/cmu25-small");
@@ -295,12 +295,41 @@ fn write_b_s(path: &Path, b_s: &[f32]) {
     std::fs::write(path, safetensors::serialize([("b_s", view)], None).unwrap()).unwrap();
 }
 
+/// A copy of the model folder `dir` in `tmp/model` whose `config.json`
+/// names the zero-length bone rule `rule` (`"one"`: no key, the default).
+/// The fixture's weights stand in for a model of either rule: the rule
+/// changes no weight, only the B_s the command line builds.
+fn model_with_rule(dir: &Path, tmp: &Path, rule: &str) -> PathBuf {
+    let model = tmp.join("model");
+    std::fs::create_dir_all(&model).unwrap();
+    for f in [
+        "weights.safetensors",
+        "templates.safetensors",
+        "calibration.safetensors",
+    ] {
+        std::fs::copy(dir.join(f), model.join(f)).unwrap();
+    }
+    let mut cfg: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("config.json")).unwrap()).unwrap();
+    let obj = cfg.as_object_mut().unwrap();
+    if rule == "one" {
+        obj.remove("zero_bone_scale");
+    } else {
+        obj.insert("zero_bone_scale".into(), rule.into());
+    }
+    std::fs::write(model.join("config.json"), cfg.to_string()).unwrap();
+    model
+}
+
+/// A model of the rule `one` (the dataset's: a zero-length bone keeps
+/// scale 1): `--scale` keeps them at 1 and a `--scales` file must too.
 #[test]
 fn zero_length_bones_keep_scale_one() {
-    let Some(dir) = fixture() else {
+    let Some(fixture_dir) = fixture() else {
         panic!("fixtures/cmu25-small is needed");
     };
     let tmp = tmp_dir("zero-bones");
+    let dir = model_with_rule(&fixture_dir, &tmp, "one");
     let blob = tmp.join("small.postcard");
     let b = blob.to_str().unwrap();
     let d = dir.to_str().unwrap();
@@ -379,30 +408,19 @@ fn zero_length_bones_keep_scale_one() {
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
-/// A model trained on the `parent` rule (`config.json`'s `zero_bone_scale`):
-/// the blob carries it, `inspect` prints it, `--scale` gives a zero-length
-/// bone its parent joint's scale (1 on the root), and a `--scales` file must
-/// too. The fixture's weights stand in for such a model (the rule changes no
-/// weight, only the B_s the command line builds).
+/// A model trained on the `parent` rule (`config.json`'s `zero_bone_scale`,
+/// the shipped `cmu25-small`'s): the blob carries it, `inspect` prints it,
+/// `--scale` gives a zero-length bone its parent joint's scale (1 on the
+/// root), and a `--scales` file must too.
 #[test]
 fn the_parent_rule_travels_from_config_json_to_the_command_line() {
     let Some(dir) = fixture() else {
         panic!("fixtures/cmu25-small is needed");
     };
     let tmp = tmp_dir("zero-rule");
-    let model = tmp.join("model");
-    std::fs::create_dir_all(&model).unwrap();
-    for f in [
-        "weights.safetensors",
-        "templates.safetensors",
-        "calibration.safetensors",
-    ] {
-        std::fs::copy(dir.join(f), model.join(f)).unwrap();
-    }
-    let mut cfg: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.join("config.json")).unwrap()).unwrap();
-    cfg["zero_bone_scale"] = "parent".into();
-    std::fs::write(model.join("config.json"), cfg.to_string()).unwrap();
+    let model = model_with_rule(&dir, &tmp, "parent");
+    let cfg: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(model.join("config.json")).unwrap()).unwrap();
     let blob = tmp.join("parent.postcard");
     let b = blob.to_str().unwrap();
     ok(&interaug(&[
@@ -558,11 +576,16 @@ fn run_writes_csv_npy_and_c3d_with_the_same_numbers_as_safetensors() {
         (shape_b.clone(), q_b.clone())
     );
     assert_eq!(read_npy(&npy.join("b_s.npy")), (vec![24], b_s.clone()));
-    // --scale 0.9: the bones with length at 0.9, the zero-length ones at 1.
-    let zero = zero_length_bones(&dir, "highfive");
-    for (k, &v) in b_s.iter().enumerate() {
-        let want = if zero.contains(&k) { 1.0 } else { 0.9 };
-        assert!((v - want).abs() < 1e-3, "bone {k}: {v} ({b_s:?})");
+    // --scale 0.9: the bones with length at 0.9, the zero-length ones by
+    // the model's rule.
+    let want = uniform_b_s(
+        0.9,
+        &zero_length_bones(&dir, "highfive"),
+        &config_parents(&dir),
+        &zero_bone_rule(&dir),
+    );
+    for (k, (&v, &w)) in b_s.iter().zip(&want).enumerate() {
+        assert!((v - w).abs() < 1e-3, "bone {k}: {v}, not {w} ({b_s:?})");
     }
 
     // CSV: joint-named columns, A's frames then B's, values that parse back
@@ -863,11 +886,16 @@ fn demo_writes_what_it_names_and_its_numbers_match_its_files() {
                 let asked = c["b_scale_requested"].as_f64().unwrap();
                 if task == "retarget" {
                     assert!((asked - 0.9).abs() < 1e-6, "{asked}");
-                    // The uniform 0.9 leaves the zero-length bones at 1.
-                    let zero = zero_length_bones(&dir, "highfive");
-                    for (k, &v) in b_s.iter().enumerate() {
-                        let want = if zero.contains(&k) { 1.0 } else { 0.9 };
-                        assert!((v - want).abs() < 1e-3, "{name} bone {k}: {v}");
+                    // The uniform 0.9 gives the zero-length bones the
+                    // model's rule.
+                    let want = uniform_b_s(
+                        0.9,
+                        &zero_length_bones(&dir, "highfive"),
+                        &config_parents(&dir),
+                        &zero_bone_rule(&dir),
+                    );
+                    for (k, (&v, &w)) in b_s.iter().zip(&want).enumerate() {
+                        assert!((v - w).abs() < 1e-3, "{name} bone {k}: {v}, not {w}");
                     }
                 }
             }

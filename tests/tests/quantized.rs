@@ -387,4 +387,4 @@ fn integer_output_snapshot() {
 
 /// `(CRC-32 of all emitted frames' i16 LE bytes, first 6 values of A's
 /// frame 0)` of `generate`, template `pull`, seed 133 on `cmu25-small`.
-const SNAPSHOT: (u32, &[i16]) = (0x92ac_8419, &[236, 8180, 5355, 240, 8168, 5356]);
+const SNAPSHOT: (u32, &[i16]) = (0x7324_4fdd, &[240, 8169, 5356, 240, 8169, 5356]);

@@ -43,3 +43,53 @@ pub fn refused(out: &Output) -> String {
     assert!(!err.contains("panicked"), "{err}");
     err
 }
+
+/// What a model folder's `config.json` says a zero-length bone's scale is
+/// (`zero_bone_scale`: `"one"`, the default when absent, or `"parent"`).
+#[allow(dead_code)]
+pub fn zero_bone_rule(model_dir: &std::path::Path) -> String {
+    let c: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(model_dir.join("config.json")).unwrap()).unwrap();
+    c.get("zero_bone_scale")
+        .map_or("one", |v| v.as_str().unwrap())
+        .to_owned()
+}
+
+/// The `B_s` a uniform scale `x` must give, worked out here from the
+/// rule's definition (not from the exporter's code): `x` on every bone with
+/// length; on a zero-length bone (its index in `zero`) 1 under rule `one`,
+/// and under `parent` the scale of the bone that ends at its parent joint
+/// (1 when that joint is the root). Bone `k` ends at joint `k + 1`;
+/// `parents[j]` is joint `j`'s parent (−1 for the root).
+#[allow(dead_code)]
+pub fn uniform_b_s(x: f32, zero: &[usize], parents: &[i64], rule: &str) -> Vec<f32> {
+    let bones = parents.len() - 1;
+    let mut b_s = vec![x; bones];
+    // Joints come after their parents, so one pass in order sees each
+    // parent's bone settled first.
+    for k in 0..bones {
+        if zero.contains(&k) {
+            let p = parents[k + 1];
+            b_s[k] = match rule {
+                "one" => 1.0,
+                "parent" if p == 0 => 1.0,
+                "parent" => b_s[usize::try_from(p).unwrap() - 1],
+                other => panic!("unknown zero-length bone rule {other:?}"),
+            };
+        }
+    }
+    b_s
+}
+
+/// `parents` of a model folder's `config.json`.
+#[allow(dead_code)]
+pub fn config_parents(model_dir: &std::path::Path) -> Vec<i64> {
+    let c: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(model_dir.join("config.json")).unwrap()).unwrap();
+    c["parents"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_i64().unwrap())
+        .collect()
+}
