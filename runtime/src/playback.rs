@@ -64,7 +64,7 @@
 //! draw [`UNITS_PER_DRAW`]; `A·H`, MLP2 (one input row) and the encoder's
 //! narrow layers with their measured overheads. Measured on the M4
 //! (`BENCHMARKS.md`): a call of budget `b ≥ 500 000` took up to `1.03 · b`
-//! instructions on `cmu25-paper` and `1.18 · b` on `cmu25-small`, and one
+//! instructions on `cmu25-paper` and `1.22 · b` on `cmu25-small`, and one
 //! slice per call (budget 0) at most 365 000 and 253 000 (the blobs of
 //! 2026-12-22; a single slice costs up to 1.39 instructions a unit).
 //! On other cores
