@@ -287,6 +287,18 @@ fn zero_length_bones(dir: &Path, template: &str) -> Vec<usize> {
     zero
 }
 
+/// The `B_s` a uniform scale `x` must give on `template` of the model
+/// folder `dir`, by its `config.json`'s zero-length bone rule
+/// (`common::uniform_b_s`).
+fn uniform_b_s_of(dir: &Path, template: &str, x: f32) -> Vec<f32> {
+    uniform_b_s(
+        x,
+        &zero_length_bones(dir, template),
+        &config_parents(dir),
+        &zero_bone_rule(dir),
+    )
+}
+
 fn write_b_s(path: &Path, b_s: &[f32]) {
     let bytes: Vec<u8> = b_s.iter().flat_map(|v| v.to_le_bytes()).collect();
     let view =
@@ -578,12 +590,7 @@ fn run_writes_csv_npy_and_c3d_with_the_same_numbers_as_safetensors() {
     assert_eq!(read_npy(&npy.join("b_s.npy")), (vec![24], b_s.clone()));
     // --scale 0.9: the bones with length at 0.9, the zero-length ones by
     // the model's rule.
-    let want = uniform_b_s(
-        0.9,
-        &zero_length_bones(&dir, "highfive"),
-        &config_parents(&dir),
-        &zero_bone_rule(&dir),
-    );
+    let want = uniform_b_s_of(&dir, "highfive", 0.9);
     for (k, (&v, &w)) in b_s.iter().zip(&want).enumerate() {
         assert!((v - w).abs() < 1e-3, "bone {k}: {v}, not {w} ({b_s:?})");
     }
@@ -888,12 +895,7 @@ fn demo_writes_what_it_names_and_its_numbers_match_its_files() {
                     assert!((asked - 0.9).abs() < 1e-6, "{asked}");
                     // The uniform 0.9 gives the zero-length bones the
                     // model's rule.
-                    let want = uniform_b_s(
-                        0.9,
-                        &zero_length_bones(&dir, "highfive"),
-                        &config_parents(&dir),
-                        &zero_bone_rule(&dir),
-                    );
+                    let want = uniform_b_s_of(&dir, "highfive", 0.9);
                     for (k, (&v, &w)) in b_s.iter().zip(&want).enumerate() {
                         assert!((v - w).abs() < 1e-3, "{name} bone {k}: {v}, not {w}");
                     }
