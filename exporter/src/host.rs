@@ -573,6 +573,50 @@ pub fn verify(model: &HostModel<'_>, dir: &ModelDir, traces: &Traces) -> Result<
     Ok(VerifyReport { cases, worst })
 }
 
+/// The seeds [`prior_b_s_error`] samples by default: 256 of them, from
+/// 1 000 000 on (far from the seeds of the golden and calibration cases,
+/// which stay below 1 000), so a policy checked on them is not tuned to
+/// the cases `verify` reports.
+pub const PRIOR_SEEDS: std::ops::Range<u64> = 1_000_000..1_000_256;
+
+/// The largest `|B_s|` difference (absolute) between the runtime's MLP2
+/// and the float path's over the seeded latents of `seeds`
+/// ([`interaug_runtime::Model::skeleton_prior`] against
+/// [`crate::float::FloatModel::skeleton_prior`]): the generation task's
+/// `B_s` bound over many skeletons, not only the few generation cases of
+/// a trace file. Only MLP2 runs, so 256 seeds cost about as much as one
+/// G-GRU step.
+pub fn prior_b_s_error(
+    model: &HostModel<'_>,
+    dir: &ModelDir,
+    seeds: std::ops::Range<u64>,
+) -> Result<f64> {
+    let float = crate::float::FloatModel::new(&dir.config, &dir.weights);
+    let mut ws = workspace();
+    let mut fixed = vec![0i16; dir.config.joints.saturating_sub(1)];
+    let mut worst = 0.0f64;
+    for seed in seeds {
+        let frac = model
+            .skeleton_prior(&mut ws, Latents::Seeded(seed), &mut fixed)
+            .map_err(|e| Error::BadInput {
+                what: "skeleton prior",
+                expected: "the model's J - 1 bone scales".into(),
+                found: e.to_string(),
+            })?;
+        let z_s = crate::float::Latents::seeded(seed, &dir.config).z_s;
+        let want = float.skeleton_prior(&z_s)?;
+        for (&q, &f) in fixed.iter().zip(&want) {
+            let d = (f64::from(to_f32(q, frac)) - f64::from(f)).abs();
+            // A NaN (a broken float model) must count as a miss.
+            worst = if d.is_nan() { f64::NAN } else { worst.max(d) };
+        }
+        if worst.is_nan() {
+            break;
+        }
+    }
+    Ok(worst)
+}
+
 /// One tensor in `inspect`.
 #[derive(Clone, Debug, Serialize)]
 pub struct TensorInfo {

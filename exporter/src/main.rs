@@ -146,7 +146,8 @@ enum Command {
         /// that keep 16-bit weights; `none` for all int8. Default `auto`:
         /// stgcn3, ggru*.x, ggru*.head.2, then more groups (heads, gates,
         /// MLP2) until the runtime meets the accuracy bounds on the calibration
-        /// cases (against the float path) with 20 % headroom.
+        /// cases (against the float path) with 20 % headroom, B_s also over 256
+        /// sampled skeletons.
         #[arg(long, value_delimiter = ',')]
         int16: Vec<String>,
         /// `default` (the int16 policy above, int8 elsewhere) or

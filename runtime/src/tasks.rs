@@ -1006,6 +1006,32 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         Ok(())
     }
 
+    /// The skeleton prior alone: `B_s = MLP2(z_s)` (the `J − 1` bone scales
+    /// [`Model::generate`] would use) into `b_s`, returning their fraction
+    /// bits; no motion is computed. For a sampled skeleton's sizes before
+    /// (or instead of) a generation, and for checking MLP2 over many seeds.
+    /// `b_s` must hold exactly `J − 1` values ([`TaskError::BoneScales`]).
+    pub fn skeleton_prior(
+        &self,
+        ws: &mut Workspace<N16, N32>,
+        latents: Latents<'_>,
+        b_s: &mut [i16],
+    ) -> Result<u8, TaskError> {
+        let bones = self.sizes.joints - 1;
+        if b_s.len() != bones {
+            return Err(TaskError::BoneScales {
+                expected: bones as u32,
+                got: b_s.len() as u32,
+            });
+        }
+        let mut r = Regions::new(&mut ws.w16, &mut ws.w32, &self.sizes);
+        let frac = self.mlp2(&mut r, &latents);
+        for (o, &v) in b_s.iter_mut().zip(r.s.iter().skip(1)) {
+            *o = v;
+        }
+        Ok(frac)
+    }
+
     /// MLP2: `B_s` into `s[1..J]` with the returned fraction bits.
     pub(crate) fn mlp2(&self, r: &mut Regions<'_>, latents: &Latents<'_>) -> u8 {
         let sz = self.sizes;

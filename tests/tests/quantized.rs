@@ -31,6 +31,7 @@ use interaug_tests::{check_cases, traced_model_dirs, ModelCases};
 /// One exported model and its verify report.
 struct Exported {
     name: String,
+    path: PathBuf,
     blob: Vec<u8>,
     cases: Vec<CaseReport>,
 }
@@ -70,6 +71,7 @@ fn export(path: &Path) -> Exported {
     };
     Exported {
         name: dir.config.name.clone(),
+        path: path.to_owned(),
         cases: report.cases,
         blob: auto.blob,
     }
@@ -131,6 +133,61 @@ fn delta_jpd_within_0_5_mm() {
 #[test]
 fn b_s_within_0_001() {
     check_bound("b_s_max_abs", 0.001, |c| c.b_s_max_abs);
+}
+
+/// `B_s` within its bound over many sampled skeletons, not only the trace
+/// files' few generation cases: MLP2 alone (`Model::skeleton_prior`) on
+/// 512 seeds that neither the golden nor the calibration cases nor the
+/// export's own check (`host::PRIOR_SEEDS`) use.
+#[test]
+fn b_s_within_0_001_over_512_sampled_skeletons() {
+    for e in exported() {
+        let dir = ModelDir::load(&e.path).unwrap();
+        let model = host::load(&e.blob, &e.path).unwrap();
+        let seeds = 7_000_000..7_000_512;
+        assert!(seeds.start >= host::PRIOR_SEEDS.end || seeds.end <= host::PRIOR_SEEDS.start);
+        let worst = host::prior_b_s_error(&model, &dir, seeds).unwrap();
+        println!("{}: B_s max abs over 512 seeds {worst:.3e}", e.name);
+        assert!(
+            worst <= 0.001,
+            "{}: B_s max abs {worst:.3e} > 0.001",
+            e.name
+        );
+    }
+}
+
+/// `Model::skeleton_prior` gives exactly the `B_s` a generation uses.
+#[test]
+fn skeleton_prior_is_generations_b_s() {
+    use interaug_runtime::Latents;
+    struct Scales(Vec<i16>, u8);
+    impl interaug_runtime::FrameSink for Scales {
+        fn bone_scales(&mut self, b_s: &[i16], frac: u8) {
+            self.0 = b_s.to_vec();
+            self.1 = frac;
+        }
+        fn frame(&mut self, _: interaug_runtime::Character, _: u32, _: &[i16]) {}
+    }
+    let blob = small_blob();
+    let model = HostModel::from_blob(blob).unwrap();
+    let mut ws = host::workspace();
+    let bones = model.sizes().joints - 1;
+    for seed in [0u64, 17, 123_456] {
+        let mut b_s = vec![0i16; bones];
+        let frac = model
+            .skeleton_prior(&mut ws, Latents::Seeded(seed), &mut b_s)
+            .unwrap();
+        let mut sink = Scales(Vec::new(), 0);
+        model
+            .generate(&mut ws, 0, Latents::Seeded(seed), &mut sink)
+            .unwrap();
+        assert_eq!((b_s, frac), (sink.0, sink.1), "seed {seed}");
+    }
+    // The wrong length is an error, not a short write.
+    let mut short = vec![0i16; bones - 1];
+    assert!(model
+        .skeleton_prior(&mut ws, Latents::Seeded(0), &mut short)
+        .is_err());
 }
 
 #[test]

@@ -1263,7 +1263,9 @@ pub struct AutoResult {
 /// layers before it in the list cannot bring it in (the wider prior of
 /// `cmu25-paper` needs `mlp2.2` and `mlp2.3` at 16 bits, +2.8 KB, which the
 /// list's order reached only after +655 KB of heads and gates). Only the
-/// cases' inputs are read.
+/// cases' inputs are read. `B_s` is judged on the cases and on MLP2 alone
+/// over [`crate::host::PRIOR_SEEDS`] ([`crate::host::prior_b_s_error`]),
+/// the larger of the two.
 pub fn quantize_auto(
     model: &ModelDir,
     folded: &Folded,
@@ -1280,7 +1282,14 @@ pub fn quantize_auto(
         let blob = quantized.to_blob()?;
         let report = {
             let m = crate::host::load(&blob, &model.path)?;
-            crate::host::verify(&m, model, &reference)?
+            let mut report = crate::host::verify(&m, model, &reference)?;
+            // B_s over many sampled skeletons, not only the calibration
+            // file's few generation cases: on `cmu25-paper` four cases
+            // passed with 6.6e-4 while a golden seed missed with 1.2e-3.
+            let prior = crate::host::prior_b_s_error(&m, model, crate::host::PRIOR_SEEDS)?;
+            let w = &mut report.worst.b_s_max_abs;
+            *w = if prior.is_nan() { prior } else { w.max(prior) };
+            report
         };
         progress(&added, blob.len(), &report.worst);
         tried.push((added.clone(), blob.len(), report.worst.clone()));
