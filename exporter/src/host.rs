@@ -573,11 +573,13 @@ pub fn verify(model: &HostModel<'_>, dir: &ModelDir, traces: &Traces) -> Result<
     Ok(VerifyReport { cases, worst })
 }
 
-/// The seeds [`prior_b_s_error`] samples by default: 256 of them, from
-/// 1 000 000 on (far from the seeds of the golden and calibration cases,
-/// which stay below 1 000), so a policy checked on them is not tuned to
-/// the cases `verify` reports.
-pub const PRIOR_SEEDS: std::ops::Range<u64> = 1_000_000..1_000_256;
+/// The seeds [`prior_b_s_error`] samples for the automatic policy: 256
+/// of them, from 2 000 001 on: none of the golden or calibration cases'
+/// (all below 1000) nor of MLP2's range calibration
+/// ([`crate::quant::PRIOR_CALIBRATION_SEEDS`]; `tests/tests/fixtures_sanity.rs`
+/// checks both), so the policy is judged on skeletons the ranges were not
+/// fitted to and the golden cases stay unseen.
+pub const PRIOR_SEEDS: std::ops::Range<u64> = 2_000_001..2_000_257;
 
 /// The largest `|B_s|` difference (absolute) between the runtime's MLP2
 /// and the float path's over the seeded latents of `seeds`

@@ -74,11 +74,18 @@ fn templates_are_rigid_skeletons() {
 }
 
 /// The seeds the exporter calibrates MLP2 on (`quant::PRIOR_CALIBRATION_SEEDS`)
-/// are none of the golden traces' seeds, nor the calibration file's: the
-/// golden tests measure the blob on inputs the exporter never saw.
+/// and those its automatic policy checks B_s on (`host::PRIOR_SEEDS`) are
+/// none of the golden traces' seeds, nor the calibration file's, nor each
+/// other's: the golden tests measure the blob on inputs the exporter never
+/// saw, and the policy judges MLP2 on skeletons its ranges were not fitted to.
 #[test]
 fn prior_calibration_seeds_are_not_golden_seeds() {
     let prior = interaug_exporter::quant::PRIOR_CALIBRATION_SEEDS;
+    let policy = interaug_exporter::host::PRIOR_SEEDS;
+    assert!(
+        policy.start > *prior.end() || policy.end <= *prior.start(),
+        "host::PRIOR_SEEDS {policy:?} overlaps quant::PRIOR_CALIBRATION_SEEDS {prior:?}"
+    );
     for dir in model_dirs() {
         let model = ModelDir::load(&dir).unwrap_or_else(|e| panic!("{e}"));
         let traces = Traces::load(&dir.join(TRACES_FILE), &model.config, &model.templates)
@@ -98,6 +105,11 @@ fn prior_calibration_seeds_are_not_golden_seeds() {
             assert!(
                 !prior.contains(&seed),
                 "{}: case {name} uses seed {seed}, one of the exporter's MLP2 calibration seeds",
+                dir.display()
+            );
+            assert!(
+                !policy.contains(&seed),
+                "{}: case {name} uses seed {seed}, one of the automatic policy's B_s seeds",
                 dir.display()
             );
         }

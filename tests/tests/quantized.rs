@@ -137,8 +137,8 @@ fn b_s_within_0_001() {
 
 /// `B_s` within its bound over many sampled skeletons, not only the trace
 /// files' few generation cases: MLP2 alone (`Model::skeleton_prior`) on
-/// 512 seeds that neither the golden nor the calibration cases nor the
-/// export's own check (`host::PRIOR_SEEDS`) use.
+/// 512 seeds that neither the golden nor the calibration cases, MLP2's
+/// range calibration nor the export's own check (`host::PRIOR_SEEDS`) use.
 #[test]
 fn b_s_within_0_001_over_512_sampled_skeletons() {
     for e in exported() {
@@ -146,6 +146,8 @@ fn b_s_within_0_001_over_512_sampled_skeletons() {
         let model = host::load(&e.blob, &e.path).unwrap();
         let seeds = 7_000_000..7_000_512;
         assert!(seeds.start >= host::PRIOR_SEEDS.end || seeds.end <= host::PRIOR_SEEDS.start);
+        let cal = quant::PRIOR_CALIBRATION_SEEDS;
+        assert!(seeds.start > *cal.end() || seeds.end <= *cal.start());
         let worst = host::prior_b_s_error(&model, &dir, seeds).unwrap();
         println!("{}: B_s max abs over 512 seeds {worst:.3e}", e.name);
         assert!(
