@@ -254,8 +254,12 @@ LR_PEAK = {"cmu25-small": 2e-3, "cmu25-paper": 1e-3}
 #: gave E_r 3.55, E_b 1.06 mm and no better ratios (0.761-0.789 at 0.75); the cross-scale split
 #: on parent with uniform_repeat 20 gave E_r 9.52, E_b 3.43, JPD 7.76 mm (the defaults' run:
 #: 9.01, 3.06, 7.35).
+#: The paper-size model's random split on the same recipe as the small model's, from scratch
+#: (200 CPU-min, two sittings, 52 epochs), against the model it replaced (the defaults, seven
+#: sittings): E_r 3.08 against 3.53 mm, A 1.97 against 2.48, E_b 0.64 against 0.74, JPD 3.27
+#: against 3.75; zero-length bones within 2.8 mm.
 RECIPE = {"cmu25-small": {"random": {"uniform_repeat": 20, "zero_bone_scale": "parent"}},
-          "cmu25-paper": {}}
+          "cmu25-paper": {"random": {"uniform_repeat": 20, "zero_bone_scale": "parent"}}}
 
 
 def recipe_for(name, split):
@@ -285,21 +289,15 @@ def budget_for(name, split, override):
 #: what REPORT.md must say about a model's training beyond the table (sittings that ran an
 #: older recipe, for instance)
 TRAINING_NOTES = {
-    "cmu25-paper": ["The random-split model trained in seven sittings: 60.0 minutes of "
-                    "wall-clock time (21 epochs, a 60-minute schedule) without the start-up and "
-                    "acceleration terms of `model.motion_loss` (W_START, W_ACC), then with them: "
-                    "19.0 minutes of wall-clock time on a 160-minute schedule, 11.1 CPU minutes "
-                    "on a 130-minute one, CPU time up to 120 minutes on a 120-minute one (33 "
-                    "epochs), 38.8 CPU minutes on a 200-minute one, CPU time up to 180 minutes on "
-                    "a 180-minute one (52 epochs), and the last 20 minutes of a 200-minute budget "
-                    "in the frozen-BatchNorm phase (`train.BN_FREEZE_SHARE`, its own cosine from "
-                    "`train.FREEZE_LR`). Each budget was cut to fit its session; a resumed run "
-                    "takes the learning rate of the new schedule at the time already used. At "
-                    "180 minutes, before the frozen-BatchNorm phase, the test clips gave E_r "
-                    "4.77, E_r of A 4.93, E_r of B 4.61, E_b 1.21 and JPD 7.87 mm (at 120 "
-                    "minutes 4.55, 4.08, 5.01, 1.21, 7.01): longer training alone moved A further "
-                    "from its targets. A run from scratch uses the current recipe throughout and "
-                    "counts CPU time."],
+    "cmu25-paper": ["The random-split model trained from scratch in two sittings of 90.7 and "
+                    "109.3 CPU minutes (200 in all, 52 epochs, one torch thread) on the current "
+                    "recipe with every uniform scaling 20 times an epoch and the zero-length bone "
+                    "rule `parent` (a bone of length 0 takes its parent's scale; "
+                    "`make_fixtures.RECIPE`), the last 10 % in the frozen-BatchNorm phase "
+                    "(`train.BN_FREEZE_SHARE`). The other splits' models are runs on the defaults "
+                    "(rule `one`). The model this one replaced (the defaults on rule `one`, seven "
+                    "sittings with older recipes, 200 minutes) gave E_r 3.53, E_r of A 2.48, E_b "
+                    "0.74 and JPD 3.75 mm on the random split."],
     "cmu25-small": ["The random-split model trained from scratch in one sitting of 45 CPU "
                     "minutes on the current recipe with every uniform scaling 20 times an epoch "
                     "and the zero-length bone rule `parent` (a bone of length 0 takes its "
