@@ -142,12 +142,24 @@ pub fn quantize_linear_with(
         let vmax = v.iter().fold(0.0f64, |m, &x| m.max(x.abs()));
         // int4: the clipped range of least squared error (a coarse step
         // costs more than clipping the few largest weights).
-        let vclip = if bits == 4 { clip_i4(&v, vmax) } else { vmax };
+        // With error feedback the range is the one of least output error
+        // over the calibration inputs (`ErrorFeedback::clip`).
+        let vclip = match (&feedback, bits) {
+            (Some(f), 4) => f.clip(&v, vmax, f64::from(I4_MAX), d.b[o].abs()),
+            (None, 4) => clip_i4(&v, vmax),
+            _ => vmax,
+        };
         // The bias must fit i32 in accumulator units: coarsen s if needed.
         let s = (vclip / qmax).max(d.b[o].abs() / pow2(30));
         let s = if s > 0.0 { s } else { pow2(-24) };
         let mut row_i8 = Vec::with_capacity(n_in);
         let rounded = feedback.as_ref().map(|f| f.round(&v, s, qmax));
+        // An int4 row's step refit to its rounded integers: the `s` of
+        // least output error for them (`ErrorFeedback::refit`).
+        let s = match (&feedback, &rounded) {
+            (Some(f), Some(q)) if bits == 4 => f.refit(&v, q, s).max(d.b[o].abs() / pow2(30)),
+            _ => s,
+        };
         for (i, &vi) in v.iter().enumerate() {
             let q = match &rounded {
                 Some(r) => r[i],
@@ -220,11 +232,22 @@ pub fn quantize_linear_with(
 /// `H = Σ x xᵀ` (in the layer's integer input units, damped by 1 % of its
 /// mean diagonal), is moved onto the weights not yet rounded, which
 /// minimises the layer's output error `‖x (Ŵ − W)ᵀ‖²` over the
-/// calibration inputs greedily rather than each weight's own error.
+/// calibration inputs greedily rather than each weight's own error. The
+/// weights go in order of falling input energy (GPTQ's "act order"); a
+/// row's clipping range is the one of least output error
+/// ([`ErrorFeedback::clip`]) and its step is refit to the rounded integers
+/// ([`ErrorFeedback::refit`]). On `cmu25-paper` (rule `parent`) these three
+/// took the small-flash blob's worst E_r on the golden cases from 1.18 to
+/// 0.79 mm (`docs/QUANT.md`).
 pub struct ErrorFeedback {
     d: usize,
-    /// The upper Cholesky factor `U` of `H⁻¹` (`H⁻¹ = Uᵀ U`), row-major.
+    /// The damped second moment `H`, row-major.
+    h: Vec<f64>,
+    /// The upper Cholesky factor `U` of `H⁻¹` (`H⁻¹ = Uᵀ U`), row-major,
+    /// of the inputs taken in `order`.
     u: Vec<f64>,
+    /// The order the weights are rounded in.
+    order: Vec<usize>,
 }
 
 impl ErrorFeedback {
@@ -246,7 +269,15 @@ impl ErrorFeedback {
             }
             h[i * d + i] += damp;
         }
-        let l = cholesky(&h, d)?;
+        // Inputs in order of falling energy (GPTQ's "act order"): the
+        // weights of the inputs that matter most are rounded first, while
+        // the most weights are left to take their errors.
+        let mut order: Vec<usize> = (0..d).collect();
+        order.sort_by(|&a, &b| h[b * d + b].total_cmp(&h[a * d + a]).then(a.cmp(&b)));
+        let hp: Vec<f64> = (0..d * d)
+            .map(|k| h[order[k / d] * d + order[k % d]])
+            .collect();
+        let l = cholesky(&hp, d)?;
         // H⁻¹ = L⁻ᵀ L⁻¹, from L⁻¹ by forward substitution.
         let mut li = vec![0.0; d * d];
         for c in 0..d {
@@ -273,24 +304,88 @@ impl ErrorFeedback {
                 u[i * d + j] = lh[j * d + i];
             }
         }
-        Some(Self { d, u })
+        Some(Self { d, h, u, order })
+    }
+
+    /// The layer's output error `eᵀ H e` of a rounded row (`e = v − q·s`)
+    /// over the calibration inputs.
+    pub fn output_error(&self, v: &[f64], q: &[f64], s: f64) -> f64 {
+        let d = self.d.min(v.len()).min(q.len());
+        let e: Vec<f64> = (0..d).map(|i| v[i] - q[i] * s).collect();
+        (0..d)
+            .map(|i| {
+                let row = &self.h[i * self.d..i * self.d + d];
+                e[i] * row.iter().zip(&e).map(|(&h, &ej)| h * ej).sum::<f64>()
+            })
+            .sum()
+    }
+
+    /// The step `s'` of least output error `(v − q·s')ᵀ H (v − q·s')` for
+    /// the rounded integers `q`: `qᵀHv / qᵀHq`, or `s` where that is not
+    /// positive (an all-zero row).
+    pub fn refit(&self, v: &[f64], q: &[f64], s: f64) -> f64 {
+        let d = self.d.min(v.len()).min(q.len());
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..d {
+            let row = &self.h[i * self.d..i * self.d + d];
+            let hv: f64 = row.iter().zip(v).map(|(&h, &x)| h * x).sum();
+            let hq: f64 = row.iter().zip(q).map(|(&h, &x)| h * x).sum();
+            num += q[i] * hv;
+            den += q[i] * hq;
+        }
+        let r = num / den;
+        if r.is_finite() && r > 0.0 {
+            r
+        } else {
+            s
+        }
+    }
+
+    /// The clipping range of a row `v` (largest `|v|` = `vmax`) rounded
+    /// with this feedback to `-qmax ..= qmax`: of `vmax · (1 − k/40)`,
+    /// `k = 0 … 20`, the one whose rounded row has the least output error
+    /// ([`ErrorFeedback::output_error`]) rather than the least weight
+    /// error ([`clip_i4`]): the feedback moves a clipped weight's error
+    /// onto the others, so a tighter range can pay. `bias_abs` bounds the
+    /// step from below as in [`quantize_linear_with`]. Ties keep the
+    /// larger range.
+    pub fn clip(&self, v: &[f64], vmax: f64, qmax: f64, bias_abs: f64) -> f64 {
+        let mut best = (f64::INFINITY, vmax);
+        for k in 0..=20 {
+            let range = vmax * (1.0 - f64::from(k) / 40.0);
+            if range <= 0.0 {
+                break;
+            }
+            let s = (range / qmax).max(bias_abs / pow2(30));
+            let s = if s > 0.0 { s } else { pow2(-24) };
+            let q = self.round(v, s, qmax);
+            let err = self.output_error(v, &q, s);
+            if err < best.0 {
+                best = (err, range);
+            }
+        }
+        best.1
     }
 
     /// The rounded row (integers in `-qmax ..= qmax`) of `v` at step `s`.
     pub fn round(&self, v: &[f64], s: f64, qmax: f64) -> Vec<f64> {
         let d = self.d.min(v.len());
-        let mut w = v.to_vec();
-        let mut q = vec![0.0; v.len()];
+        let mut q: Vec<f64> = v
+            .iter()
+            .map(|&x| (x / s).round().clamp(-qmax, qmax))
+            .collect();
+        if d < self.d {
+            return q;
+        }
+        let mut w: Vec<f64> = self.order.iter().map(|&i| v[i]).collect();
         for i in 0..d {
-            q[i] = (w[i] / s).round().clamp(-qmax, qmax);
+            let qi = (w[i] / s).round().clamp(-qmax, qmax);
+            q[self.order[i]] = qi;
             let row = &self.u[i * self.d..i * self.d + d];
-            let e = (w[i] - q[i] * s) / row[i];
+            let e = (w[i] - qi * s) / row[i];
             for (wj, &uij) in w[i + 1..d].iter_mut().zip(&row[i + 1..]) {
                 *wj -= e * uij;
             }
-        }
-        for (qi, &wi) in q.iter_mut().zip(&w).skip(d) {
-            *qi = (wi / s).round().clamp(-qmax, qmax);
         }
         q
     }
