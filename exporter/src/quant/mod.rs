@@ -345,7 +345,7 @@ impl ErrorFeedback {
     /// with this feedback to `-qmax ..= qmax`: of `vmax · (1 − k/40)`,
     /// `k = 0 … 20`, the one whose rounded row has the least output error
     /// ([`ErrorFeedback::output_error`]) rather than the least weight
-    /// error ([`clip_i4`]): the feedback moves a clipped weight's error
+    /// error (`clip_i4`): the feedback moves a clipped weight's error
     /// onto the others, so a tighter range can pay. `bias_abs` bounds the
     /// step from below as in [`quantize_linear_with`]. Ties keep the
     /// larger range.
