@@ -52,6 +52,9 @@ pub struct Model<'a, const N16: usize, const N32: usize> {
     pub(crate) sizes: Sizes,
     pub(crate) blob_len: usize,
     pub(crate) header: Header,
+    /// G-GRU1's and G-GRU2's adjacency rows on the wide path
+    /// (`tasks::wide_adjacency_rows`), for the playback's cost model.
+    pub(crate) wide_rows: [u16; 2],
 }
 
 impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
@@ -60,12 +63,17 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
     pub fn from_blob(blob: &'a [u8]) -> Result<Self, Error> {
         let (header, config, tensors) = format::parse_with_header(blob)?;
         let sizes = format::validate(&config, &tensors, N16, N32)?;
+        let wide_rows = [
+            crate::tasks::wide_adjacency_rows(&tensors.ggru1.adjacency, sizes.joints),
+            crate::tasks::wide_adjacency_rows(&tensors.ggru2.adjacency, sizes.joints),
+        ];
         Ok(Self {
             config,
             tensors,
             sizes,
             blob_len: blob.len(),
             header,
+            wide_rows,
         })
     }
 

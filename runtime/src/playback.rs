@@ -66,9 +66,9 @@
 //! (`BENCHMARKS.md`): a call of budget `b ≥ 500 000` took up to `1.03 · b`
 //! instructions on `cmu25-paper` and `1.22 · b` on `cmu25-small`, and one
 //! slice per call (budget 0) at most 429 000 and 253 000 (the blobs of
-//! 2026-12-22/23; a single slice costs up to 1.43 instructions a unit:
-//! `A·H` prices every row alike, and rows of large `Σ|a|` take the
-//! exact two-sum path).
+//! 2026-12-22/23; a single slice costs up to 1.39 instructions a unit).
+//! `A·H` counts the multiply-accumulates of a row whose `Σ|a|` reaches
+//! `2¹⁶` twice: the M4/M7 sum it as two exact `i32` sums.
 //! On other cores
 //! the units still order the work, at another rate.
 //!

@@ -447,6 +447,8 @@ pub(crate) enum StepPart {
 /// One G-GRU, bound to the workspace for a rollout.
 pub(crate) struct Rollout<'m, 'a> {
     g: &'m GGru<'a>,
+    /// [`wide_adjacency_rows`] of `g`.
+    wide: usize,
     j: usize,
     d: usize,
     d_in: usize,
@@ -492,8 +494,10 @@ impl Rollout<'_, '_> {
         let w = |l: &Linear<'_>| usize::from(l.bits / 8).max(1);
         let units = match p {
             // Calibrated on the Cortex-M4: about 1.25 instructions per
-            // multiply-accumulate and 160 per (row, column) pair.
-            StepPart::Adjacency => j * j * (d + d / 4 + 160),
+            // multiply-accumulate and 160 per (row, column) pair; a row
+            // whose Σ|a| reaches 2¹⁶ takes the exact two-sum path
+            // (`kernels::matmul_adjacency`), twice the multiply-accumulates.
+            StepPart::Adjacency => j * j * (d + d / 4 + 160) + self.wide * j * d,
             StepPart::Gates(c) => {
                 let n = self.chunk(c).1;
                 let x: usize = g.x.iter().map(w).sum();
@@ -1237,6 +1241,7 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
         let d_in = self.sizes.ggru_input(k);
         Rollout {
             g,
+            wide: usize::from(self.wide_rows[usize::from(k.saturating_sub(1)).min(1)]),
             j: self.sizes.joints,
             d: self.sizes.hidden,
             d_in,
@@ -1246,12 +1251,54 @@ impl<'a, const N16: usize, const N32: usize> Model<'a, N16, N32> {
     }
 }
 
+/// Rows of `adj` (`[joints, joints]`) whose `Σ|a|` is at least `2¹⁶` (in
+/// its own integer units): those `matmul_adjacency` sums as two exact
+/// `i32` sums on the Cortex-M4/M7 rather than one, which the playback's
+/// cost model prices (counted once, at load time: [`Model::from_blob`]).
+pub(crate) fn wide_adjacency_rows(adj: &crate::format::Adjacency<'_>, joints: usize) -> u16 {
+    let n = (0..joints)
+        .filter(|&r| {
+            let l1: u32 = (0..joints)
+                .map(|c| {
+                    u32::from(crate::format::read_i16(adj.values, r * joints + c).unsigned_abs())
+                })
+                .sum();
+            l1 >= 1 << 16
+        })
+        .count();
+    u16::try_from(n).unwrap_or(u16::MAX)
+}
+
 const _: () = assert!(GATE_FRAC == 11 && H_FRAC == 12);
 
 #[cfg(test)]
 pub(crate) mod tests {
     extern crate std;
     use super::*;
+
+    /// A row is on the wide path from `Σ|a| = 2¹⁶` on, whatever the signs.
+    #[test]
+    fn wide_adjacency_rows_counts_rows_from_2_pow_16() {
+        // 2 × 2: row 0 sums to 2¹⁶ − 1, row 1 to exactly 2¹⁶.
+        let enc = |v: [i16; 4]| {
+            let mut b = [0u8; 8];
+            for (i, x) in v.iter().enumerate() {
+                b[2 * i..2 * i + 2].copy_from_slice(&x.to_le_bytes());
+            }
+            b
+        };
+        let count = |v: [i16; 4]| {
+            let b = enc(v);
+            let adj = crate::format::Adjacency {
+                frac: 15,
+                values: &b,
+            };
+            wide_adjacency_rows(&adj, 2)
+        };
+        assert_eq!(count([32767, -32768, -32768, -32768]), 1);
+        assert_eq!(count([-32768, -32768, -32768, -32768]), 2);
+        assert_eq!(count([32767, 32767, 1, 0]), 0);
+    }
     use crate::format::{
         self, Adjacency, Affine, Block, ConfigRecord, Linear, Mlp2, StGcn, Tensors, REQUANT_BYTES,
     };
