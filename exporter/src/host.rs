@@ -581,39 +581,53 @@ pub fn verify(model: &HostModel<'_>, dir: &ModelDir, traces: &Traces) -> Result<
 /// fitted to and the golden cases stay unseen.
 pub const PRIOR_SEEDS: std::ops::Range<u64> = 2_000_001..2_000_257;
 
+/// The float path's `B_s` (MLP2 of the seeded `z_s`) for each seed of a
+/// range: what [`prior_b_s_error`] compares the runtime with, computed
+/// once for every policy the automatic search tries.
+#[derive(Clone, Debug)]
+pub struct PriorReference {
+    /// `(seed, B_s)`, `J − 1` values each.
+    pub b_s: Vec<(u64, Vec<f32>)>,
+}
+
+impl PriorReference {
+    /// The float path's `B_s` of every seed of `seeds`.
+    pub fn new(dir: &ModelDir, seeds: std::ops::Range<u64>) -> Result<Self> {
+        let float = crate::float::FloatModel::new(&dir.config, &dir.weights);
+        let b_s = seeds
+            .map(|seed| {
+                let z_s = crate::float::Latents::seeded_z_s(seed, &dir.config);
+                Ok((seed, float.skeleton_prior(&z_s)?))
+            })
+            .collect::<Result<_>>()?;
+        Ok(Self { b_s })
+    }
+}
+
 /// The largest `|B_s|` difference (absolute) between the runtime's MLP2
-/// and the float path's over the seeded latents of `seeds`
-/// ([`interaug_runtime::Model::skeleton_prior`] against
-/// [`crate::float::FloatModel::skeleton_prior`]): the generation task's
-/// `B_s` bound over many skeletons, not only the few generation cases of
-/// a trace file. Only MLP2 runs, so 256 seeds cost about as much as one
-/// G-GRU step.
-pub fn prior_b_s_error(
-    model: &HostModel<'_>,
-    dir: &ModelDir,
-    seeds: std::ops::Range<u64>,
-) -> Result<f64> {
-    let float = crate::float::FloatModel::new(&dir.config, &dir.weights);
+/// ([`interaug_runtime::Model::skeleton_prior`]) and the float path's
+/// over the seeds of `reference` ([`PriorReference`]): the generation
+/// task's `B_s` bound over many skeletons, not only the few generation
+/// cases of a trace file. Only MLP2 runs, so 256 seeds cost about as much
+/// as one G-GRU step. A NaN counts as a miss (the result is NaN).
+pub fn prior_b_s_error(model: &HostModel<'_>, reference: &PriorReference) -> Result<f64> {
     let mut ws = workspace();
-    let mut fixed = vec![0i16; dir.config.joints.saturating_sub(1)];
+    let mut fixed = vec![0i16; model.sizes().joints.saturating_sub(1)];
     let mut worst = 0.0f64;
-    for seed in seeds {
+    for (seed, want) in &reference.b_s {
         let frac = model
-            .skeleton_prior(&mut ws, Latents::Seeded(seed), &mut fixed)
+            .skeleton_prior(&mut ws, Latents::Seeded(*seed), &mut fixed)
             .map_err(|e| Error::BadInput {
                 what: "skeleton prior",
                 expected: "the model's J - 1 bone scales".into(),
                 found: e.to_string(),
             })?;
-        let z_s = crate::float::Latents::seeded(seed, &dir.config).z_s;
-        let want = float.skeleton_prior(&z_s)?;
-        for (&q, &f) in fixed.iter().zip(&want) {
+        for (&q, &f) in fixed.iter().zip(want) {
             let d = (f64::from(to_f32(q, frac)) - f64::from(f)).abs();
-            // A NaN (a broken float model) must count as a miss.
-            worst = if d.is_nan() { f64::NAN } else { worst.max(d) };
-        }
-        if worst.is_nan() {
-            break;
+            if d.is_nan() {
+                return Ok(f64::NAN);
+            }
+            worst = worst.max(d);
         }
     }
     Ok(worst)

@@ -1263,7 +1263,7 @@ pub(crate) fn wide_adjacency_rows(adj: &crate::format::Adjacency<'_>, joints: us
                     u32::from(crate::format::read_i16(adj.values, r * joints + c).unsigned_abs())
                 })
                 .sum();
-            l1 >= 1 << 16
+            l1 >= crate::kernels::portable::ADJACENCY_WIDE_L1
         })
         .count();
     u16::try_from(n).unwrap_or(u16::MAX)

@@ -148,7 +148,8 @@ fn b_s_within_0_001_over_512_sampled_skeletons() {
         assert!(seeds.start >= host::PRIOR_SEEDS.end || seeds.end <= host::PRIOR_SEEDS.start);
         let cal = quant::PRIOR_CALIBRATION_SEEDS;
         assert!(seeds.start > *cal.end() || seeds.end <= *cal.start());
-        let worst = host::prior_b_s_error(&model, &dir, seeds).unwrap();
+        let reference = host::PriorReference::new(&dir, seeds).unwrap();
+        let worst = host::prior_b_s_error(&model, &reference).unwrap();
         println!("{}: B_s max abs over 512 seeds {worst:.3e}", e.name);
         assert!(
             worst <= 0.001,

@@ -83,16 +83,12 @@ impl Latents {
     /// The latents of `seed` under docs/SAMPLER.md: each element is the
     /// sampler's Q16.16 value divided by 65536 (exact in `f32`).
     pub fn seeded(seed: u64, config: &Config) -> Self {
-        use interaug_runtime::sampler::gaussian_q16;
         let layout = config.latent_layout();
-        let value = |g: u64| gaussian_q16(seed, g) as f32 / 65536.0;
-        // Sizes fit in u32 for any model that fits in memory (see
-        // `Config::latent_layout`).
+        let value = |g: u64| seeded_value(seed, g);
+        // Sizes fit in u32 (as in `seeded_z_s`).
         let idx = |v: usize| v as u32;
         Self {
-            z_s: (0..config.skeleton_latent)
-                .map(|i| value(layout.z_s_index(idx(i))))
-                .collect(),
+            z_s: Self::seeded_z_s(seed, config),
             z_b: Matrix::from_fn(config.joints, config.hidden, |j, i| {
                 value(layout.z_b_index(idx(j), idx(i)))
             }),
@@ -101,6 +97,23 @@ impl Latents {
             }),
         }
     }
+
+    /// `z_s` of [`Latents::seeded`] alone (what MLP2 reads), without
+    /// drawing `z_B` and `z_A`.
+    pub fn seeded_z_s(seed: u64, config: &Config) -> Vec<f32> {
+        let layout = config.latent_layout();
+        // Sizes fit in u32 for any model that fits in memory (see
+        // `Config::latent_layout`).
+        (0..config.skeleton_latent)
+            .map(|i| seeded_value(seed, layout.z_s_index(i as u32)))
+            .collect()
+    }
+}
+
+/// Element `g` of `seed`'s latents: the sampler's Q16.16 value divided by
+/// 65536 (exact in `f32`).
+fn seeded_value(seed: u64, g: u64) -> f32 {
+    interaug_runtime::sampler::gaussian_q16(seed, g) as f32 / 65536.0
 }
 
 /// What a task produces.

@@ -149,9 +149,7 @@ pub fn quantize_linear_with(
             (None, 4) => clip_i4(&v, vmax),
             _ => vmax,
         };
-        // The bias must fit i32 in accumulator units: coarsen s if needed.
-        let s = (vclip / qmax).max(d.b[o].abs() / pow2(30));
-        let s = if s > 0.0 { s } else { pow2(-24) };
+        let s = row_step(vclip, qmax, d.b[o].abs());
         let mut row_i8 = Vec::with_capacity(n_in);
         let rounded = feedback.as_ref().map(|f| f.round(&v, s, qmax));
         // An int4 row's step refit to its rounded integers: the `s` of
@@ -350,21 +348,10 @@ impl ErrorFeedback {
     /// step from below as in [`quantize_linear_with`]. Ties keep the
     /// larger range.
     pub fn clip(&self, v: &[f64], vmax: f64, qmax: f64, bias_abs: f64) -> f64 {
-        let mut best = (f64::INFINITY, vmax);
-        for k in 0..=20 {
-            let range = vmax * (1.0 - f64::from(k) / 40.0);
-            if range <= 0.0 {
-                break;
-            }
-            let s = (range / qmax).max(bias_abs / pow2(30));
-            let s = if s > 0.0 { s } else { pow2(-24) };
-            let q = self.round(v, s, qmax);
-            let err = self.output_error(v, &q, s);
-            if err < best.0 {
-                best = (err, range);
-            }
-        }
-        best.1
+        best_clip(vmax, |range| {
+            let s = row_step(range, qmax, bias_abs);
+            self.output_error(v, &self.round(v, s, qmax), s)
+        })
     }
 
     /// The rounded row (integers in `-qmax ..= qmax`) of `v` at step `s`.
@@ -418,25 +405,45 @@ fn cholesky(a: &[f64], d: usize) -> Option<Vec<f64>> {
 /// clamp to `-7 ..= 7`); ties keep the larger range.
 fn clip_i4(v: &[f64], vmax: f64) -> f64 {
     let qmax = f64::from(I4_MAX);
+    best_clip(vmax, |range| {
+        let s = range / qmax;
+        v.iter()
+            .map(|&x| {
+                let q = (x / s).round().clamp(-qmax, qmax);
+                (q * s - x).powi(2)
+            })
+            .sum()
+    })
+}
+
+/// Of the clipping ranges `vmax · (1 − k/40)`, `k = 0 … 20` (while
+/// positive), the one of least `err`; ties keep the larger range. The
+/// search of [`clip_i4`] and [`ErrorFeedback::clip`].
+fn best_clip(vmax: f64, mut err: impl FnMut(f64) -> f64) -> f64 {
     let mut best = (f64::INFINITY, vmax);
     for k in 0..=20 {
         let range = vmax * (1.0 - f64::from(k) / 40.0);
         if range <= 0.0 {
             break;
         }
-        let s = range / qmax;
-        let err: f64 = v
-            .iter()
-            .map(|&x| {
-                let q = (x / s).round().clamp(-qmax, qmax);
-                (q * s - x).powi(2)
-            })
-            .sum();
-        if err < best.0 {
-            best = (err, range);
+        let e = err(range);
+        if e < best.0 {
+            best = (e, range);
         }
     }
     best.1
+}
+
+/// The step of a row clipped to `range` with integers in `-qmax ..= qmax`:
+/// `range / qmax`, coarsened where the bias (`bias_abs`) would not fit
+/// `i32` in accumulator units, `2⁻²⁴` for an all-zero row.
+fn row_step(range: f64, qmax: f64, bias_abs: f64) -> f64 {
+    let s = (range / qmax).max(bias_abs / pow2(30));
+    if s > 0.0 {
+        s
+    } else {
+        pow2(-24)
+    }
 }
 
 /// An adjacency quantized to `i16` with the finest format that holds it.
@@ -1369,6 +1376,7 @@ pub fn quantize_auto(
     mut progress: impl FnMut(&str, usize, &crate::host::Worst),
 ) -> Result<AutoResult> {
     let reference = traces.float_traces(model)?;
+    let prior_reference = crate::host::PriorReference::new(model, crate::host::PRIOR_SEEDS)?;
     let mut policy = Policy::default_int16();
     let mut tried = Vec::new();
     let mut added = String::from("default");
@@ -1381,7 +1389,7 @@ pub fn quantize_auto(
             // B_s over many sampled skeletons, not only the calibration
             // file's few generation cases: on `cmu25-paper` four cases
             // passed with 6.6e-4 while a golden seed missed with 1.2e-3.
-            let prior = crate::host::prior_b_s_error(&m, model, crate::host::PRIOR_SEEDS)?;
+            let prior = crate::host::prior_b_s_error(&m, &prior_reference)?;
             let w = &mut report.worst.b_s_max_abs;
             *w = if prior.is_nan() { prior } else { w.max(prior) };
             report

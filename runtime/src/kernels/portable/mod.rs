@@ -1323,6 +1323,10 @@ pub fn dot_w16(w: &[i16], x: &[i16]) -> i64 {
     acc
 }
 
+/// `Σⱼ |a[i][j]|` from which [`matmul_adjacency`] sums row `i` in `i64`
+/// (two exact `i32` sums on Cortex-M4/M7) rather than `i32`.
+pub(crate) const ADJACENCY_WIDE_L1: u32 = 1 << 16;
+
 /// The graph adjacency applied to all channels at once:
 /// `out[i][c] = sat16(round(Σⱼ a[i][j] · h[j][c] / 2^frac_bits))`.
 ///
@@ -1371,7 +1375,7 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
         let l1: u32 = a_row.iter().map(|&v| u32::from(v.unsigned_abs())).sum();
         // Every partial sum of the row is at most l1 · max|h| in magnitude.
         let narrow = hmax.is_some_and(|m| u64::from(l1) * m <= i32::MAX as u64);
-        if l1 < 1 << 16 || narrow {
+        if l1 < ADJACENCY_WIDE_L1 || narrow {
             adjacency_row::<i32>(a_row, l1, h, d, frac_bits, out_row);
         } else {
             adjacency_row::<i64>(a_row, l1, h, d, frac_bits, out_row);
