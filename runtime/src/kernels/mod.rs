@@ -447,10 +447,28 @@ trait FastPaths {
     fn w16_bounded() -> bool {
         false
     }
-    /// All of [`portable::dot_rows_w16_bounded`] (`xmax`: the rows'
-    /// [`portable::RowMaxima`]), or `false`.
+    /// All of [`portable::dot_rows_w16_bounded`] (`xmax`: the inputs'
+    /// [`portable::InputMaxima`]), or `false`.
     #[inline]
-    fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> bool {
+    fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u16], sums: &mut [i64]) -> bool {
+        false
+    }
+    /// All of [`portable::InputMaxima::of`] (`max`: the `d` maxima), or
+    /// `false`.
+    #[inline]
+    fn input_maxima(x: &[i16], rows: usize, max: &mut [u16]) -> bool {
+        false
+    }
+    /// All of [`portable::dot2_rows_w16le_bounded`] (rows of at least `2 ·
+    /// d` bytes), or `false`.
+    #[inline]
+    fn dot2_rows_w16le_bounded(
+        w: [&[u8]; 2],
+        d: usize,
+        x: &[i16],
+        xmax: &[u16],
+        sums: &mut [[i64; 2]],
+    ) -> bool {
         false
     }
     /// All of [`portable::dot_rows_w16_i32`] (every sum fits `i32`), or
@@ -911,55 +929,103 @@ mod tests {
         }
     }
 
-    /// `dot_rows_w16_bounded` (AVX2's one-`VPMADDWD` kernel where it runs)
-    /// against the exact sums, with the rows' true maxima: widths around
-    /// the vector width, every row count up to 11, activations from small
-    /// (one run per row) to full scale (many runs), and weights of
+    /// `dot_rows_w16_bounded` and `dot2_rows_w16_bounded` (AVX2's
+    /// one-`VPMADDWD` kernels where they run) against the exact sums, with
+    /// the inputs' true maxima: widths around the vector width, every row
+    /// count up to 11, activations from small (one run per row) to full
+    /// scale (many runs), one large input among small ones, and weights of
     /// `-32768` against activations of `-32768` (a pair that breaks the
     /// bound: the split kernel takes over).
     #[test]
     fn dot_rows_w16_bounded_vs_exact() {
+        if !BOUNDED {
+            // No InputMaxima (nor a caller of these) on this target.
+            assert!(InputMaxima::of(&[0; 4], 2, 2).is_none());
+            return;
+        }
         let mut rng = Rng(28);
-        for d in [1usize, 15, 16, 17, 32, 250, 256, 257, 300, 1024, 1040] {
+        for d in [1usize, 15, 16, 17, 32, 250, 256, 257, 300, 1024] {
             for rows in 0..12 {
-                for mode in 0..6 {
-                    let xr = [16i16, 4096, 20000, i16::MAX, i16::MAX, i16::MAX][mode];
-                    let w: Vec<i16> = match mode {
-                        3 => vec![i16::MIN; d],
-                        4 => (0..d).map(|k| [i16::MIN, i16::MAX][k % 2]).collect(),
-                        _ => (0..d).map(|_| rng.i16()).collect(),
+                for mode in 0..7 {
+                    let xr = [16i16, 4096, 20000, i16::MAX, i16::MAX, i16::MAX, 64][mode];
+                    let mut row = |_| -> Vec<i16> {
+                        match mode {
+                            3 => vec![i16::MIN; d],
+                            4 => (0..d).map(|k| [i16::MIN, i16::MAX][k % 2]).collect(),
+                            _ => (0..d).map(|_| rng.i16()).collect(),
+                        }
                     };
-                    let x: Vec<i16> = (0..rows * d + 5)
+                    let w: [Vec<i16>; 2] = [row(0), row(1)];
+                    let mut x: Vec<i16> = (0..rows * d + 5)
                         .map(|_| match mode {
                             3 | 4 => [i16::MIN, i16::MAX][rng.below(2) as usize],
                             _ => (rng.i16() as i32 * i32::from(xr) / 32768) as i16,
                         })
                         .collect();
-                    let maxima = RowMaxima::of(&x, d, rows).unwrap();
+                    if mode == 6 && rows > 0 {
+                        x[(rows - 1) * d + d / 2] = i16::MIN;
+                    }
+                    let maxima = InputMaxima::of(&x, d, rows).unwrap();
+                    for k in 0..d {
+                        let want = (0..rows).map(|r| x[r * d + k].unsigned_abs()).max();
+                        assert_eq!(maxima.inputs()[k], want.unwrap_or(0), "d {d} k {k}");
+                    }
+                    let exact = |i: usize, r: usize| -> i128 {
+                        (0..d)
+                            .map(|k| i128::from(w[i][k]) * i128::from(x[r * d + k]))
+                            .sum()
+                    };
                     let mut sums = vec![7i64; rows + 1];
-                    dot_rows_w16_bounded(&w, &x, maxima.rows(0, rows), &mut sums[..rows]);
+                    dot_rows_w16_bounded(&w[0], &x, &maxima, &mut sums[..rows]);
+                    let mut pairs = vec![[7i64; 2]; rows + 1];
+                    let le: [Vec<u8>; 2] =
+                        [0, 1].map(|i| w[i].iter().flat_map(|v| v.to_le_bytes()).collect());
+                    let mut scratch = vec![0i16; 2 * d];
+                    let rows2 = [&le[0][..], &le[1][..]];
+                    assert!(dot2_rows_w16le_bounded(
+                        rows2,
+                        d,
+                        &x,
+                        &maxima,
+                        &mut pairs[..rows],
+                        &mut scratch
+                    ));
                     for r in 0..rows {
-                        let exact: i128 = (0..d)
-                            .map(|k| i128::from(w[k]) * i128::from(x[r * d + k]))
-                            .sum();
-                        let want = x[r * d..(r + 1) * d]
-                            .iter()
-                            .map(|v| u32::from(v.unsigned_abs()))
-                            .max()
-                            .unwrap_or(0);
-                        assert_eq!(maxima.rows(r, 1), [want], "d {d} r {r}");
-                        assert_eq!(
-                            i128::from(sums[r]),
-                            exact,
-                            "d {d} rows {rows} r {r} mode {mode}"
-                        );
+                        let at = std::format!("d {d} rows {rows} r {r} mode {mode}");
+                        assert_eq!(i128::from(sums[r]), exact(0, r), "{at}");
+                        assert_eq!(i128::from(pairs[r][0]), exact(0, r), "{at}");
+                        assert_eq!(i128::from(pairs[r][1]), exact(1, r), "{at}");
                     }
                     assert_eq!(sums[rows], 7, "d {d}: wrote past the rows");
+                    assert_eq!(pairs[rows], [7; 2], "d {d}: wrote past the rows");
                 }
             }
         }
-        assert!(RowMaxima::of(&[0; 66], 2, ROW_MAXIMA + 1).is_none());
-        assert!(RowMaxima::of(&[0; 4], 0, 2).is_none());
+        assert!(InputMaxima::of(&[0; 4], 0, 2).is_none());
+        assert!(InputMaxima::of(&[0; 2050], INPUT_MAXIMA + 1, 1).is_none());
+        // Rows or scratch shorter than 2 · d: nothing written.
+        let mut pairs = [[7i64; 2]; 2];
+        let x = [1i16; 64];
+        let maxima = InputMaxima::of(&x, 32, 2).unwrap();
+        let mut scratch = [0i16; 64];
+        let (long, short) = ([1u8; 64], [1u8; 63]);
+        assert!(!dot2_rows_w16le_bounded(
+            [&long, &short],
+            32,
+            &x,
+            &maxima,
+            &mut pairs,
+            &mut scratch
+        ));
+        assert!(!dot2_rows_w16le_bounded(
+            [&long, &long],
+            32,
+            &x,
+            &maxima,
+            &mut pairs,
+            &mut scratch[..63]
+        ));
+        assert_eq!(pairs, [[7; 2]; 2]);
     }
 
     /// `requant_block` (AVX2 where it runs) against the scalar formula of

@@ -12,13 +12,13 @@ use crate::format::{Linear, REQUANT_BYTES};
 use crate::layers::{acc_get, acc_set};
 
 use super::{
-    block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w8_i32,
-    dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_bounded, dot_rows_w16_i32, dot_rows_w8,
-    dot_rows_w8_i32, dot_w16, dot_w8, i4_at, i4_row_as_packed_i8, i4_row_bytes, packed_index,
-    pairs_requant_w16, pairs_requant_w8, quad_rows, requant_block, requant_quads, requantize_i32,
-    split_w16, unpack_i4_row, unpack_i8_row, unpack_i8_rows2, w16_bounded, BlockRequant,
-    FastRequant, QuadRequant, RowMaxima, SplitBlock, WideRequant, BOUNDED, I8_CHUNK, MVE,
-    OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
+    block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w16le_bounded,
+    dot2_rows_w8_i32, dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_bounded,
+    dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, i4_at, i4_row_as_packed_i8,
+    i4_row_bytes, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows, requant_block,
+    requant_quads, requantize_i32, split_w16, unpack_i4_row, unpack_i8_row, unpack_i8_rows2,
+    w16_bounded, BlockRequant, FastRequant, InputMaxima, QuadRequant, SplitBlock, WideRequant,
+    BOUNDED, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -211,20 +211,23 @@ fn linear_w8_w16(
     // Declared only now: zeroing them costs as much as a small layer.
     let mut sums = [0i64; SUMS];
     let mut sums32 = [0i32; SUMS];
-    let Some(w) = scratch.get_mut(..d_in) else {
+    if scratch.len() < d_in {
         return;
-    };
+    }
     // The activations' bound for the i16 rows of a target whose i32
     // lanes are exact under it (AVX2), taken once for all outputs; with
     // it, four outputs at a time and their vector requantization.
     let maxima = if BOUNDED && l.bits == 16 && w16_bounded() {
-        RowMaxima::of(x, d_in, rows)
+        InputMaxima::of(x, d_in, rows)
     } else {
         None
     };
     if let (true, Some(b)) = (BOUNDED, &maxima) {
-        o0_single = quad16(l, x, rows, o0, o0_single, end, relu, out, stride, w, b);
+        o0_single = quad16(
+            l, x, rows, o0, o0_single, end, relu, out, stride, scratch, b,
+        );
     }
+    let w = &mut scratch[..d_in];
     for o in o0_single..end {
         if widen(l, o, 0, w) < d_in {
             return;
@@ -246,7 +249,7 @@ fn linear_w8_w16(
             } else {
                 let sums = &mut sums[..m];
                 if let (true, Some(b)) = (BOUNDED, &maxima) {
-                    dot_rows_w16_bounded(w, xs, b.rows(r0, m), sums);
+                    dot_rows_w16_bounded(w, xs, b, sums);
                 } else if l.bits == 16 {
                     dot_rows_w16(w, xs, sums);
                 } else {
@@ -518,16 +521,18 @@ pub(crate) fn quad(
     o
 }
 
-/// The `i16` path of [`linear`] where the rows' maxima are known
-/// ([`w16_bounded`], AVX2): outputs `from, from + 1, …` by [`QUAD`], each
-/// row widened into `w` (`inputs` words) and run against every row of
-/// `x` ([`dot_rows_w16_bounded`], all rows in one pass, at most
-/// [`SUMS`]), then the four outputs of each joint requantized together:
-/// in vector form ([`requant_quads`]) where every sum fits `i32` and the
-/// four requantizers have the fast form, else as [`requant_group`] does.
-/// Returns the first output it did not compute (`end` less the last
-/// `(end − from) mod 4`, or earlier on a short record); the caller does
-/// the rest one row at a time. `o0` is the tile's first output.
+/// The `i16` path of [`linear`] where the inputs' maxima are known
+/// ([`w16_bounded`], AVX2): outputs `from, from + 1, …` by [`QUAD`], two
+/// rows at a time read from the blob (`w`, `2 · inputs` words, decodes them
+/// only where the target reads no blob bytes) and run against every row
+/// of `x` ([`dot2_rows_w16le_bounded`], all rows in one pass, at
+/// most [`SUMS`]), then the four outputs of each joint requantized
+/// together: in vector form ([`requant_quads`]) where every sum fits `i32`
+/// and the four requantizers have the fast form, else as
+/// [`requant_group`] does. Returns the first output it did not compute
+/// (`end` less the last `(end − from) mod 4`, or earlier on a short record
+/// or a `w` of fewer than `2 · inputs` words); the caller does the rest one
+/// row at a time. `o0` is the tile's first output.
 #[allow(clippy::too_many_arguments)]
 fn quad16(
     l: &Linear<'_>,
@@ -540,28 +545,33 @@ fn quad16(
     out: &mut [i16],
     stride: usize,
     w: &mut [i16],
-    maxima: &RowMaxima,
+    maxima: &InputMaxima,
 ) -> usize {
     let d_in = usize::from(l.inputs);
-    if rows > SUMS || d_in == 0 || w.len() < d_in || x.len() < rows * d_in {
+    if rows > SUMS || d_in == 0 || w.len() < 2 * d_in || x.len() < rows * d_in {
         return from;
     }
-    let (xs, mx) = (&x[..rows * d_in], maxima.rows(0, rows));
+    let xs = &x[..rows * d_in];
     let mut s64 = [[0i64; QUAD]; SUMS];
     let mut s32 = [[0i32; QUAD]; SUMS];
-    let mut col = [0i64; SUMS];
+    let mut col = [[0i64; 2]; SUMS];
     let mut o = from;
     while o + QUAD <= end {
         let mut bias = [0i32; QUAD];
         let mut rq = [Requant::IDENTITY; QUAD];
-        for i in 0..QUAD {
-            if widen(l, o + i, 0, w) < d_in {
+        for i in (0..QUAD).step_by(2) {
+            let row = |o: usize| l.weight.get(2 * o * d_in..2 * (o + 1) * d_in);
+            let (Some(r0), Some(r1)) = (row(o + i), row(o + i + 1)) else {
+                return o;
+            };
+            for k in i..i + 2 {
+                (bias[k], rq[k]) = (l.bias(o + k), l.requant(o + k));
+            }
+            if !dot2_rows_w16le_bounded([r0, r1], d_in, xs, maxima, &mut col[..rows], w) {
                 return o;
             }
-            (bias[i], rq[i]) = (l.bias(o + i), l.requant(o + i));
-            dot_rows_w16_bounded(&w[..d_in], xs, mx, &mut col[..rows]);
-            for (g, &v) in s64.iter_mut().zip(&col[..rows]) {
-                g[i] = v;
+            for (g, v) in s64.iter_mut().zip(&col[..rows]) {
+                (g[i], g[i + 1]) = (v[0], v[1]);
             }
         }
         let lanes = Lanes::<QUAD>::new(&rq, relu);

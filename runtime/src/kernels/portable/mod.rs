@@ -812,43 +812,48 @@ pub fn dot_rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) {
     }
 }
 
-/// The largest `|x[r][k]|` of each of the first `rows` rows of `x` (`[rows,
-/// d]`, `rows ≤ [`ROW_MAXIMA`]`; rows missing from `x` count 0): the bound
-/// that [`dot_rows_w16_bounded`] takes. Only [`RowMaxima::of`] makes one,
-/// from the activations themselves.
+/// The largest `|x[r][k]|` over the first `rows` rows of `x` (`[rows, d]`)
+/// for each input `k < d` (`|-32768|` is 32768): the bound that
+/// [`dot_rows_w16_bounded`] and [`dot2_rows_w16_bounded`] take, valid for
+/// any of these rows. Only [`InputMaxima::of`] makes one, from the
+/// activations themselves. It holds [`INPUT_MAXIMA`] inputs on the
+/// targets with bounded kernels ([`BOUNDED`]), none elsewhere (whose
+/// layers never make one), so that it costs their stacks nothing.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct RowMaxima {
-    max: [u32; ROW_MAXIMA],
+pub(crate) struct InputMaxima {
+    max: [u16; INPUT_MAXIMA],
+    d: usize,
 }
 
-/// Rows a [`RowMaxima`] holds.
-pub(crate) const ROW_MAXIMA: usize = 32;
+/// Inputs an [`InputMaxima`] holds: 1024 (the widest row of the bounded
+/// kernels) where [`BOUNDED`], else 0.
+pub(crate) const INPUT_MAXIMA: usize = if BOUNDED { 1024 } else { 0 };
 
-impl RowMaxima {
-    /// The maxima of `x` (`[rows, d]`), or `None` for more than
-    /// [`ROW_MAXIMA`] rows or `d = 0`.
+impl InputMaxima {
+    /// The maxima of `x` (`[rows, d]`; rows missing from `x` count 0), or
+    /// `None` for `d = 0` or more than [`INPUT_MAXIMA`] inputs.
     #[inline]
     pub(crate) fn of(x: &[i16], d: usize, rows: usize) -> Option<Self> {
-        if d == 0 || rows > ROW_MAXIMA {
+        if d == 0 || d > INPUT_MAXIMA {
             return None;
         }
-        let mut max = [0u32; ROW_MAXIMA];
-        for (m, xr) in max.iter_mut().zip(x.chunks_exact(d)).take(rows) {
-            // The largest and the smallest value (i16 max and min, which
-            // vectorise on every target), then the larger magnitude.
-            let (hi, lo) = xr
-                .iter()
-                .fold((0i16, 0i16), |(h, l), &v| (h.max(v), l.min(v)));
-            *m = u32::from(hi.unsigned_abs()).max(u32::from(lo.unsigned_abs()));
+        let mut max = [0u16; INPUT_MAXIMA];
+        if Fast::input_maxima(x, rows, &mut max[..d]) {
+            return Some(Self { max, d });
         }
-        Some(Self { max })
+        for xr in x.chunks_exact(d).take(rows) {
+            // |v| as u16 (32768 for -32768); this vectorises.
+            for (m, &v) in max.iter_mut().zip(xr) {
+                *m = (*m).max(v.unsigned_abs());
+            }
+        }
+        Some(Self { max, d })
     }
 
-    /// The maxima of rows `r0 .. r0 + n` (those that exist).
+    /// The `d` maxima, input by input.
     #[inline]
-    pub(crate) fn rows(&self, r0: usize, n: usize) -> &[u32] {
-        let end = r0.saturating_add(n).min(ROW_MAXIMA);
-        self.max.get(r0.min(end)..end).unwrap_or(&[])
+    pub(crate) fn inputs(&self) -> &[u16] {
+        self.max.get(..self.d).unwrap_or(&[])
     }
 }
 
@@ -860,23 +865,68 @@ pub(crate) fn w16_bounded() -> bool {
     BOUNDED && Fast::w16_bounded()
 }
 
-/// [`dot_rows_w16`] given `xmax[r] ≥ |x[r][k]|` for every `k` (the
-/// [`RowMaxima`] of these rows; with fewer maxima than rows the fast path
-/// declines): the same exact `i64` sums. A 32-bit lane of a 16-wide
-/// `VPMADDWD` accumulates the products of the inputs `k ≡ 2l, 2l + 1
-/// (mod 16)`; over a run of inputs where each lane's `Σ |w[k]|` times
-/// `X = maxᵣ xmax[r]` is below `2³¹`, every partial sum of every lane
-/// (and each `VPMADDWD` result, two terms of one lane) is exact in `i32`,
-/// so one `i16 × i16` multiply-add per pair of inputs suffices (AVX2; the
-/// split of [`dot_rows_w16`] takes two), the lanes widened to `i64` at the
-/// end of each run. Where a single pair breaks the bound, or without a
-/// kernel, this is [`dot_rows_w16`].
+/// [`dot_rows_w16`] given the [`InputMaxima`] of these rows of `x` (or of
+/// more rows: any bound `xmax[k] ≥ |x[r][k]|` holds; with fewer maxima than
+/// inputs the fast path declines): the same exact `i64` sums. A 32-bit
+/// lane of a 16-wide `VPMADDWD` accumulates the products of the inputs `k
+/// ≡ 2l, 2l + 1 (mod 16)`; over a run of inputs where each lane's `Σ
+/// |w[k]| · xmax[k]` is below `2³¹`, every partial sum of every lane (and
+/// each `VPMADDWD` result, two terms of one lane) is exact in `i32`, so one
+/// `i16 × i16` multiply-add per pair of inputs suffices (AVX2; the split
+/// of [`dot_rows_w16`] takes two), the lanes added into `i64` at the end of
+/// each run. Where a single pair breaks the bound, or without a kernel,
+/// this is [`dot_rows_w16`].
 #[inline]
-pub(crate) fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) {
-    if Fast::dot_rows_w16_bounded(w, x, xmax, sums) {
+pub(crate) fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &InputMaxima, sums: &mut [i64]) {
+    if Fast::dot_rows_w16_bounded(w, x, xmax.inputs(), sums) {
         return;
     }
     dot_rows_w16(w, x, sums);
+}
+
+/// [`dot_rows_w16_bounded`] of two weight rows at once, each `d`
+/// little-endian `i16` words (`2 · d` bytes: a `bits = 16` layer's rows as
+/// the blob stores them): `sums[r] = [Σₖ w[0][k] · x[r][k], Σₖ w[1][k] ·
+/// x[r][k]]` for `r < min(x.len() / d, sums.len())`, exact, as
+/// [`dot_rows_w16`] of each row. AVX2 reads the rows in place and shares
+/// each activation load between them; elsewhere they are decoded into
+/// `scratch` (`2 · d` words). Returns `false`, having written nothing,
+/// where a row holds fewer than `2 · d` bytes or `scratch` fewer than `2 ·
+/// d` words.
+#[inline]
+pub(crate) fn dot2_rows_w16le_bounded(
+    w: [&[u8]; 2],
+    d: usize,
+    x: &[i16],
+    xmax: &InputMaxima,
+    sums: &mut [[i64; 2]],
+    scratch: &mut [i16],
+) -> bool {
+    if w.iter().any(|r| r.len() < 2 * d) || scratch.len() < 2 * d {
+        return false;
+    }
+    if Fast::dot2_rows_w16le_bounded(w, d, x, xmax.inputs(), sums) {
+        return true;
+    }
+    let (w0, rest) = scratch.split_at_mut(d);
+    let w1 = &mut rest[..d];
+    decode_i16_row(&w[0][..2 * d], w0);
+    decode_i16_row(&w[1][..2 * d], w1);
+    let mut col = [0i64; 32];
+    let m = (x.len() / d.max(1)).min(sums.len());
+    let mut r = 0;
+    while r < m {
+        let n = (m - r).min(col.len());
+        let xs = x.get(r * d..(r + n) * d).unwrap_or(&[]);
+        for (i, wi) in [&*w0, &*w1].into_iter().enumerate() {
+            dot_rows_w16_bounded(wi, xs, xmax, &mut col[..n]);
+            for (s, &v) in sums[r..r + n].iter_mut().zip(&col) {
+                s[i] = v;
+            }
+        }
+        r += n;
+    }
+    true
 }
 
 /// [`dot_rows_w16`] as `i32`, where the build has a kernel for it (MVE on

@@ -33,18 +33,20 @@
 #![allow(unsafe_code)]
 
 use core::arch::x86_64::{
-    __m128i, __m256i, _mm256_abs_epi16, _mm256_abs_epi32, _mm256_add_epi32, _mm256_add_epi64,
-    _mm256_and_si256, _mm256_andnot_si256, _mm256_blend_epi32, _mm256_blendv_epi8,
-    _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cmpeq_epi64, _mm256_cmpgt_epi32,
-    _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64, _mm256_cvtepi8_epi16, _mm256_extracti128_si256,
-    _mm256_hadd_epi32, _mm256_i32gather_epi32, _mm256_loadu_si256, _mm256_madd_epi16,
-    _mm256_max_epi32, _mm256_min_epi32, _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32,
-    _mm256_mullo_epi32, _mm256_permutevar8x32_epi32, _mm256_set1_epi32, _mm256_setr_epi32,
+    __m128i, __m256i, _mm256_abs_epi16, _mm256_abs_epi32, _mm256_add_epi16, _mm256_add_epi32,
+    _mm256_add_epi64, _mm256_adds_epu16, _mm256_and_si256, _mm256_andnot_si256, _mm256_blend_epi32,
+    _mm256_blendv_epi8, _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cmpeq_epi64,
+    _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64, _mm256_cvtepi8_epi16,
+    _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_i32gather_epi32, _mm256_loadu_si256,
+    _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16, _mm256_min_epi32, _mm256_movemask_epi8,
+    _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16, _mm256_mullo_epi32,
+    _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setr_epi32,
     _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi32, _mm256_slli_epi64,
     _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
-    _mm256_storeu_si256, _mm256_sub_epi32, _mm256_xor_si256, _mm_add_epi32, _mm_adds_epi16,
-    _mm_cvtsi32_si128, _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32, _mm_setr_epi8,
-    _mm_setzero_si128, _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
+    _mm256_storeu_si256, _mm256_sub_epi32, _mm256_unpackhi_epi64, _mm256_unpacklo_epi64,
+    _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64, _mm_adds_epi16, _mm_cvtsi32_si128,
+    _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32, _mm_setr_epi8, _mm_setzero_si128,
+    _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
 };
 
 use super::cpu::Avx2;
@@ -293,54 +295,164 @@ fn rows_w16(w: &[i16], x: &[i16], sums: &mut [i64]) -> bool {
     true
 }
 
-/// Joints per pass of [`rows_w16_bounded`]: five `i32` and five `i64`
-/// accumulators, the weight vector and one activation vector.
+/// Joints per pass of [`rows_w16_bounded`]: with two weight rows, ten
+/// `i32` accumulators, the two weight vectors, one activation vector and
+/// one product (the shape of [`dot4_packed_rows`]' passes).
 const W16B_JOINTS: usize = 5;
 
 /// Runs of [`rows_w16_bounded`] at most (one per 16-word block of a row
-/// of up to 1024 inputs).
+/// of up to 1024 inputs, [`super::super::portable::INPUT_MAXIMA`]).
 const W16B_RUNS: usize = 64;
+
+/// Bound on a lane's `Σ (⌊|w[k]| · xmax[k] / 2¹⁶⌋ + 1)` over a run of
+/// [`w16_runs`]: the lane's `Σ |w[k] · x[r][k]|` is then below `2¹⁶ ·
+/// 32767 < 2³¹`.
+const W16B_LANE_LIMIT: i32 = 32767;
 
 /// [`super::super::portable::dot_rows_w16_bounded`]: one `VPMADDWD` per
 /// 16 inputs and joint (the split form of [`dot_rows_w16`] needs two).
-/// With `X` the largest of `xmax` (each `≥ |x[r][k]|`), the row's whole
-/// 16-word blocks are cut into runs ([`w16_runs`]) over which every
-/// lane's `Σ |w|` is at most `t = ⌊(2³¹ − 1) / X⌋`: every partial sum of
-/// a lane within a run, and each `VPMADDWD` result (two terms of one
-/// lane), is then at most `t · X < 2³¹` in magnitude, exact in `i32`; at
-/// the end of each run the lanes are widened and added into `i64` lanes,
-/// summed at the end. The last `d mod 16` inputs are added in scalar
-/// `i64`. Returns `false`, having written nothing, for `d < 16` or more
-/// than [`W16B_RUNS`] blocks, for fewer maxima than joints, or where one
-/// block alone breaks the bound (the caller then takes [`dot_rows_w16`]).
+/// With `xmax[k] ≥ |x[r][k]|` for every row `r` (the inputs' maxima over
+/// the rows), the row's whole 16-word blocks are cut into runs
+/// ([`w16_runs`]) over which every 32-bit lane's `Σ |w[k]| · xmax[k]` is
+/// below `2³¹`: every partial sum of a lane within a run, and each
+/// `VPMADDWD` result (two terms of one lane), is then exact in `i32`; at
+/// the end of each run the lanes are added into the `i64` sums (on
+/// `cmu25-paper` almost every row is one run). The last `d mod 16` inputs
+/// are added in scalar `i64`. Returns `false`, having written nothing,
+/// for `d < 16`, more than [`W16B_RUNS`] blocks or fewer maxima than
+/// inputs, or where one block alone breaks the bound (the caller then
+/// takes [`dot_rows_w16`]).
 #[inline]
 pub(super) fn dot_rows_w16_bounded(
     _: Avx2,
     w: &[i16],
     x: &[i16],
-    xmax: &[u32],
+    xmax: &[u16],
     sums: &mut [i64],
 ) -> bool {
+    // SAFETY: the bytes of `w` (`2 · w.len()` of them, inside its
+    // allocation; `u8` has no alignment or validity requirement), which on
+    // x86-64 (little-endian) are the weights' little-endian encoding.
+    let bytes = unsafe { core::slice::from_raw_parts(w.as_ptr().cast::<u8>(), 2 * w.len()) };
+    let (d, m) = (w.len(), sums.len());
+    let mut pairs = [[0i64; 2]; W16B_OUT];
+    let mut r = 0;
+    while r < m {
+        let n = (m - r).min(W16B_OUT);
+        let Some(xs) = x.get(r * d..) else {
+            return false;
+        };
+        // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+        if !unsafe { rows_w16_bounded::<1>([bytes], d, xs, xmax, &mut pairs[..n]) } {
+            return false;
+        }
+        for (s, p) in sums[r..r + n].iter_mut().zip(&pairs) {
+            *s = p[0];
+        }
+        r += n;
+    }
+    true
+}
+
+/// [`super::super::portable::InputMaxima::of`]: `max[k] = maxᵣ |x[r][k]|`
+/// (`|-32768|` = 32768, as `u16`) over the first `rows` rows of `x` (`[rows,
+/// d]`, rows missing from `x` count 0) for `k < d = max.len()`, 16 inputs
+/// per `VPABSW` + `VPMAXUW`. Returns `false`, having written nothing, for
+/// `d = 0`.
+#[inline]
+pub(super) fn input_maxima(_: Avx2, x: &[i16], rows: usize, max: &mut [u16]) -> bool {
     // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
-    unsafe { rows_w16_bounded(w, x, xmax, sums) }
+    unsafe { input_maxima_avx2(x, rows, max) }
 }
 
 #[target_feature(enable = "avx2")]
-fn rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> bool {
-    let d = w.len();
-    if d < LANES16 || d / LANES16 > W16B_RUNS {
+fn input_maxima_avx2(x: &[i16], rows: usize, max: &mut [u16]) -> bool {
+    let d = max.len();
+    if d == 0 {
+        return false;
+    }
+    max.iter_mut().for_each(|m| *m = 0);
+    let whole = d / LANES16 * LANES16;
+    for xr in x.chunks_exact(d).take(rows) {
+        let mut k = 0;
+        while k < whole {
+            // SAFETY: `k + 16 ≤ whole ≤ d`: 16 words of `xr` and of `max`
+            // (`d` words each).
+            unsafe {
+                let v = _mm256_abs_epi16(_mm256_loadu_si256(xr.as_ptr().add(k).cast::<__m256i>()));
+                let m = max.as_mut_ptr().add(k).cast::<__m256i>();
+                _mm256_storeu_si256(m, _mm256_max_epu16(_mm256_loadu_si256(m), v));
+            }
+            k += LANES16;
+        }
+        for (m, &v) in max[whole..].iter_mut().zip(&xr[whole..]) {
+            *m = (*m).max(v.unsigned_abs());
+        }
+    }
+    true
+}
+
+/// Rows of sums per call of [`rows_w16_bounded`] from
+/// [`dot_rows_w16_bounded`].
+const W16B_OUT: usize = 32;
+
+/// [`super::super::portable::dot2_rows_w16le_bounded`]: [`dot_rows_w16_bounded`]
+/// for two weight rows at once, each `d` little-endian `i16` words (`2 · d`
+/// bytes, read straight from the blob): `sums[r] = [Σₖ w[0][k] · x[r][k],
+/// Σₖ w[1][k] · x[r][k]]`, the runs cut where either row's lane reaches
+/// the bound: per 16 inputs two weight and five activation loads for ten
+/// `VPMADDWD`s. Returns `false`, having written nothing, where
+/// [`dot_rows_w16_bounded`] would for either row, or a row has fewer
+/// than `2 · d` bytes.
+#[inline]
+pub(super) fn dot2_rows_w16le_bounded(
+    _: Avx2,
+    w: [&[u8]; 2],
+    d: usize,
+    x: &[i16],
+    xmax: &[u16],
+    sums: &mut [[i64; 2]],
+) -> bool {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { rows_w16_bounded::<2>(w, d, x, xmax, sums) }
+}
+
+/// 16 little-endian `i16` words at word `k` of the byte row `w`.
+///
+/// # Safety
+/// `2 · (k + 16) ≤ w.len()`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn load_w16(w: &[u8], k: usize) -> __m256i {
+    // SAFETY: the caller's contract; `loadu` needs no alignment.
+    unsafe { _mm256_loadu_si256(w.as_ptr().add(2 * k).cast::<__m256i>()) }
+}
+
+#[target_feature(enable = "avx2")]
+fn rows_w16_bounded<const NR: usize>(
+    w: [&[u8]; NR],
+    d: usize,
+    x: &[i16],
+    xmax: &[u16],
+    sums: &mut [[i64; 2]],
+) -> bool {
+    if NR == 0
+        || NR > 2
+        || d < LANES16
+        || d / LANES16 > W16B_RUNS
+        || w.iter().any(|r| r.len() < 2 * d)
+        || xmax.len() < d
+    {
         return false;
     }
     let m = (x.len() / d).min(sums.len());
-    let (Some(x), Some(sums), Some(xmax)) = (x.get(..m * d), sums.get_mut(..m), xmax.get(..m))
-    else {
+    let (Some(x), Some(sums)) = (x.get(..m * d), sums.get_mut(..m)) else {
         return false;
     };
     let whole = d / LANES16 * LANES16;
-    let wb = &w[..whole];
-    let top = xmax.iter().fold(1u32, |a, &v| a.max(v));
+    let wb: [&[u8]; NR] = core::array::from_fn(|i| &w[i][..2 * whole]);
     let mut ends = [0usize; W16B_RUNS];
-    let Some(n) = w16_runs(wb, i32::MAX as u32 / top, &mut ends) else {
+    let Some(n) = w16_runs(wb, &xmax[..whole], &mut ends) else {
         return false;
     };
     let ends = &ends[..n];
@@ -350,80 +462,149 @@ fn rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> boo
         let xs = &x[r * d..(r + nj) * d];
         let out = &mut sums[r..r + nj];
         match nj {
-            5 => w16b_pass::<5>(wb, ends, xs, d, out),
-            4 => w16b_pass::<4>(wb, ends, xs, d, out),
-            3 => w16b_pass::<3>(wb, ends, xs, d, out),
-            2 => w16b_pass::<2>(wb, ends, xs, d, out),
-            _ => w16b_pass::<1>(wb, ends, xs, d, out),
+            5 => w16b_pass::<NR, 5>(wb, ends, xs, d, out),
+            4 => w16b_pass::<NR, 4>(wb, ends, xs, d, out),
+            3 => w16b_pass::<NR, 3>(wb, ends, xs, d, out),
+            2 => w16b_pass::<NR, 2>(wb, ends, xs, d, out),
+            _ => w16b_pass::<NR, 1>(wb, ends, xs, d, out),
         }
         r += nj;
     }
     if whole < d {
         for (s, xr) in sums.iter_mut().zip(x.chunks_exact(d)) {
-            for (&a, &b) in w[whole..].iter().zip(&xr[whole..]) {
-                *s = s.wrapping_add(i64::from(i32::from(a) * i32::from(b)));
+            for (i, wr) in w.iter().enumerate() {
+                let (tail, _) = wr[2 * whole..2 * d].as_chunks::<2>();
+                for (p, &b) in tail.iter().zip(&xr[whole..]) {
+                    let a = i16::from_le_bytes(*p);
+                    s[i] = s[i].wrapping_add(i64::from(i32::from(a) * i32::from(b)));
+                }
             }
         }
     }
     true
 }
 
-/// The runs of [`rows_w16_bounded`]: the 16-word blocks of `w` (at most
-/// [`W16B_RUNS`]) cut greedily so that over each run every lane's `Σ |w|`
-/// (per 16 words one `VPABSW`, read unsigned so that `|-32768|` is
-/// 32768, and the two halves of each 32-bit lane added: at most `2¹⁶`
-/// per block, `2²²` per row) is at most `t`. Writes the end (in
-/// words) of each run into `ends` and returns their number, or `None`
-/// where one block alone exceeds `t`.
+/// `⌊|w[k]| · xmax[k] / 2¹⁶⌋ + 1` for the 16 words of block `b` of the
+/// byte row `w` (`|w|` by `VPABSW` read unsigned, so that `|-32768|` is
+/// 32768; the high halves by `VPMULHUW`, at most `2¹⁴`, plus one):
+/// positive `i16` words.
+///
+/// # Safety
+/// `2 · 16 · (b + 1) ≤ w.len()`.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn w16_runs(w: &[i16], t: u32, ends: &mut [usize; W16B_RUNS]) -> Option<usize> {
-    let blocks = w.len() / LANES16;
+unsafe fn w16_units(w: &[u8], b: usize, xm: __m256i) -> __m256i {
+    // SAFETY: the caller's contract.
+    let v = unsafe { load_w16(w, LANES16 * b) };
+    _mm256_add_epi16(
+        _mm256_mulhi_epu16(_mm256_abs_epi16(v), xm),
+        _mm256_set1_epi16(1),
+    )
+}
+
+/// The runs of [`rows_w16_bounded`]: the 16-word blocks of the byte rows
+/// `w` (at most [`W16B_RUNS`]) cut greedily so that over each run every
+/// lane's `Σ (⌊|w[k]| · xmax[k] / 2¹⁶⌋ + 1)` ([`w16_units`], the two
+/// terms of a lane by `VPMADDWD` against ones) is at most
+/// [`W16B_LANE_LIMIT`] in every row. Since `|w[k] · x[r][k]| ≤ |w[k]| ·
+/// xmax[k] < 2¹⁶ · (⌊|w[k]| · xmax[k] / 2¹⁶⌋ + 1)`, every partial sum of a
+/// lane over a run is below `2¹⁶ · 32767 < 2³¹`. The whole row is tried as
+/// one run first. Writes the end (in words) of each run into `ends` and
+/// returns their number, or `None` where one block alone exceeds the
+/// bound (two products of `2¹⁵ · 2¹⁵` in one lane).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn w16_runs<const NR: usize>(
+    w: [&[u8]; NR],
+    xmax: &[u16],
+    ends: &mut [usize; W16B_RUNS],
+) -> Option<usize> {
+    let len = w
+        .iter()
+        .map(|r| r.len() / 2)
+        .min()
+        .unwrap_or(0)
+        .min(xmax.len());
+    let blocks = len / LANES16;
     if blocks > W16B_RUNS {
         return None;
     }
-    // Lane values are below 2²³ and t below 2³¹: signed compares are
-    // the unsigned ones.
-    let limit = _mm256_set1_epi32(t as i32);
-    let low = _mm256_set1_epi32(0xFFFF);
+    let limit = _mm256_set1_epi32(W16B_LANE_LIMIT);
+    let ones = _mm256_set1_epi16(1);
     let over = |v: __m256i| _mm256_movemask_epi8(_mm256_cmpgt_epi32(v, limit)) != 0;
-    let mut n = 0;
-    let mut run = _mm256_setzero_si256();
+    // The whole row as one run first (almost every row on the shipped
+    // models): the words' units added with unsigned saturation (a
+    // saturated word, 65535, fails the test), then each lane's two words.
+    let mut whole = [_mm256_setzero_si256(); NR];
     for b in 0..blocks {
-        // SAFETY: `16 · b + 16 ≤ w.len()`: 16 words of `w`.
-        let v = unsafe { _mm256_loadu_si256(w.as_ptr().add(LANES16 * b).cast::<__m256i>()) };
-        let a = _mm256_abs_epi16(v);
-        let pair = _mm256_add_epi32(_mm256_and_si256(a, low), _mm256_srli_epi32::<16>(a));
-        if over(pair) {
-            return None;
+        // SAFETY: `16 · b + 16 ≤ len`: 16 words of `xmax` and of each row.
+        unsafe {
+            let xm = _mm256_loadu_si256(xmax.as_ptr().add(LANES16 * b).cast::<__m256i>());
+            for (t, r) in whole.iter_mut().zip(&w) {
+                *t = _mm256_adds_epu16(*t, w16_units(r, b, xm));
+            }
         }
-        let next = _mm256_add_epi32(run, pair);
-        if over(next) {
+    }
+    let low = _mm256_set1_epi32(0xFFFF);
+    let lanes = |t: __m256i| _mm256_add_epi32(_mm256_and_si256(t, low), _mm256_srli_epi32::<16>(t));
+    if !whole.iter().any(|&t| over(lanes(t))) {
+        *ends.first_mut()? = LANES16 * blocks;
+        return Some(1);
+    }
+    let mut n = 0;
+    let mut run = [_mm256_setzero_si256(); NR];
+    for b in 0..blocks {
+        let mut pair = [_mm256_setzero_si256(); NR];
+        let mut cut = false;
+        for (i, p) in pair.iter_mut().enumerate() {
+            // SAFETY: `16 · b + 16 ≤ len`: 16 words of `xmax` and of each
+            // row. The pair sums are at most 2¹⁵ + 2.
+            *p = unsafe {
+                let xm = _mm256_loadu_si256(xmax.as_ptr().add(LANES16 * b).cast::<__m256i>());
+                _mm256_madd_epi16(w16_units(w[i], b, xm), ones)
+            };
+            if over(*p) {
+                return None;
+            }
+            cut |= over(_mm256_add_epi32(run[i], *p));
+        }
+        if cut {
             *ends.get_mut(n)? = LANES16 * b;
             n += 1;
             run = pair;
         } else {
-            run = next;
+            for (r, p) in run.iter_mut().zip(&pair) {
+                *r = _mm256_add_epi32(*r, *p);
+            }
         }
     }
     *ends.get_mut(n)? = LANES16 * blocks;
     Some(n + 1)
 }
 
-/// The whole 16-word blocks `w` (`kc` words) against inputs `0 .. kc` of
-/// each of the `NJ ≤ 5` rows of `xs` (`NJ · d` words, `kc ≤ d`), `i32`
-/// lanes per run (`ends`: the runs' ends, increasing, the last `kc`),
-/// widened into `i64` lanes after each: the sums (exact under the
-/// caller's bound) into `out` (`NJ` words), or zeros if the shapes
-/// disagree.
+/// The whole 16-word blocks of the `NR ≤ 2` byte rows `w` (`kc` words,
+/// `2 · kc` bytes each) against inputs `0 .. kc` of each of the `NJ ≤ 5`
+/// rows of `xs` (`NJ · d` words, `kc ≤ d`), `i32` lanes per run (`ends`:
+/// the runs' ends, increasing, the last `kc`), added into `i64` after
+/// each: the sums (exact under the caller's bound) into `out[j][i]` (`NJ`
+/// pairs; `out[j][1]` is 0 for one row), or zeros if the shapes disagree.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn w16b_pass<const NJ: usize>(w: &[i16], ends: &[usize], xs: &[i16], d: usize, out: &mut [i64]) {
-    let kc = w.len();
-    out.iter_mut().for_each(|v| *v = 0);
-    if NJ > W16B_JOINTS
+fn w16b_pass<const NR: usize, const NJ: usize>(
+    w: [&[u8]; NR],
+    ends: &[usize],
+    xs: &[i16],
+    d: usize,
+    out: &mut [[i64; 2]],
+) {
+    let kc = w[0].len() / 2;
+    out.iter_mut().for_each(|v| *v = [0; 2]);
+    if NR > 2
+        || NJ > W16B_JOINTS
+        || out.len() != NJ
         || !kc.is_multiple_of(LANES16)
         || kc > d
+        || w.iter().any(|r| r.len() != 2 * kc)
         || xs.len() != NJ * d
         || ends.last() != Some(&kc)
         || ends.iter().any(|e| !e.is_multiple_of(LANES16))
@@ -431,37 +612,52 @@ fn w16b_pass<const NJ: usize>(w: &[i16], ends: &[usize], xs: &[i16], d: usize, o
         return;
     }
     let xp = xs.as_ptr();
-    let mut wide = [_mm256_setzero_si256(); NJ];
     let mut k = 0;
     for &end in ends {
-        let mut acc = [_mm256_setzero_si256(); NJ];
+        let mut acc = [[_mm256_setzero_si256(); NR]; NJ];
         while k < end {
             // SAFETY: `k + 16 ≤ end ≤ kc` (the ends are multiples of 16,
-            // the last `kc`): 16 words inside `w`; for `j < NJ`, `j · d +
-            // k + 16 ≤ j · d + d`: inside row `j` of `xs` (`NJ · d` words).
+            // the last `kc`): 16 words inside each row of `w` (`2 · kc`
+            // bytes); for `j < NJ`, `j · d + k + 16 ≤ j · d + d`: inside
+            // row `j` of `xs` (`NJ · d` words).
             unsafe {
-                let wv = _mm256_loadu_si256(w.as_ptr().add(k).cast::<__m256i>());
-                for (j, a) in acc.iter_mut().enumerate() {
+                let wv: [__m256i; NR] = core::array::from_fn(|i| load_w16(w[i], k));
+                for (j, aj) in acc.iter_mut().enumerate() {
                     let xv = _mm256_loadu_si256(xp.add(j * d + k).cast::<__m256i>());
-                    *a = _mm256_add_epi32(*a, _mm256_madd_epi16(wv, xv));
+                    for (a, wi) in aj.iter_mut().zip(&wv) {
+                        *a = _mm256_add_epi32(*a, _mm256_madd_epi16(*wi, xv));
+                    }
                 }
             }
             k += LANES16;
         }
-        for (s, a) in wide.iter_mut().zip(&acc) {
-            let t = _mm256_add_epi64(
-                _mm256_cvtepi32_epi64(_mm256_castsi256_si128(*a)),
-                _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(*a)),
-            );
-            *s = _mm256_add_epi64(*s, t);
+        for (o, aj) in out.iter_mut().zip(&acc) {
+            let s = reduce2_i64(aj[0], aj.get(1).copied().unwrap_or(_mm256_setzero_si256()));
+            o[0] = o[0].wrapping_add(s[0]);
+            o[1] = o[1].wrapping_add(s[1]);
         }
     }
-    for (o, s) in out.iter_mut().zip(&wide) {
-        let mut lanes = [0i64; 4];
-        // SAFETY: 32 bytes into the 4-element `i64` array.
-        unsafe { _mm256_storeu_si256(lanes.as_mut_ptr().cast::<__m256i>(), *s) };
-        *o = lanes.iter().fold(0i64, |s, &v| s.wrapping_add(v));
-    }
+}
+
+/// The sums of the eight `i32` lanes of `a` and of `b`, each in `i64`
+/// (exact): both widened, the pairs of `i64` lanes interleaved and added,
+/// then the two 128-bit halves.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn reduce2_i64(a: __m256i, b: __m256i) -> [i64; 2] {
+    let wide = |v: __m256i| {
+        _mm256_add_epi64(
+            _mm256_cvtepi32_epi64(_mm256_castsi256_si128(v)),
+            _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(v)),
+        )
+    };
+    let (a, b) = (wide(a), wide(b));
+    let t = _mm256_add_epi64(_mm256_unpacklo_epi64(a, b), _mm256_unpackhi_epi64(a, b));
+    let s = _mm_add_epi64(_mm256_castsi256_si128(t), _mm256_extracti128_si256::<1>(t));
+    let mut out = [0i64; 2];
+    // SAFETY: 16 bytes into the 16-byte array `out`.
+    unsafe { _mm_storeu_si128(out.as_mut_ptr().cast::<__m128i>(), s) };
+    out
 }
 
 /// One chunk (`hi`, `lo`: `kc` words, a multiple of 16) against inputs

@@ -57,8 +57,22 @@ impl FastPaths for X86 {
         cpu::avx2().is_some()
     }
     #[inline]
-    fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u32], sums: &mut [i64]) -> bool {
+    fn dot_rows_w16_bounded(w: &[i16], x: &[i16], xmax: &[u16], sums: &mut [i64]) -> bool {
         cpu::avx2().is_some_and(|t| avx2::dot_rows_w16_bounded(t, w, x, xmax, sums))
+    }
+    #[inline]
+    fn input_maxima(x: &[i16], rows: usize, max: &mut [u16]) -> bool {
+        cpu::avx2().is_some_and(|t| avx2::input_maxima(t, x, rows, max))
+    }
+    #[inline]
+    fn dot2_rows_w16le_bounded(
+        w: [&[u8]; 2],
+        d: usize,
+        x: &[i16],
+        xmax: &[u16],
+        sums: &mut [[i64; 2]],
+    ) -> bool {
+        cpu::avx2().is_some_and(|t| avx2::dot2_rows_w16le_bounded(t, w, d, x, xmax, sums))
     }
     #[inline]
     fn requant_quads(
