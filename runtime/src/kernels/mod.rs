@@ -471,6 +471,11 @@ trait FastPaths {
     ) -> bool {
         false
     }
+    /// All of [`portable::dot_rows_w16le_short`], or `false`.
+    #[inline]
+    fn dot_rows_w16le_short(w: &[u8], d: usize, x: &[i16], sums: &mut [i64]) -> bool {
+        false
+    }
     /// All of [`portable::dot_rows_w16_i32`] (every sum fits `i32`), or
     /// `false`.
     #[inline]
@@ -497,6 +502,17 @@ trait FastPaths {
     #[inline]
     fn requant_block(sums: &[i64; OUT_BLOCK], q: &portable::BlockRequant, out: &mut [i16]) -> bool {
         false
+    }
+    /// Rows of [`portable::tail_rows_requant`] done (a bit mask), or 0.
+    #[inline]
+    fn tail_rows_requant(
+        t: &portable::TailRows<'_>,
+        q: &portable::BlockRequant,
+        out: &mut [i16],
+        stride: usize,
+        col: usize,
+    ) -> u32 {
+        0
     }
     /// Whether output-blocked `i16` layers run through
     /// [`portable::SplitBlock`] now.
@@ -1076,6 +1092,230 @@ mod tests {
             assert_eq!(out[OUT_BLOCK], 7);
             assert!(!requant_block(&sums, &q, &mut out[..OUT_BLOCK - 1]));
         }
+    }
+
+    /// `requant_quads` (AVX2 where it runs) against the scalar formula of
+    /// [`QuadRequant`]: every joint count up to 9 (odd ones end with a
+    /// single joint), biased sums that wrap `i32` (the kernel must stop
+    /// there), and an `out` too short for the last joint.
+    #[test]
+    fn requant_quads_vs_scalar() {
+        let mut rng = Rng(31);
+        for case in 0..3000 {
+            let q = QuadRequant {
+                bias: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(32)),
+                mult: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(8)),
+                half: [0; QUAD],
+                hs: core::array::from_fn(|_| rng.below(31) as u32),
+                lo: if case % 2 == 0 { 0 } else { i16::MIN },
+            };
+            let q = QuadRequant {
+                half: core::array::from_fn(|i| 1i64 << (31 + q.hs[i])),
+                ..q
+            };
+            let n = rng.below(10) as usize;
+            let wide = case % 4 == 0;
+            let sums: Vec<[i32; QUAD]> = (0..n)
+                .map(|_| {
+                    core::array::from_fn(|_| {
+                        (rng.next() as i32) >> if wide { 0 } else { 2 + rng.below(30) }
+                    })
+                })
+                .collect();
+            let (start, stride) = (1usize, 6usize);
+            let short = case % 7 == 0;
+            let len = (start + n * stride).saturating_sub(if short { 3 } else { 0 });
+            let mut out = vec![7i16; len];
+            let done = requant_quads(&sums, &q, &mut out, start, stride);
+            // Joints up to the first that wraps or does not fit.
+            let ok = |r: usize| {
+                start + r * stride + QUAD <= len
+                    && (0..QUAD).all(|i| {
+                        let v = i64::from(sums[r][i]) + i64::from(q.bias[i]);
+                        v == i64::from(v as i32)
+                    })
+            };
+            let want_done = (0..n).take_while(|&r| ok(r)).count();
+            if block_requant() {
+                // Pairs stop at their first joint, so at most one less.
+                assert!(
+                    done == want_done || done + 1 == want_done && done.is_multiple_of(2),
+                    "case {case}: {done} of {want_done}"
+                );
+            } else {
+                assert_eq!(done, 0);
+            }
+            for (r, sr) in sums.iter().enumerate() {
+                for (i, &s) in sr.iter().enumerate() {
+                    let at = start + r * stride + i;
+                    if at >= len {
+                        continue;
+                    }
+                    if r >= done {
+                        assert_eq!(out[at], 7, "case {case}: wrote joint {r}");
+                        continue;
+                    }
+                    let v = i64::from(s) + i64::from(q.bias[i]);
+                    let y = ((v * i64::from(q.mult[i]) + q.half[i]) >> 32) as i32 >> q.hs[i];
+                    assert_eq!(
+                        out[at],
+                        y.max(i32::from(q.lo)).min(32767) as i16,
+                        "case {case} r {r} i {i}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// `dot_rows_w16le_short` (AVX2 where it runs) against the exact sums:
+    /// widths it takes (16 to 64) and refuses, extreme activations, a
+    /// weight of `-32768` (refused), a short byte row (refused).
+    #[test]
+    fn dot_rows_w16le_short_vs_exact() {
+        let mut rng = Rng(30);
+        for d in [8usize, 15, 16, 32, 48, 64, 80] {
+            for case in 0..40 {
+                let mut w: Vec<i16> = (0..d).map(|_| rng.i16()).collect();
+                if case % 2 == 0 {
+                    w.iter_mut().for_each(|v| *v = (*v).max(-32767));
+                }
+                let rows = rng.below(33) as usize;
+                let x: Vec<i16> = (0..rows * d)
+                    .map(|_| {
+                        if case % 3 == 0 {
+                            [i16::MIN, i16::MAX][rng.below(2) as usize]
+                        } else {
+                            rng.i16()
+                        }
+                    })
+                    .collect();
+                let le: Vec<u8> = w.iter().flat_map(|v| v.to_le_bytes()).collect();
+                let mut sums = vec![7i64; rows + 1];
+                let done = dot_rows_w16le_short(&le, d, &x, &mut sums[..rows]);
+                let takes = d % 16 == 0 && d <= 64 && !w.contains(&i16::MIN);
+                assert_eq!(done, takes && block_requant(), "d {d} case {case}");
+                for r in 0..rows {
+                    let exact: i64 = (0..d)
+                        .map(|k| i64::from(w[k]) * i64::from(x[r * d + k]))
+                        .sum();
+                    assert_eq!(
+                        sums[r],
+                        if done { exact } else { 7 },
+                        "d {d} case {case} r {r}"
+                    );
+                }
+                assert_eq!(sums[rows], 7);
+                assert!(!dot_rows_w16le_short(
+                    &le[..le.len() - 1],
+                    d,
+                    &x,
+                    &mut sums[..rows]
+                ));
+            }
+        }
+    }
+
+    /// `tail_rows_requant` (AVX2 where it runs) against the scalar
+    /// formula of [`BlockRequant`] on the exact sums: tails of 1 to 4
+    /// inputs, sums well inside `i32` and sums that leave it (the row must
+    /// then be refused, nothing written), inputs of `-32768` (refused),
+    /// rows of other lengths left alone.
+    #[test]
+    fn tail_rows_requant_vs_scalar() {
+        let mut rng = Rng(29);
+        let mut taken = 0;
+        for case in 0..600 {
+            let nk = 1 + rng.below(4) as usize;
+            let (k0, d_in, rows, d_out, ob) = (
+                3usize,
+                3 + nk + rng.below(3) as usize,
+                1 + rng.below(30) as usize,
+                40usize,
+                8usize,
+            );
+            let q = BlockRequant {
+                bias: core::array::from_fn(|_| (rng.next() as i32) >> (4 + rng.below(28))),
+                mult: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(8)),
+                half: [0; OUT_BLOCK],
+                hs: core::array::from_fn(|_| rng.below(31) as u32),
+                lo: if case % 2 == 0 { 0 } else { i16::MIN },
+            };
+            let q = BlockRequant {
+                half: core::array::from_fn(|i| 1i64 << (31 + q.hs[i])),
+                ..q
+            };
+            let big = case % 3 == 0;
+            let mut pairs: TailPairs = [[0; 2 * OUT_BLOCK]; TAIL_PAIRS];
+            let w: Vec<[i16; OUT_BLOCK]> = (0..nk)
+                .map(|_| core::array::from_fn(|_| if big { rng.i16() } else { rng.i16() >> 6 }))
+                .collect();
+            for (k, row) in w.iter().enumerate() {
+                for (o, &v) in row.iter().enumerate() {
+                    pairs[k / 2][2 * o + k % 2] = v;
+                }
+            }
+            let x: Vec<i16> = (0..rows * d_in)
+                .map(|_| match rng.below(40) {
+                    0 => i16::MIN,
+                    _ if big => rng.i16(),
+                    _ => rng.i16() >> 4,
+                })
+                .collect();
+            let base: Vec<i32> = (0..rows * d_out)
+                .map(|_| (rng.next() as i32) >> (if big { 1 } else { 6 }))
+                .collect();
+            let t = TailRows {
+                pairs: &pairs,
+                x: &x,
+                d_in,
+                k0,
+                nk,
+                rows,
+                base: &base,
+                d_out,
+                ob,
+            };
+            let stride = OUT_BLOCK + 3;
+            let mut out = vec![7i16; rows * stride];
+            let done = tail_rows_requant(&t, &q, &mut out, stride, 2);
+            for r in 0..rows {
+                let xr = &x[r * d_in + k0..r * d_in + k0 + nk];
+                let sums: Vec<i64> = (0..OUT_BLOCK)
+                    .map(|o| {
+                        i64::from(base[r * d_out + ob + o])
+                            + (0..nk)
+                                .map(|k| i64::from(w[k][o]) * i64::from(xr[k]))
+                                .sum::<i64>()
+                            + i64::from(q.bias[o])
+                    })
+                    .collect();
+                let fits = sums.iter().all(|&v| v == i64::from(v as i32));
+                let got = done & (1 << r) != 0;
+                assert!(
+                    !got || (fits && !xr.contains(&i16::MIN)),
+                    "case {case} row {r}: taken"
+                );
+                if got {
+                    taken += 1;
+                }
+                for o in 0..OUT_BLOCK {
+                    let y = &out[r * stride + 2 + o];
+                    if !got {
+                        assert_eq!(*y, 7, "case {case} row {r}: wrote after refusing");
+                        continue;
+                    }
+                    let v = sums[o];
+                    let want = (((v * i64::from(q.mult[o]) + q.half[o]) >> 32) as i32 >> q.hs[o])
+                        .max(i32::from(q.lo))
+                        .min(32767) as i16;
+                    assert_eq!(*y, want, "case {case} row {r} output {o}");
+                }
+                assert_eq!(out[r * stride], 7);
+                assert_eq!(out[r * stride + 1], 7);
+            }
+        }
+        // Where the kernel runs, most rows are taken.
+        assert_eq!(taken > 0, block_requant(), "rows taken: {taken}");
     }
 
     #[test]

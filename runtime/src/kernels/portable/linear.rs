@@ -14,11 +14,12 @@ use crate::layers::{acc_get, acc_set};
 use super::{
     block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w16le_bounded,
     dot2_rows_w8_i32, dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_bounded,
-    dot_rows_w16_i32, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, i4_at, i4_row_as_packed_i8,
-    i4_row_bytes, packed_index, pairs_requant_w16, pairs_requant_w8, quad_rows, requant_block,
-    requant_quads, requantize_i32, split_w16, unpack_i4_row, unpack_i8_row, unpack_i8_rows2,
-    w16_bounded, BlockRequant, FastRequant, InputMaxima, QuadRequant, SplitBlock, WideRequant,
-    BOUNDED, I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS,
+    dot_rows_w16_i32, dot_rows_w16le_short, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, i4_at,
+    i4_row_as_packed_i8, i4_row_bytes, packed_index, pairs_requant_w16, pairs_requant_w8,
+    quad_rows, requant_block, requant_quads, requantize_i32, split_w16, tail_rows_requant,
+    unpack_i4_row, unpack_i8_row, unpack_i8_rows2, w16_bounded, BlockRequant, FastRequant,
+    InputMaxima, QuadRequant, SplitBlock, TailPairs, TailRows, WideRequant, BOUNDED, I8_CHUNK, MVE,
+    OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS, TAIL_PAIRS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -940,6 +941,21 @@ fn blocked<const TAIL: bool>(
             s
         };
         if let Some(block) = split.as_deref_mut() {
+            // A tail of at most four inputs: whole rows fused, where the
+            // target has the kernel (AVX2); the rows it leaves go on below.
+            let done = match (&tail, TAIL && nb == OUT_BLOCK) {
+                (Some(t), true) => tail_fused(tile, t, x, d_in, rows, d_out, ob, &b, out, stride),
+                _ => 0,
+            };
+            let all = if rows >= 32 {
+                u32::MAX
+            } else {
+                (1u32 << rows) - 1
+            };
+            if done & all == all {
+                ob += nb;
+                continue;
+            }
             block.load(tile);
             // A whole block's given sums go in with the dot products.
             let base = |r: usize| -> Option<&[i32; OUT_BLOCK]> {
@@ -954,13 +970,13 @@ fn blocked<const TAIL: bool>(
                     None => add(r, block.dot(xr)),
                 }
             };
-            block_rows(f, x, d_in, rows, &b, out, stride);
+            block_rows(f, x, d_in, rows, &b, out, stride, done);
         } else if l.bits == 16 {
             let f = |r, xr: &[i16]| add(r, block_dot_w16(tile, xr.get(k0..).unwrap_or(&[])));
-            block_rows(f, x, d_in, rows, &b, out, stride);
+            block_rows(f, x, d_in, rows, &b, out, stride, 0);
         } else {
             let f = |r, xr: &[i16]| add(r, block_dot_w8(tile, xr.get(k0..).unwrap_or(&[])));
-            block_rows(f, x, d_in, rows, &b, out, stride);
+            block_rows(f, x, d_in, rows, &b, out, stride, 0);
         }
         ob += nb;
     }
@@ -978,9 +994,76 @@ struct Block {
     col: usize,
 }
 
-/// Every row of `x` against one output block: `sums(r, row)` its exact sums,
-/// requantized into `out[r · stride + col ..]`.
+impl Block {
+    /// A full block with fast requantizers in vector form, where the build
+    /// has one (AVX2): all 16 outputs of a row at once.
+    fn vector(&self) -> Option<BlockRequant> {
+        match &self.lanes {
+            Some(q) if self.n == OUT_BLOCK && block_requant() => Some(BlockRequant {
+                bias: self.bias,
+                mult: q.m,
+                half: q.half,
+                hs: q.hs,
+                lo: if self.relu { 0 } else { i16::MIN },
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// The rows of a [`linear_tail`] block of at most four inputs that
+/// [`tail_rows_requant`] does (a bit mask; 0 where it has no kernel, the
+/// block's requantizers no vector form, the tail is wider, or there are
+/// more than 32 rows): `tile` the block's weights (`[nk][OUT_BLOCK]`).
+/// Out of line, so that other targets never reserve its frame.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+fn tail_fused(
+    tile: &[[i16; OUT_BLOCK]],
+    t: &Tail<'_>,
+    x: &[i16],
+    d_in: usize,
+    rows: usize,
+    d_out: usize,
+    ob: usize,
+    b: &Block,
+    out: &mut [i16],
+    stride: usize,
+) -> u32 {
+    let nk = tile.len();
+    let Some(q) = b.vector() else {
+        return 0;
+    };
+    if nk == 0 || nk > 2 * TAIL_PAIRS || rows > 32 {
+        return 0;
+    }
+    let mut pairs: TailPairs = [[0; 2 * OUT_BLOCK]; TAIL_PAIRS];
+    for (k, row) in tile.iter().enumerate() {
+        if let Some(p) = pairs.get_mut(k / 2) {
+            for (o, &w) in row.iter().enumerate() {
+                p[2 * o + k % 2] = w;
+            }
+        }
+    }
+    let rows_of = TailRows {
+        pairs: &pairs,
+        x,
+        d_in,
+        k0: t.k0,
+        nk,
+        rows,
+        base: t.sums,
+        d_out,
+        ob,
+    };
+    tail_rows_requant(&rows_of, &q, out, stride, b.col)
+}
+
+/// Every row of `x` against one output block, except those whose bit is
+/// set in `skip` (rows `≥ 32` are never skipped): `sums(r, row)` its exact
+/// sums, requantized into `out[r · stride + col ..]`.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 fn block_rows(
     sums: impl Fn(usize, &[i16]) -> [i64; OUT_BLOCK],
     x: &[i16],
@@ -989,20 +1072,13 @@ fn block_rows(
     b: &Block,
     out: &mut [i16],
     stride: usize,
+    skip: u32,
 ) {
-    // A full block with fast requantizers, where the build has a vector
-    // form of it (AVX2): all 16 outputs of a row at once.
-    let vector = match &b.lanes {
-        Some(q) if b.n == OUT_BLOCK && block_requant() => Some(BlockRequant {
-            bias: b.bias,
-            mult: q.m,
-            half: q.half,
-            hs: q.hs,
-            lo: if b.relu { 0 } else { i16::MIN },
-        }),
-        _ => None,
-    };
+    let vector = b.vector();
     for (r, xr) in x.chunks_exact(d_in).take(rows).enumerate() {
+        if r < 32 && skip & (1 << r) != 0 {
+            continue;
+        }
         let at = r * stride + b.col;
         let s = sums(r, xr);
         if let (Some(q), Some(dst)) = (&vector, out.get_mut(at..at + OUT_BLOCK)) {
@@ -1266,6 +1342,20 @@ pub fn linear_partial(
         return;
     }
     for o in 0..d_out {
+        // An i16 row read from the blob in place, where the target has a
+        // kernel for short rows (AVX2), all rows' sums at once.
+        let mut sums = [0i64; SUMS];
+        if l.bits == 16 && rows <= SUMS {
+            let at = 2 * (o * usize::from(l.inputs) + k0);
+            let row = l.weight.get(at..at + 2 * nk).unwrap_or(&[]);
+            if dot_rows_w16le_short(row, nk, x, &mut sums[..rows]) {
+                for (r, &v) in sums[..rows].iter().enumerate() {
+                    let i = r * d_out + o;
+                    acc_set(acc, i, acc_get(acc, i).wrapping_add(v));
+                }
+                continue;
+            }
+        }
         let n = widen(l, o, k0, w);
         let w = w.get(..n).unwrap_or(&[]);
         for (r, xr) in x.chunks_exact(nk).take(rows).enumerate() {

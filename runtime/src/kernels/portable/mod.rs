@@ -929,6 +929,17 @@ pub(crate) fn dot2_rows_w16le_bounded(
     true
 }
 
+/// [`dot_rows_w16`] of one short row of `d` little-endian `i16` words
+/// (`w`, `2 · d` bytes, as the blob stores a `bits = 16` row), where the
+/// build has a kernel for it (AVX2 for `d` a multiple of 16 up to 64 and
+/// no weight of `-32768`; everywhere else this returns `false` at once):
+/// `sums[r] = Σₖ w[k] · x[r][k]` for `r < min(x.len() / d, sums.len())`,
+/// exact. `false` means nothing was written.
+#[inline]
+pub fn dot_rows_w16le_short(w: &[u8], d: usize, x: &[i16], sums: &mut [i64]) -> bool {
+    w.len() == 2 * d && Fast::dot_rows_w16le_short(w, d, x, sums)
+}
+
 /// [`dot_rows_w16`] as `i32`, where the build has a kernel for it (MVE on
 /// Cortex-M55; everywhere else this returns `false` at once): `sums[r] =
 /// Σₖ w[k] · x[r][k]` for `r < min(rows, sums.len())`, `true` only if
@@ -1182,6 +1193,58 @@ pub fn block_requant() -> bool {
 #[inline]
 pub fn requant_block(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -> bool {
     Fast::requant_block(sums, q, out)
+}
+
+/// Weight pairs of a [`linear_tail`] block of at most [`TAIL_PAIRS`] · 2
+/// inputs: `pairs[p][2o + e]` is the weight of output `o` (of
+/// [`OUT_BLOCK`]) for the block's input `2p + e` (0 past the inputs).
+pub(crate) type TailPairs = [[i16; 2 * OUT_BLOCK]; TAIL_PAIRS];
+
+/// Input pairs of a [`TailPairs`] block: the tails of [`linear_tail`] up
+/// to 4 inputs (the G-GRUs' `Δ`, 3).
+pub(crate) const TAIL_PAIRS: usize = 2;
+
+/// Rows of a [`linear_tail`] block for [`tail_rows_requant`]: row `r <
+/// rows` has inputs `x[r · d_in + k0 ..][..nk]` and the given partial sums
+/// `base[r · d_out + ob ..][..OUT_BLOCK]`.
+#[derive(Clone, Copy)]
+pub(crate) struct TailRows<'a> {
+    /// The block's weights ([`TailPairs`], `nk ≤ 2 · TAIL_PAIRS`).
+    pub pairs: &'a TailPairs,
+    /// The layer's input rows, `d_in` words each.
+    pub x: &'a [i16],
+    /// Words per row of `x`.
+    pub d_in: usize,
+    /// The first input of the tail.
+    pub k0: usize,
+    /// Inputs of the tail.
+    pub nk: usize,
+    /// Rows (at most 32).
+    pub rows: usize,
+    /// The partial sums of inputs `0 .. k0`, `d_out` per row.
+    pub base: &'a [i32],
+    /// Words per row of `base`.
+    pub d_out: usize,
+    /// The block's first output.
+    pub ob: usize,
+}
+
+/// A full [`linear_tail`] block of at most four inputs, requantized,
+/// where the build has a vector form of it (AVX2; everywhere else this
+/// returns 0 at once): for each row `r` of `t` whose sums it can prove to
+/// fit `i32`, `out[r · stride + col + o]` is [`requant_block`]'s output
+/// `o` for the sums `base + Σₖ x · w` (exact). Returns the rows done as a
+/// bit mask (bit `r`); the caller does the others as before (the same
+/// integers).
+#[inline]
+pub(crate) fn tail_rows_requant(
+    t: &TailRows<'_>,
+    q: &BlockRequant,
+    out: &mut [i16],
+    stride: usize,
+    col: usize,
+) -> u32 {
+    Fast::tail_rows_requant(t, q, out, stride, col)
 }
 
 /// `s` past its first `done` elements (empty if shorter).

@@ -35,24 +35,27 @@
 use core::arch::x86_64::{
     __m128i, __m256i, _mm256_abs_epi16, _mm256_abs_epi32, _mm256_add_epi16, _mm256_add_epi32,
     _mm256_add_epi64, _mm256_adds_epu16, _mm256_and_si256, _mm256_andnot_si256, _mm256_blend_epi32,
-    _mm256_blendv_epi8, _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cmpeq_epi64,
-    _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64, _mm256_cvtepi8_epi16,
-    _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_i32gather_epi32, _mm256_loadu_si256,
-    _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16, _mm256_min_epi32, _mm256_movemask_epi8,
-    _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16, _mm256_mullo_epi32,
-    _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setr_epi32,
-    _mm256_setzero_si256, _mm256_sign_epi32, _mm256_slli_epi32, _mm256_slli_epi64,
-    _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
-    _mm256_storeu_si256, _mm256_sub_epi32, _mm256_unpackhi_epi64, _mm256_unpacklo_epi64,
-    _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64, _mm_adds_epi16, _mm_cvtsi32_si128,
-    _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32, _mm_setr_epi8, _mm_setzero_si128,
-    _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
+    _mm256_blendv_epi8, _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cmpeq_epi16,
+    _mm256_cmpeq_epi64, _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64,
+    _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_i32gather_epi32,
+    _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16, _mm256_min_epi32,
+    _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16,
+    _mm256_mullo_epi32, _mm256_or_si256, _mm256_permutevar8x32_epi32, _mm256_set1_epi16,
+    _mm256_set1_epi32, _mm256_setr_epi32, _mm256_setzero_si256, _mm256_sign_epi32,
+    _mm256_slli_epi32, _mm256_slli_epi64, _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32,
+    _mm256_srli_epi32, _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
+    _mm256_unpackhi_epi64, _mm256_unpacklo_epi64, _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64,
+    _mm_adds_epi16, _mm_cvtsi32_si128, _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32,
+    _mm_setr_epi8, _mm_setzero_si128, _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128,
+    _mm_unpackhi_epi64,
 };
 
 use super::cpu::Avx2;
 use crate::activation::{TANH_TABLE, TANH_TABLE_LEN, Y_SAT};
 use crate::fixed::Q15_MAX;
-use crate::kernels::portable::{BlockRequant, QuadRequant, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS};
+use crate::kernels::portable::{
+    BlockRequant, QuadRequant, TailRows, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS, TAIL_PAIRS,
+};
 
 /// `i16` words per vector.
 const LANES16: usize = 16;
@@ -388,6 +391,67 @@ fn input_maxima_avx2(x: &[i16], rows: usize, max: &mut [u16]) -> bool {
         for (m, &v) in max[whole..].iter_mut().zip(&xr[whole..]) {
             *m = (*m).max(v.unsigned_abs());
         }
+    }
+    true
+}
+
+/// [`super::super::portable::dot_rows_w16le_short`]: the row (`d` words, a
+/// multiple of 16 up to 64, none `-32768`, so that every `VPMADDWD` pair
+/// is below `2³¹` in magnitude) held in up to four registers, one
+/// `VPMADDWD` per 16 inputs and row of `x`, each block's lanes widened to
+/// `i64` at once (exact). Returns `false`, having written nothing, for any
+/// other `d`, a shorter `w` or a weight of `-32768`.
+#[inline]
+pub(super) fn dot_rows_w16le_short(
+    _: Avx2,
+    w: &[u8],
+    d: usize,
+    x: &[i16],
+    sums: &mut [i64],
+) -> bool {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { rows_w16le_short(w, d, x, sums) }
+}
+
+/// Blocks of 16 words [`dot_rows_w16le_short`] holds at most.
+const SHORT_BLOCKS: usize = 4;
+
+#[target_feature(enable = "avx2")]
+fn rows_w16le_short(w: &[u8], d: usize, x: &[i16], sums: &mut [i64]) -> bool {
+    let nb = d / LANES16;
+    if d == 0 || !d.is_multiple_of(LANES16) || nb > SHORT_BLOCKS || w.len() < 2 * d {
+        return false;
+    }
+    let min = _mm256_set1_epi16(i16::MIN);
+    let mut wv = [_mm256_setzero_si256(); SHORT_BLOCKS];
+    let mut any_min = _mm256_setzero_si256();
+    for (b, v) in wv.iter_mut().enumerate().take(nb) {
+        // SAFETY: `2 · 16 · (b + 1) ≤ 2 · d ≤ w.len()`.
+        *v = unsafe { load_w16(w, LANES16 * b) };
+        any_min = _mm256_or_si256(any_min, _mm256_cmpeq_epi16(*v, min));
+    }
+    if _mm256_movemask_epi8(any_min) != 0 {
+        return false;
+    }
+    for (s, xr) in sums.iter_mut().zip(x.chunks_exact(d)) {
+        let mut t = _mm256_setzero_si256();
+        for (b, v) in wv.iter().enumerate().take(nb) {
+            // SAFETY: `16 · b + 16 ≤ d = xr.len()`.
+            let xv = unsafe { _mm256_loadu_si256(xr.as_ptr().add(LANES16 * b).cast::<__m256i>()) };
+            let p = _mm256_madd_epi16(*v, xv);
+            t = _mm256_add_epi64(
+                t,
+                _mm256_add_epi64(
+                    _mm256_cvtepi32_epi64(_mm256_castsi256_si128(p)),
+                    _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(p)),
+                ),
+            );
+        }
+        let h = _mm_add_epi64(_mm256_castsi256_si128(t), _mm256_extracti128_si256::<1>(t));
+        let mut lanes = [0i64; 2];
+        // SAFETY: 16 bytes into the 2-element `i64` array.
+        unsafe { _mm_storeu_si128(lanes.as_mut_ptr().cast::<__m128i>(), h) };
+        *s = lanes[0].wrapping_add(lanes[1]);
     }
     true
 }
@@ -1166,7 +1230,137 @@ fn requant_block16(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -
     true
 }
 
-/// [`super::super::portable::requant_quads`]: two joints (8 outputs) per pass. The biased
+/// [`super::super::portable::tail_rows_requant`]: per row, the 16 sums as
+/// `i32` lanes, `base + Σ_p VPMADDWD(pair p of the weights, the row's input
+/// pair p) + bias` (each `VPMADDWD` exact: a row holding an input of
+/// `-32768` is left to the caller, so every product is below `2³⁰` in
+/// magnitude and each pair's sum below `2³¹`), every addition checked for
+/// signed overflow (a row where one overflows is left to the caller), then
+/// requantized in the arithmetic of [`requant_block16`] (the same integers
+/// for sums that fit `i32`, which these are). Returns the rows stored as a
+/// bit mask.
+#[inline]
+pub(super) fn tail_rows_requant(
+    _: Avx2,
+    t: &TailRows<'_>,
+    q: &BlockRequant,
+    out: &mut [i16],
+    stride: usize,
+    col: usize,
+) -> u32 {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { tail_rows(t, q, out, stride, col) }
+}
+
+#[target_feature(enable = "avx2")]
+fn tail_rows(
+    t: &TailRows<'_>,
+    q: &BlockRequant,
+    out: &mut [i16],
+    stride: usize,
+    col: usize,
+) -> u32 {
+    const HALF: usize = OUT_BLOCK / 2;
+    let np = t.nk.div_ceil(2);
+    if t.nk == 0 || np > TAIL_PAIRS || t.rows > 32 || t.k0 + t.nk > t.d_in {
+        return 0;
+    }
+    let zero = _mm256_setzero_si256();
+    // Per pair and half (8 outputs): 16 words of the pair.
+    let mut w = [[zero; 2]; TAIL_PAIRS];
+    for (p, wp) in w.iter_mut().enumerate().take(np) {
+        for (h, v) in wp.iter_mut().enumerate() {
+            // SAFETY: 16 words at `16 · h ≤ 16` of the 32-word pair.
+            *v = unsafe {
+                _mm256_loadu_si256(t.pairs[p].as_ptr().add(2 * HALF * h).cast::<__m256i>())
+            };
+        }
+    }
+    // The requantizers per half, as requant_block16 forms them.
+    let mut b = [zero; 2];
+    let mut m = [zero; 2];
+    let mut hsv = [zero; 2];
+    let mut half_even = [zero; 2];
+    let mut half_odd = [zero; 2];
+    for h in 0..2 {
+        let at = HALF * h;
+        let hh = &q.half[at..at + HALF];
+        let hs: [i32; HALF] = core::array::from_fn(|i| q.hs[at + i] as i32);
+        // SAFETY: 8 `i32` (32 bytes) of arrays of `OUT_BLOCK = 16` from
+        // `at ≤ 8`, and 4 `i64` of the 4-element arrays below.
+        unsafe {
+            b[h] = _mm256_loadu_si256(q.bias.as_ptr().add(at).cast::<__m256i>());
+            m[h] = _mm256_loadu_si256(q.mult.as_ptr().add(at).cast::<__m256i>());
+            hsv[h] = _mm256_loadu_si256(hs.as_ptr().cast::<__m256i>());
+            half_even[h] =
+                _mm256_loadu_si256([hh[0], hh[2], hh[4], hh[6]].as_ptr().cast::<__m256i>());
+            half_odd[h] =
+                _mm256_loadu_si256([hh[1], hh[3], hh[5], hh[7]].as_ptr().cast::<__m256i>());
+        }
+    }
+    let lo = _mm256_set1_epi32(i32::from(q.lo));
+    // a + b, with the lanes where it overflowed (sign bit set) or-ed into ovf.
+    let add = |a: __m256i, b: __m256i, ovf: &mut __m256i| {
+        let s = _mm256_add_epi32(a, b);
+        *ovf = _mm256_or_si256(
+            *ovf,
+            _mm256_and_si256(_mm256_xor_si256(a, s), _mm256_xor_si256(b, s)),
+        );
+        s
+    };
+    let mut done = 0u32;
+    for r in 0..t.rows {
+        let xa = r * t.d_in + t.k0;
+        let ba = r * t.d_out + t.ob;
+        let oa = r * stride + col;
+        let (Some(xr), Some(base), Some(dst)) = (
+            t.x.get(xa..xa + t.nk),
+            t.base.get(ba..ba + OUT_BLOCK),
+            out.get_mut(oa..oa + OUT_BLOCK),
+        ) else {
+            continue;
+        };
+        if xr.contains(&i16::MIN) {
+            continue;
+        }
+        let mut xv = [zero; TAIL_PAIRS];
+        for (p, v) in xv.iter_mut().enumerate().take(np) {
+            let x0 = u32::from(xr[2 * p] as u16);
+            let x1 = u32::from(xr.get(2 * p + 1).map_or(0, |&v| v as u16));
+            *v = _mm256_set1_epi32((x0 | (x1 << 16)) as i32);
+        }
+        let mut ovf = zero;
+        let mut y = [_mm_setzero_si128(); 2];
+        for (h, yh) in y.iter_mut().enumerate() {
+            // SAFETY: 8 `i32` at `8 · h ≤ 8` of the 16-word `base`.
+            let mut v =
+                unsafe { _mm256_loadu_si256(base.as_ptr().add(HALF * h).cast::<__m256i>()) };
+            for p in 0..np {
+                v = add(v, _mm256_madd_epi16(w[p][h], xv[p]), &mut ovf);
+            }
+            let v = add(v, b[h], &mut ovf);
+            let pe = _mm256_add_epi64(_mm256_mul_epi32(v, m[h]), half_even[h]);
+            let po = _mm256_add_epi64(
+                _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), _mm256_srli_epi64::<32>(m[h])),
+                half_odd[h],
+            );
+            let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
+            *yh = pack8(_mm256_max_epi32(_mm256_srav_epi32(hi, hsv[h]), lo));
+        }
+        if _mm256_movemask_ps(_mm256_castsi256_ps(ovf)) != 0 {
+            continue;
+        }
+        // SAFETY: `dst` holds 16 words: 8 at 0 and at 8.
+        unsafe {
+            store8(dst.as_mut_ptr(), y[0]);
+            store8(dst.as_mut_ptr().add(HALF), y[1]);
+        }
+        done |= 1 << r;
+    }
+    done
+}
+
+/// [`super::super::portable::requant_quads`]: two joints (8 outputs) per pass (an odd last one with its sums twice). The biased
 /// sums wrap in `i32` lanes and a pair with a wrapped one (same signs in,
 /// another sign out) is left to the caller; the products are `VPMULDQ`
 /// of the even and the odd lanes, whose high words (`v · m + half) >> 32`
@@ -1248,6 +1442,29 @@ fn requant_pairs(
             );
         }
         r += 2;
+    }
+    // An odd last row: its four sums twice, the first four outputs stored.
+    if let Some(last) = sums.get(r) {
+        let a0 = start + r * stride;
+        if a0 + QUAD > out.len() {
+            return r;
+        }
+        let s = load(&dup4(*last));
+        let v = _mm256_add_epi32(s, bias);
+        let wrapped = _mm256_andnot_si256(_mm256_xor_si256(s, bias), _mm256_xor_si256(s, v));
+        if _mm256_movemask_ps(_mm256_castsi256_ps(wrapped)) != 0 {
+            return r;
+        }
+        let pe = _mm256_add_epi64(_mm256_mul_epi32(v, mult), half_even);
+        let po = _mm256_add_epi64(
+            _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), mult_odd),
+            half_odd,
+        );
+        let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
+        let y = pack8(_mm256_max_epi32(_mm256_srav_epi32(hi, hs), lo));
+        // SAFETY: `a0 + 4 ≤ out.len()` (checked above): 8 bytes.
+        unsafe { _mm_storel_epi64(out.as_mut_ptr().add(a0).cast::<__m128i>(), y) };
+        r += 1;
     }
     r
 }

@@ -11,7 +11,7 @@ mod avx2;
 pub(super) mod cpu;
 mod vnni;
 
-use super::portable::{BlockRequant, QuadRequant, SplitParts, OUT_BLOCK, QUAD};
+use super::portable::{BlockRequant, QuadRequant, SplitParts, TailRows, OUT_BLOCK, QUAD};
 use super::{FastPaths, KernelSet};
 
 /// The x86-64 fast paths (AVX2, AVX-512 VNNI).
@@ -61,6 +61,10 @@ impl FastPaths for X86 {
         cpu::avx2().is_some_and(|t| avx2::dot_rows_w16_bounded(t, w, x, xmax, sums))
     }
     #[inline]
+    fn dot_rows_w16le_short(w: &[u8], d: usize, x: &[i16], sums: &mut [i64]) -> bool {
+        cpu::avx2().is_some_and(|t| avx2::dot_rows_w16le_short(t, w, d, x, sums))
+    }
+    #[inline]
     fn input_maxima(x: &[i16], rows: usize, max: &mut [u16]) -> bool {
         cpu::avx2().is_some_and(|t| avx2::input_maxima(t, x, rows, max))
     }
@@ -91,6 +95,16 @@ impl FastPaths for X86 {
     #[inline]
     fn requant_block(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -> bool {
         cpu::avx2().is_some_and(|t| avx2::requant_block(t, sums, q, out))
+    }
+    #[inline]
+    fn tail_rows_requant(
+        t: &TailRows<'_>,
+        q: &BlockRequant,
+        out: &mut [i16],
+        stride: usize,
+        col: usize,
+    ) -> u32 {
+        cpu::avx2().map_or(0, |a| avx2::tail_rows_requant(a, t, q, out, stride, col))
     }
     #[inline]
     fn split_w16() -> bool {
