@@ -9,16 +9,14 @@
 //! | metric | bound |
 //! |---|---|
 //! | `E_r` (mean joint error, both characters, whole clip) | ≤ 1 mm |
-//! | max joint error | ≤ 7 mm held here; the profile's target is 5 mm |
+//! | max joint error | ≤ 5 mm |
 //! | `cmu25-paper`'s blob | ≤ 675 840 bytes (660 KB) |
 //!
-//! The largest joint error's target ([`SMALL_FLASH_BOUNDS`], 5 mm, which
-//! `interaug export` warns about) is **not met** by the `cmu25-paper` of the
-//! zero-length bone rule `parent` (6.82 mm on `retarget-pull-u1.25-seed3`;
-//! the model before it gave 3.45 mm): no set of int4 layers within 660 KB
-//! holds it on that model (`docs/QUANT.md`, "The small-flash profile").
-//! The test holds the figure reached, with a margin, so that it cannot get
-//! worse unseen, and says whether the target is met.
+//! The shipped `cmu25-paper` reaches E_r 0.75 mm and 4.25 mm on these
+//! cases at 675,060 bytes (`docs/QUANT.md`, "The small-flash profile"). On
+//! the calibration cases, from which the export chooses nothing but
+//! measures its own check, the largest error is 5.13 mm, so `interaug
+//! export` still warns there.
 //!
 //! `ΔE_b`, `ΔJPD` and `B_s` are printed (`-- --nocapture`), not bounded.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
@@ -107,28 +105,12 @@ fn e_r_within_1_mm() {
     check("e_r_mm", Some(SMALL_FLASH_BOUNDS.e_r_mm), |c| c.e_r_mm);
 }
 
-/// What this test holds the largest joint error to: the figure the shipped
-/// `cmu25-paper` reaches (6.82 mm) with a margin, above the profile's 5 mm
-/// target, which that model misses (module docs).
-const MAX_ERR_HELD_MM: f64 = 7.0;
-
 #[test]
-fn max_joint_error_within_7_mm() {
+fn max_joint_error_within_5_mm() {
     assert_eq!(SMALL_FLASH_BOUNDS.max_err_mm, 5.0);
-    let worst = exported()
-        .iter()
-        .flat_map(|e| e.cases.iter().map(|c| c.max_err_mm))
-        .fold(0.0f64, f64::max);
-    println!(
-        "small-flash: worst largest joint error {worst:.3} mm; the profile's target of {} mm is {}",
-        SMALL_FLASH_BOUNDS.max_err_mm,
-        if worst <= SMALL_FLASH_BOUNDS.max_err_mm {
-            "met"
-        } else {
-            "NOT met"
-        }
-    );
-    check("max_err_mm", Some(MAX_ERR_HELD_MM), |c| c.max_err_mm);
+    check("max_err_mm", Some(SMALL_FLASH_BOUNDS.max_err_mm), |c| {
+        c.max_err_mm
+    });
 }
 
 /// Reported, not bounded by the profile.

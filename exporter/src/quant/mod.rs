@@ -236,7 +236,7 @@ pub fn quantize_linear_with(
 /// ([`ErrorFeedback::clip`]) and its step is refit to the rounded integers
 /// ([`ErrorFeedback::refit`]). On `cmu25-paper` (rule `parent`) these three
 /// took the small-flash blob's worst E_r on the golden cases from 1.18 to
-/// 0.79 mm (`docs/QUANT.md`).
+/// 0.79 mm (with the int4 set of then, `docs/QUANT.md`).
 pub struct ErrorFeedback {
     d: usize,
     /// The damped second moment `H`, row-major.
@@ -640,16 +640,12 @@ impl Policy {
         Self::default()
     }
 
-    /// The `small-flash` profile: [`DEFAULT_INT16`] and
-    /// [`SMALL_FLASH_INT16_EXTRA`] at 16 bits, [`SMALL_FLASH_INT4`] at 4,
-    /// the rest (`ggru1.head.0/1`, `mlp2.0/1` among them) at 8.
+    /// The `small-flash` profile: [`SMALL_FLASH_INT16`] at 16 bits,
+    /// [`SMALL_FLASH_INT4`] at 4, the rest (`ggru1.h_c`, `ggru1.head.0/1`,
+    /// five of the six `x_*`, `mlp2.0/1`) at 8.
     pub fn small_flash() -> Self {
         Self {
-            int16: DEFAULT_INT16
-                .iter()
-                .chain(SMALL_FLASH_INT16_EXTRA.iter())
-                .map(|s| (*s).to_owned())
-                .collect(),
+            int16: SMALL_FLASH_INT16.iter().map(|s| (*s).to_owned()).collect(),
             int4: SMALL_FLASH_INT4.iter().map(|s| (*s).to_owned()).collect(),
         }
     }
@@ -1279,18 +1275,36 @@ pub const SMALL_FLASH_BOUNDS: Bounds = Bounds {
 /// 256 KB of a 1 MB part to the application.
 pub const SMALL_FLASH_BYTES: usize = 660 * 1024;
 
-/// The layers the `small-flash` profile keeps at 16 bits beyond
-/// [`DEFAULT_INT16`]: MLP2's last two layers (2,816 bytes more). With all
-/// of MLP2 at 8 bits the refit prior's `B_s` is up to 2.3e-3 off on the
-/// golden cases of `cmu25-paper` and a generation case's largest joint
-/// error 3.45 mm; with these two, 6.6e-4 (within the default bound of
-/// 0.001) at 666,611 bytes, still under 660 KB. All of MLP2 at 16 bits
-/// (+43,777 bytes) would not fit.
-pub const SMALL_FLASH_INT16_EXTRA: [&str; 2] = ["mlp2.2", "mlp2.3"];
+/// The layers the `small-flash` profile keeps at 16 bits: the encoder,
+/// the heads' output layers, MLP2's last two layers (with all of MLP2 at 8
+/// bits the refit prior's `B_s` is up to 2.3e-3 off on the golden cases
+/// of `cmu25-paper`) and, of the input gates, only G-GRU1's `x_c` (the
+/// other five at 8 bits, 24,320 bytes less than [`DEFAULT_INT16`]'s all
+/// six, pay for `ggru1.h_c` at 8 bits instead of 4). On `cmu25-paper` the
+/// golden cases' largest joint error is then 4.25 mm (6.82 with
+/// `ggru1.h_c` at 4 bits and every `x_*` at 16); G-GRU1's `x_c` at 16 bits
+/// rather than its `x_r` or `x_u` takes the calibration cases' worst `E_r`
+/// from 1.04–1.06 mm to 0.77 mm (`docs/QUANT.md`).
+pub const SMALL_FLASH_INT16: [&str; 6] = [
+    "stgcn3",
+    "ggru1.x_c",
+    "ggru1.head.2",
+    "ggru2.head.2",
+    "mlp2.2",
+    "mlp2.3",
+];
 
 /// The layers the `small-flash` profile stores as packed int4 (name
-/// prefixes), chosen by the sensitivity search of `docs/QUANT.md`.
-pub const SMALL_FLASH_INT4: [&str; 4] = ["ggru1.h_", "ggru2.h_", "ggru2.head.0", "ggru2.head.1"];
+/// prefixes), chosen by the sensitivity search of `docs/QUANT.md`: every
+/// recurrent gate but `ggru1.h_c` (the one whose int4 rounding alone costs
+/// the most: 5.5 mm largest error) and G-GRU2's first two head layers.
+pub const SMALL_FLASH_INT4: [&str; 5] = [
+    "ggru1.h_r",
+    "ggru1.h_u",
+    "ggru2.h_",
+    "ggru2.head.0",
+    "ggru2.head.1",
+];
 
 /// The share of each bound the automatic policy aims for (headroom for
 /// inputs beyond the traces).

@@ -1208,6 +1208,8 @@ pub(crate) const TAIL_PAIRS: usize = 2;
 /// rows` has inputs `x[r · d_in + k0 ..][..nk]` and the given partial sums
 /// `base[r · d_out + ob ..][..OUT_BLOCK]`.
 #[derive(Clone, Copy)]
+// Read only by the x86-64 kernel.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) struct TailRows<'a> {
     /// The block's weights ([`TailPairs`], `nk ≤ 2 · TAIL_PAIRS`).
     pub pairs: &'a TailPairs,
