@@ -307,6 +307,67 @@ pub(crate) mod tests {
         random_layers_vs_model(34, 300, |_| 4);
     }
 
+    /// The path that runs `i8` layers of 10 or 25 inputs (the G-GRU input
+    /// gates of the small-flash profile) through the fused `i16` pairs on
+    /// Cortex-M4/M7 (`paired8_as_w16`; there the pairs are assembly, which
+    /// `firmware/run.sh kernels` checks against the portable pairs run
+    /// here): the model's integers, odd output counts and tiles included,
+    /// the outputs it leaves untouched.
+    #[test]
+    fn int8_small_layers_as_w16_pairs() {
+        let mut rng = Rng(35);
+        let mut whole = 0;
+        for case in 0..200 {
+            let d_in = [10usize, 25][case % 2];
+            let rows = 1 + rng.below(30) as usize;
+            let d_out = 1 + rng.below(40) as usize;
+            let relu = rng.below(2) == 0;
+            let l = Layer::random(&mut rng, 8, d_out, d_in);
+            let x: Vec<i16> = (0..rows * d_in).map(|_| rng.i16()).collect();
+            let o0 = rng.below(d_out as u64) as usize;
+            let n = 1 + rng.below((d_out - o0) as u64) as usize;
+            let stride = n + 1;
+            let mut tile = vec![7i16; rows * stride];
+            let end = o0 + n;
+            let next = crate::kernels::portable::linear::paired8_as_w16(
+                &l.rec(),
+                &x,
+                rows,
+                o0,
+                end,
+                relu,
+                &mut tile,
+                stride,
+            );
+            // It may stop at a pair whose requantizers lack the kernel's
+            // form (random ones here; the caller then runs the rest).
+            assert!(
+                next >= o0 && next <= end,
+                "case {case}: {next} outside {o0}..={end}"
+            );
+            assert!((next - o0).is_multiple_of(2));
+            whole += usize::from(next + 1 >= end);
+            for r in 0..rows {
+                for k in 0..stride {
+                    let got = tile[r * stride + k];
+                    if o0 + k < next {
+                        let o = o0 + k;
+                        let want = model(
+                            l.sum(o, &x[r * d_in..(r + 1) * d_in]),
+                            l.bias[o],
+                            l.requant[o],
+                            relu,
+                        );
+                        assert_eq!(got, want, "case {case} r {r} o {o}");
+                    } else {
+                        assert_eq!(got, 7, "case {case}: wrote column {k}");
+                    }
+                }
+            }
+        }
+        assert!(whole > 50, "only {whole} of 200 layers ran to the end");
+    }
+
     fn random_layers_vs_model(seed: u64, cases: usize, pick_bits: impl Fn(&mut Rng) -> u8) {
         let mut rng = Rng(seed);
         for case in 0..cases {

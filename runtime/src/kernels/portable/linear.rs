@@ -188,10 +188,19 @@ fn linear_w8_w16(
     }
     if d_in <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * d_in && !(ROWS_FOR_W16 && l.bits == 16)
     {
+        // i8 layers of the widths of the fused i16 pairs on Cortex-M4/M7
+        // (the G-GRU input gates of the small-flash profile): as i16 rows.
+        let mut first = o0;
+        if ROWS_FOR_W16 && l.bits == 8 && w16_pair_takes(d_in) {
+            first = paired8_as_w16(l, x, rows, o0, end, relu, out, stride);
+        }
+        let out = out.get_mut(first - o0..).unwrap_or(&mut []);
         if l.bits == 16 && split_w16() {
-            blocked_split::<false>(l, x, rows, o0, end, relu, out, stride, scratch, None);
+            blocked_split::<false>(l, x, rows, first, end, relu, out, stride, scratch, None);
         } else {
-            blocked::<false>(l, x, rows, o0, end, relu, out, stride, scratch, None, None);
+            blocked::<false>(
+                l, x, rows, first, end, relu, out, stride, scratch, None, None,
+            );
         }
         return;
     }
@@ -661,6 +670,85 @@ pub(crate) fn paired16(
         };
         let done = pairs_requant_w16(
             rows,
+            d_in,
+            x,
+            n,
+            qs.get(..p).unwrap_or(&[]),
+            relu,
+            out,
+            o - o0,
+            stride,
+        );
+        if done == 0 {
+            return o;
+        }
+        o += 2 * done;
+    }
+    o
+}
+
+/// An `i8` layer of at most [`SMALL_INPUTS`] inputs through the fused
+/// `i16` pairs ([`pairs_requant_w16`]): up to [`PAIRS_MAX`] pairs of rows
+/// at a time widened on the stack into `i16` little-endian rows (the same
+/// weights, so the same exact sums, biases and requantizers) and run as
+/// [`paired16`] runs an `i16` layer. Returns the first output it did not
+/// compute (a pair whose requantizers do not have the kernel's form, a
+/// short record, or one before `end` for an odd count); the caller does
+/// the rest. Out of line: its 1 KB of rows is on no other path's stack.
+#[inline(never)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn paired8_as_w16(
+    l: &Linear<'_>,
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+) -> usize {
+    let d_in = usize::from(l.inputs);
+    if d_in == 0 || d_in > SMALL_INPUTS || l.bits != 8 {
+        return o0;
+    }
+    let n = (x.len() / d_in).min(rows);
+    let mut le = [0u8; 2 * 2 * PAIRS_MAX * SMALL_INPUTS];
+    let mut row = [0i16; SMALL_INPUTS];
+    let mut o = o0;
+    while o + 1 < end {
+        let mut qs = [[WideRequant::ZERO; 2]; PAIRS_MAX];
+        let mut p = 0;
+        while p < PAIRS_MAX && o + 2 * p + 1 < end {
+            let a = o + 2 * p;
+            match (
+                wide(l.bias(a), l.requant(a)),
+                wide(l.bias(a + 1), l.requant(a + 1)),
+            ) {
+                (Some(f0), Some(f1)) => qs[p] = [f0, f1],
+                _ => break,
+            }
+            p += 1;
+        }
+        for i in 0..2 * p {
+            let at = 2 * i * d_in;
+            // Checked (no panic path): the record's row, and its place.
+            let (Some(packed), Some(row), Some(dst)) = (
+                l.weight.get((o + i) * d_in..(o + i + 1) * d_in),
+                row.get_mut(..d_in),
+                le.get_mut(at..at + 2 * d_in),
+            ) else {
+                return o;
+            };
+            unpack_i8_row(packed, row);
+            for (b, v) in dst.chunks_exact_mut(2).zip(row.iter()) {
+                b.copy_from_slice(&v.to_le_bytes());
+            }
+        }
+        let Some(batch) = le.get(..4 * d_in * p) else {
+            return o;
+        };
+        let done = pairs_requant_w16(
+            batch,
             d_in,
             x,
             n,
