@@ -439,13 +439,7 @@ fn rows_w16le_short(w: &[u8], d: usize, x: &[i16], sums: &mut [i64]) -> bool {
             // SAFETY: `16 · b + 16 ≤ d = xr.len()`.
             let xv = unsafe { _mm256_loadu_si256(xr.as_ptr().add(LANES16 * b).cast::<__m256i>()) };
             let p = _mm256_madd_epi16(*v, xv);
-            t = _mm256_add_epi64(
-                t,
-                _mm256_add_epi64(
-                    _mm256_cvtepi32_epi64(_mm256_castsi256_si128(p)),
-                    _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(p)),
-                ),
-            );
+            t = _mm256_add_epi64(t, wide_i64(p));
         }
         let h = _mm_add_epi64(_mm256_castsi256_si128(t), _mm256_extracti128_si256::<1>(t));
         let mut lanes = [0i64; 2];
@@ -703,19 +697,24 @@ fn w16b_pass<const NR: usize, const NJ: usize>(
     }
 }
 
+/// The eight `i32` lanes of `v` as four `i64` lanes, lane `i` holding
+/// `v[i] + v[i + 4]` (both halves sign-extended and added; exact).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn wide_i64(v: __m256i) -> __m256i {
+    _mm256_add_epi64(
+        _mm256_cvtepi32_epi64(_mm256_castsi256_si128(v)),
+        _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(v)),
+    )
+}
+
 /// The sums of the eight `i32` lanes of `a` and of `b`, each in `i64`
 /// (exact): both widened, the pairs of `i64` lanes interleaved and added,
 /// then the two 128-bit halves.
 #[inline]
 #[target_feature(enable = "avx2")]
 fn reduce2_i64(a: __m256i, b: __m256i) -> [i64; 2] {
-    let wide = |v: __m256i| {
-        _mm256_add_epi64(
-            _mm256_cvtepi32_epi64(_mm256_castsi256_si128(v)),
-            _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(v)),
-        )
-    };
-    let (a, b) = (wide(a), wide(b));
+    let (a, b) = (wide_i64(a), wide_i64(b));
     let t = _mm256_add_epi64(_mm256_unpacklo_epi64(a, b), _mm256_unpackhi_epi64(a, b));
     let s = _mm_add_epi64(_mm256_castsi256_si128(t), _mm256_extracti128_si256::<1>(t));
     let mut out = [0i64; 2];
@@ -767,13 +766,7 @@ fn w16_pass<const NJ: usize>(
     }
     for (o, a) in out.iter_mut().zip(&acc) {
         // Lanes to i64: 256 · Σhi + Σlo, then the four i64 lanes added.
-        let wide = |v: __m256i| {
-            _mm256_add_epi64(
-                _mm256_cvtepi32_epi64(_mm256_castsi256_si128(v)),
-                _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(v)),
-            )
-        };
-        let t = _mm256_add_epi64(_mm256_slli_epi64::<8>(wide(a[0])), wide(a[1]));
+        let t = _mm256_add_epi64(_mm256_slli_epi64::<8>(wide_i64(a[0])), wide_i64(a[1]));
         let mut lanes = [0i64; 4];
         // SAFETY: 32 bytes into the 4-element `i64` array.
         unsafe { _mm256_storeu_si256(lanes.as_mut_ptr().cast::<__m256i>(), t) };
@@ -1159,6 +1152,79 @@ fn pack8(v: __m256i) -> __m128i {
     _mm_packs_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v))
 }
 
+/// Eight lanes' requantizers in the vector form of [`BlockRequant`] and
+/// [`QuadRequant`]: for a biased sum `v` that fits `i32`, `y = ((v · mult
+/// + half) >> 32) >> hs`, clamped below at `lo` and saturated to `i16`.
+/// [`requant_block16`], [`tail_rows`] and [`requant_pairs`] share it.
+#[derive(Clone, Copy)]
+struct Requant8 {
+    mult: __m256i,
+    mult_odd: __m256i,
+    /// The even lanes' `half` (lanes 0, 2, 4, 6) as four `i64`.
+    half_even: __m256i,
+    /// The odd lanes' (1, 3, 5, 7).
+    half_odd: __m256i,
+    hs: __m256i,
+    lo: __m256i,
+}
+
+impl Requant8 {
+    /// From the eight lanes' multipliers, halves, shifts and lower clamp.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn new(mult: [i32; 8], half: [i64; 8], hs: [u32; 8], lo: i16) -> Self {
+        let hs = hs.map(|v| v as i32);
+        let even = [half[0], half[2], half[4], half[6]];
+        let odd = [half[1], half[3], half[5], half[7]];
+        // SAFETY: 32 bytes of each 8 × 4-byte or 4 × 8-byte array.
+        let (mult, hs, half_even, half_odd) = unsafe {
+            (
+                _mm256_loadu_si256(mult.as_ptr().cast::<__m256i>()),
+                _mm256_loadu_si256(hs.as_ptr().cast::<__m256i>()),
+                _mm256_loadu_si256(even.as_ptr().cast::<__m256i>()),
+                _mm256_loadu_si256(odd.as_ptr().cast::<__m256i>()),
+            )
+        };
+        Self {
+            mult,
+            mult_odd: _mm256_srli_epi64::<32>(mult),
+            half_even,
+            half_odd,
+            hs,
+            lo: _mm256_set1_epi32(i32::from(lo)),
+        }
+    }
+
+    /// The eight outputs of the biased sums `v`: the products are
+    /// `VPMULDQ` of the even and the odd lanes, whose high words are
+    /// merged, shifted by `VPSRAVD`, clamped below and saturated by
+    /// `VPACKSSDW`.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn apply(&self, v: __m256i) -> __m128i {
+        let pe = _mm256_add_epi64(_mm256_mul_epi32(v, self.mult), self.half_even);
+        let po = _mm256_add_epi64(
+            _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), self.mult_odd),
+            self.half_odd,
+        );
+        // High words: the even lanes' moved down, the odd lanes' in place.
+        let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
+        pack8(_mm256_max_epi32(_mm256_srav_epi32(hi, self.hs), self.lo))
+    }
+
+    /// Lanes `at .. at + 8` of a [`BlockRequant`].
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn of_block(q: &BlockRequant, at: usize) -> Self {
+        Self::new(
+            core::array::from_fn(|i| q.mult[at + i]),
+            core::array::from_fn(|i| q.half[at + i]),
+            core::array::from_fn(|i| q.hs[at + i]),
+            q.lo,
+        )
+    }
+}
+
 /// [`super::super::portable::requant_block`]: eight outputs per pass, in the arithmetic of
 /// [`requant_quads`]. The `i64` sums plus the biases are narrowed to `i32`
 /// lanes (their low words) and widened back; if any differs from its
@@ -1182,23 +1248,15 @@ fn requant_block16(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -
     const HALF: usize = OUT_BLOCK / 2;
     let mut y = [_mm_setzero_si128(); 2];
     let low_words = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
-    let lo = _mm256_set1_epi32(i32::from(q.lo));
     for (p, yp) in y.iter_mut().enumerate() {
         let at = HALF * p;
-        let h = &q.half[at..at + HALF];
-        let hs: [i32; HALF] = core::array::from_fn(|i| q.hs[at + i] as i32);
         // SAFETY: 8 `i64` (two loads of 32 bytes), 8 `i32` (32 bytes) of
-        // arrays of `OUT_BLOCK = 16` from `at ≤ 8`, and 4 `i64` of the
-        // 4-element arrays below.
-        let (s0, s1, b, m, hsv, half_even, half_odd) = unsafe {
+        // arrays of `OUT_BLOCK = 16` from `at ≤ 8`.
+        let (s0, s1, b) = unsafe {
             (
                 _mm256_loadu_si256(sums.as_ptr().add(at).cast::<__m256i>()),
                 _mm256_loadu_si256(sums.as_ptr().add(at + 4).cast::<__m256i>()),
                 _mm256_loadu_si256(q.bias.as_ptr().add(at).cast::<__m256i>()),
-                _mm256_loadu_si256(q.mult.as_ptr().add(at).cast::<__m256i>()),
-                _mm256_loadu_si256(hs.as_ptr().cast::<__m256i>()),
-                _mm256_loadu_si256([h[0], h[2], h[4], h[6]].as_ptr().cast::<__m256i>()),
-                _mm256_loadu_si256([h[1], h[3], h[5], h[7]].as_ptr().cast::<__m256i>()),
             )
         };
         let v0 = _mm256_add_epi64(s0, _mm256_cvtepi32_epi64(_mm256_castsi256_si128(b)));
@@ -1214,13 +1272,7 @@ fn requant_block16(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -
         if _mm256_movemask_epi8(same) != -1 {
             return false;
         }
-        let pe = _mm256_add_epi64(_mm256_mul_epi32(v, m), half_even);
-        let po = _mm256_add_epi64(
-            _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), _mm256_srli_epi64::<32>(m)),
-            half_odd,
-        );
-        let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
-        *yp = pack8(_mm256_max_epi32(_mm256_srav_epi32(hi, hsv), lo));
+        *yp = Requant8::of_block(q, at).apply(v);
     }
     // SAFETY: `out.len() ≥ 16` (checked above): 8 words at 0 and at 8.
     unsafe {
@@ -1276,29 +1328,15 @@ fn tail_rows(
             };
         }
     }
-    // The requantizers per half, as requant_block16 forms them.
-    let mut b = [zero; 2];
-    let mut m = [zero; 2];
-    let mut hsv = [zero; 2];
-    let mut half_even = [zero; 2];
-    let mut half_odd = [zero; 2];
-    for h in 0..2 {
-        let at = HALF * h;
-        let hh = &q.half[at..at + HALF];
-        let hs: [i32; HALF] = core::array::from_fn(|i| q.hs[at + i] as i32);
-        // SAFETY: 8 `i32` (32 bytes) of arrays of `OUT_BLOCK = 16` from
-        // `at ≤ 8`, and 4 `i64` of the 4-element arrays below.
-        unsafe {
-            b[h] = _mm256_loadu_si256(q.bias.as_ptr().add(at).cast::<__m256i>());
-            m[h] = _mm256_loadu_si256(q.mult.as_ptr().add(at).cast::<__m256i>());
-            hsv[h] = _mm256_loadu_si256(hs.as_ptr().cast::<__m256i>());
-            half_even[h] =
-                _mm256_loadu_si256([hh[0], hh[2], hh[4], hh[6]].as_ptr().cast::<__m256i>());
-            half_odd[h] =
-                _mm256_loadu_si256([hh[1], hh[3], hh[5], hh[7]].as_ptr().cast::<__m256i>());
-        }
-    }
-    let lo = _mm256_set1_epi32(i32::from(q.lo));
+    // The requantizers per half, and the biases.
+    let rq = [Requant8::of_block(q, 0), Requant8::of_block(q, HALF)];
+    // SAFETY: 8 `i32` (32 bytes) at 0 and at 8 of the 16-word `bias`.
+    let b = unsafe {
+        [
+            _mm256_loadu_si256(q.bias.as_ptr().cast::<__m256i>()),
+            _mm256_loadu_si256(q.bias.as_ptr().add(HALF).cast::<__m256i>()),
+        ]
+    };
     // a + b, with the lanes where it overflowed (sign bit set) or-ed into ovf.
     let add = |a: __m256i, b: __m256i, ovf: &mut __m256i| {
         let s = _mm256_add_epi32(a, b);
@@ -1338,14 +1376,7 @@ fn tail_rows(
             for p in 0..np {
                 v = add(v, _mm256_madd_epi16(w[p][h], xv[p]), &mut ovf);
             }
-            let v = add(v, b[h], &mut ovf);
-            let pe = _mm256_add_epi64(_mm256_mul_epi32(v, m[h]), half_even[h]);
-            let po = _mm256_add_epi64(
-                _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), _mm256_srli_epi64::<32>(m[h])),
-                half_odd[h],
-            );
-            let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
-            *yh = pack8(_mm256_max_epi32(_mm256_srav_epi32(hi, hsv[h]), lo));
+            *yh = rq[h].apply(add(v, b[h], &mut ovf));
         }
         if _mm256_movemask_ps(_mm256_castsi256_ps(ovf)) != 0 {
             continue;
@@ -1388,25 +1419,24 @@ fn requant_pairs(
     start: usize,
     stride: usize,
 ) -> usize {
-    let dup4 = |a: [i32; QUAD]| [a[0], a[1], a[2], a[3], a[0], a[1], a[2], a[3]];
-    let load = |a: &[i32; 8]| {
-        // SAFETY: 8 × 4 bytes of an 8-element array (the four array loads).
-        unsafe { _mm256_loadu_si256(a.as_ptr().cast::<__m256i>()) }
+    // The four rows' requantizers for both joints of a pass.
+    let dup = |i: usize| i % QUAD;
+    let rq = Requant8::new(
+        core::array::from_fn(|i| q.mult[dup(i)]),
+        core::array::from_fn(|i| q.half[dup(i)]),
+        core::array::from_fn(|i| q.hs[dup(i)]),
+        q.lo,
+    );
+    let bias8: [i32; 8] = core::array::from_fn(|i| q.bias[dup(i)]);
+    // SAFETY: 32 bytes of the 8-element arrays (here and below).
+    let bias = unsafe { _mm256_loadu_si256(bias8.as_ptr().cast::<__m256i>()) };
+    // The biased sums, or `None` where one wrapped (s and bias of one
+    // sign, the sum of the other).
+    let biased = |s: __m256i| {
+        let v = _mm256_add_epi32(s, bias);
+        let wrapped = _mm256_andnot_si256(_mm256_xor_si256(s, bias), _mm256_xor_si256(s, v));
+        (_mm256_movemask_ps(_mm256_castsi256_ps(wrapped)) == 0).then_some(v)
     };
-    let bias = load(&dup4(q.bias));
-    let mult = load(&dup4(q.mult));
-    let mult_odd = _mm256_srli_epi64::<32>(mult);
-    let hs = load(&dup4(q.hs.map(|v| v as i32)));
-    let h = [q.half[0], q.half[1], q.half[2], q.half[3]];
-    // The even lanes' halves (rows 0, 2) and the odd lanes' (rows 1, 3), as i64 × 4.
-    // SAFETY: 4 × 8 bytes of 4-element arrays.
-    let (half_even, half_odd) = unsafe {
-        (
-            _mm256_loadu_si256([h[0], h[2], h[0], h[2]].as_ptr().cast::<__m256i>()),
-            _mm256_loadu_si256([h[1], h[3], h[1], h[3]].as_ptr().cast::<__m256i>()),
-        )
-    };
-    let lo = _mm256_set1_epi32(i32::from(q.lo));
     let mut r = 0;
     while r + 2 <= sums.len() {
         let (a0, a1) = (start + r * stride, start + (r + 1) * stride);
@@ -1418,21 +1448,10 @@ fn requant_pairs(
         };
         // SAFETY: two arrays of four `i32`, contiguous: 32 bytes.
         let s = unsafe { _mm256_loadu_si256(pair.as_flattened().as_ptr().cast::<__m256i>()) };
-        let v = _mm256_add_epi32(s, bias);
-        // Wrapped: s and bias of one sign, v of the other.
-        let wrapped = _mm256_andnot_si256(_mm256_xor_si256(s, bias), _mm256_xor_si256(s, v));
-        if _mm256_movemask_ps(_mm256_castsi256_ps(wrapped)) != 0 {
+        let Some(v) = biased(s) else {
             return r;
-        }
-        let pe = _mm256_add_epi64(_mm256_mul_epi32(v, mult), half_even);
-        let po = _mm256_add_epi64(
-            _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), mult_odd),
-            half_odd,
-        );
-        // High words: the even lanes' moved down, the odd lanes' in place.
-        let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
-        let y = _mm256_max_epi32(_mm256_srav_epi32(hi, hs), lo);
-        let y = pack8(y);
+        };
+        let y = rq.apply(v);
         // SAFETY: `a0 + 4`, `a1 + 4 ≤ out.len()` (checked above): 8 bytes each.
         unsafe {
             _mm_storel_epi64(out.as_mut_ptr().add(a0).cast::<__m128i>(), y);
@@ -1449,19 +1468,13 @@ fn requant_pairs(
         if a0 + QUAD > out.len() {
             return r;
         }
-        let s = load(&dup4(*last));
-        let v = _mm256_add_epi32(s, bias);
-        let wrapped = _mm256_andnot_si256(_mm256_xor_si256(s, bias), _mm256_xor_si256(s, v));
-        if _mm256_movemask_ps(_mm256_castsi256_ps(wrapped)) != 0 {
+        let twice: [i32; 8] = core::array::from_fn(|i| last[dup(i)]);
+        // SAFETY: as above.
+        let s = unsafe { _mm256_loadu_si256(twice.as_ptr().cast::<__m256i>()) };
+        let Some(v) = biased(s) else {
             return r;
-        }
-        let pe = _mm256_add_epi64(_mm256_mul_epi32(v, mult), half_even);
-        let po = _mm256_add_epi64(
-            _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), mult_odd),
-            half_odd,
-        );
-        let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(pe), po);
-        let y = pack8(_mm256_max_epi32(_mm256_srav_epi32(hi, hs), lo));
+        };
+        let y = rq.apply(v);
         // SAFETY: `a0 + 4 ≤ out.len()` (checked above): 8 bytes.
         unsafe { _mm_storel_epi64(out.as_mut_ptr().add(a0).cast::<__m128i>(), y) };
         r += 1;
