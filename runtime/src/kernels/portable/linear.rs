@@ -651,20 +651,7 @@ pub(crate) fn paired16(
     let n = n.min(rows);
     let mut o = o0;
     while o + 1 < end {
-        // Up to PAIRS_MAX pairs whose requantizers have the kernel's form.
-        let mut qs = [[WideRequant::ZERO; 2]; PAIRS_MAX];
-        let mut p = 0;
-        while p < PAIRS_MAX && o + 2 * p + 1 < end {
-            let a = o + 2 * p;
-            match (
-                wide(l.bias(a), l.requant(a)),
-                wide(l.bias(a + 1), l.requant(a + 1)),
-            ) {
-                (Some(f0), Some(f1)) => qs[p] = [f0, f1],
-                _ => break,
-            }
-            p += 1;
-        }
+        let (qs, p) = pair_requants(l, o, end);
         let Some(rows) = l.weight.get(2 * o * d_in..2 * (o + 2 * p) * d_in) else {
             return o;
         };
@@ -716,19 +703,7 @@ pub(crate) fn paired8_as_w16(
     let mut row = [0i16; SMALL_INPUTS];
     let mut o = o0;
     while o + 1 < end {
-        let mut qs = [[WideRequant::ZERO; 2]; PAIRS_MAX];
-        let mut p = 0;
-        while p < PAIRS_MAX && o + 2 * p + 1 < end {
-            let a = o + 2 * p;
-            match (
-                wide(l.bias(a), l.requant(a)),
-                wide(l.bias(a + 1), l.requant(a + 1)),
-            ) {
-                (Some(f0), Some(f1)) => qs[p] = [f0, f1],
-                _ => break,
-            }
-            p += 1;
-        }
+        let (qs, p) = pair_requants(l, o, end);
         for i in 0..2 * p {
             let at = 2 * i * d_in;
             // Checked (no panic path): the record's row, and its place.
@@ -764,6 +739,28 @@ pub(crate) fn paired8_as_w16(
         o += 2 * done;
     }
     o
+}
+
+/// The requantizers of up to [`PAIRS_MAX`] pairs of outputs from `o`
+/// (pair `p`: outputs `o + 2p`, `o + 2p + 1`, all before `end`) in the
+/// fused pairs' form, and how many pairs from the first have it: what
+/// [`paired16`] and [`paired8_as_w16`] run at a time.
+#[inline]
+fn pair_requants(l: &Linear<'_>, o: usize, end: usize) -> ([[WideRequant; 2]; PAIRS_MAX], usize) {
+    let mut qs = [[WideRequant::ZERO; 2]; PAIRS_MAX];
+    let mut p = 0;
+    while p < PAIRS_MAX && o + 2 * p + 1 < end {
+        let a = o + 2 * p;
+        match (
+            wide(l.bias(a), l.requant(a)),
+            wide(l.bias(a + 1), l.requant(a + 1)),
+        ) {
+            (Some(f0), Some(f1)) => qs[p] = [f0, f1],
+            _ => break,
+        }
+        p += 1;
+    }
+    (qs, p)
 }
 
 /// Whether [`paired16`] takes a layer of `d_in` inputs: on Cortex-M4/M7
