@@ -1044,6 +1044,27 @@ mod tests {
         assert_eq!(pairs, [[7; 2]; 2]);
     }
 
+    /// Random requantizers in the fast form of `N` lanes: biases and
+    /// multipliers of every magnitude, shifts `hs` of 0 to 30 (`half =
+    /// 2^(31 + hs)`), the lower clamp 0 for even cases, `-32768` for odd.
+    #[allow(clippy::type_complexity)]
+    fn random_requants<const N: usize>(
+        rng: &mut Rng,
+        case: usize,
+    ) -> ([i32; N], [i32; N], [i64; N], [u32; N], i16) {
+        let bias = core::array::from_fn(|_| (rng.next() as i32) >> rng.below(32));
+        let mult = core::array::from_fn(|_| (rng.next() as i32) >> rng.below(8));
+        let hs: [u32; N] = core::array::from_fn(|_| rng.below(31) as u32);
+        let half = core::array::from_fn(|i| 1i64 << (31 + hs[i]));
+        (
+            bias,
+            mult,
+            half,
+            hs,
+            if case.is_multiple_of(2) { 0 } else { i16::MIN },
+        )
+    }
+
     /// `requant_block` (AVX2 where it runs) against the scalar formula of
     /// [`BlockRequant`], with sums whose biased value leaves `i32` (then
     /// nothing may be written) and every shift the fast form takes.
@@ -1052,16 +1073,13 @@ mod tests {
         let mut rng = Rng(27);
         for case in 0..2000 {
             let wide = case % 5 == 0;
+            let (bias, mult, half, hs, lo) = random_requants(&mut rng, case);
             let q = BlockRequant {
-                bias: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(32)),
-                mult: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(8)),
-                half: [0; OUT_BLOCK],
-                hs: core::array::from_fn(|_| rng.below(31) as u32),
-                lo: if case % 2 == 0 { 0 } else { i16::MIN },
-            };
-            let q = BlockRequant {
-                half: core::array::from_fn(|i| 1i64 << (31 + q.hs[i])),
-                ..q
+                bias,
+                mult,
+                half,
+                hs,
+                lo,
             };
             let sums: [i64; OUT_BLOCK] = core::array::from_fn(|_| {
                 let v = (rng.next() as i32) >> rng.below(32);
@@ -1102,16 +1120,13 @@ mod tests {
     fn requant_quads_vs_scalar() {
         let mut rng = Rng(31);
         for case in 0..3000 {
+            let (bias, mult, half, hs, lo) = random_requants(&mut rng, case);
             let q = QuadRequant {
-                bias: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(32)),
-                mult: core::array::from_fn(|_| (rng.next() as i32) >> rng.below(8)),
-                half: [0; QUAD],
-                hs: core::array::from_fn(|_| rng.below(31) as u32),
-                lo: if case % 2 == 0 { 0 } else { i16::MIN },
-            };
-            let q = QuadRequant {
-                half: core::array::from_fn(|i| 1i64 << (31 + q.hs[i])),
-                ..q
+                bias,
+                mult,
+                half,
+                hs,
+                lo,
             };
             let n = rng.below(10) as usize;
             let wide = case % 4 == 0;
