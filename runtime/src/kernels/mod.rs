@@ -471,6 +471,18 @@ trait FastPaths {
     ) -> bool {
         false
     }
+    /// All of [`portable::dot4_rows_w16le_i32`], or `None`.
+    #[inline]
+    fn dot4_rows_w16le_i32(
+        w: [&[u8]; portable::QUAD],
+        d: usize,
+        x: &[i16],
+        xmax: &[u16],
+        sums: &mut [[i32; portable::QUAD]],
+        wide: &mut [[i64; portable::QUAD]],
+    ) -> Option<u32> {
+        None
+    }
     /// All of [`portable::dot_rows_w16le_short`], or `false`.
     #[inline]
     fn dot_rows_w16le_short(w: &[u8], d: usize, x: &[i16], sums: &mut [i64]) -> bool {
@@ -1044,6 +1056,122 @@ mod tests {
         assert_eq!(pairs, [[7; 2]; 2]);
     }
 
+    /// `dot4_rows_w16le_i32` (AVX2's four-row kernel where it runs)
+    /// against the exact sums: every joint's four sums where the mask says
+    /// (`i32` or `i64`), with activations small (every sum fits `i32`),
+    /// large enough that the eight lanes of a sum pass `2³¹` while each lane
+    /// stays exact (the `i64` form, for some joints only), and at full
+    /// scale (not one run: declined); refused for widths that are not a
+    /// multiple of 16, short rows, more than 32 joints and the pair
+    /// `-32768 · -32768`. Run by `each_kernel_set_vs_exact` with the set
+    /// held, it also checks which cases the kernel takes (each form seen
+    /// where it runs); alone, only the sums (a set forced meanwhile by that
+    /// test may decline any call).
+    #[test]
+    fn dot4_rows_w16le_i32_vs_exact() {
+        dot4_rows_w16le_i32_cases(false);
+    }
+
+    fn dot4_rows_w16le_i32_cases(set_held: bool) {
+        let mut rng = Rng(41);
+        let runs = w16_bounded();
+        let strict = set_held;
+        let (mut seen_i32, mut seen_i64, mut declined) = (0, 0, 0);
+        for d in [16usize, 32, 256, 1024] {
+            for rows in [0usize, 1, 2, 3, 5, 25, 32] {
+                for mode in 0..4 {
+                    let w: Vec<Vec<i16>> = (0..QUAD)
+                        .map(|_| match mode {
+                            1 => (0..d).map(|_| 3000 + (rng.i16() >> 6)).collect(),
+                            3 => vec![i16::MIN; d],
+                            _ => (0..d).map(|_| rng.i16()).collect(),
+                        })
+                        .collect();
+                    let x: Vec<i16> = (0..rows * d)
+                        .map(|k| match mode {
+                            0 => rng.i16() >> 6,
+                            // Joints alternate: even ones large and of one
+                            // sign (a sum past 2³¹ for d ≥ 256), odd ones
+                            // small.
+                            1 if (k / d) % 2 == 0 => 4000 + (rng.i16() >> 8),
+                            1 => rng.i16() >> 8,
+                            2 => rng.i16(),
+                            _ => i16::MIN,
+                        })
+                        .collect();
+                    let maxima = InputMaxima::of(&x, d, rows.max(1)).unwrap();
+                    let le: Vec<Vec<u8>> = w
+                        .iter()
+                        .map(|r| r.iter().flat_map(|v| v.to_le_bytes()).collect())
+                        .collect();
+                    let rows4 = [&le[0][..], &le[1][..], &le[2][..], &le[3][..]];
+                    let mut sums = vec![[7i32; QUAD]; rows + 1];
+                    let mut wide = vec![[7i64; QUAD]; rows + 1];
+                    let got = dot4_rows_w16le_i32(
+                        rows4,
+                        d,
+                        &x,
+                        &maxima,
+                        &mut sums[..rows],
+                        &mut wide[..rows],
+                    );
+                    let at = std::format!("d {d} rows {rows} mode {mode}");
+                    let Some(mask) = got else {
+                        declined += 1;
+                        assert!(!strict || !runs || mode >= 2, "{at}: declined");
+                        continue;
+                    };
+                    assert!(!strict || (runs && (mode < 3 || rows == 0)), "{at}: ran");
+                    for r in 0..rows {
+                        for i in 0..QUAD {
+                            let exact: i128 = (0..d)
+                                .map(|k| i128::from(w[i][k]) * i128::from(x[r * d + k]))
+                                .sum();
+                            if mask & (1 << r) != 0 {
+                                assert_eq!(i128::from(wide[r][i]), exact, "{at} r {r} i {i}");
+                                seen_i64 += 1;
+                            } else {
+                                assert_eq!(i128::from(sums[r][i]), exact, "{at} r {r} i {i}");
+                                seen_i32 += 1;
+                            }
+                        }
+                    }
+                    assert!(u64::from(mask) >> rows == 0, "{at}: mask past the rows");
+                    assert_eq!(
+                        (sums[rows], wide[rows]),
+                        ([7; QUAD], [7; QUAD]),
+                        "{at}: past the rows"
+                    );
+                }
+            }
+        }
+        if strict && runs {
+            assert!(seen_i32 > 0 && seen_i64 > 0 && declined > 0);
+        }
+        // Refusals: widths, a short row, 33 joints.
+        let maxima = InputMaxima::of(&[1i16; 33 * 32], 32, 33).unwrap();
+        let (long, short) = (vec![1u8; 64], vec![1u8; 62]);
+        let (mut sums, mut wide) = ([[0i32; QUAD]; 33], [[0i64; QUAD]; 33]);
+        let x = [1i16; 33 * 32];
+        for d in [0usize, 15, 17, 31] {
+            let r = [&long[..], &long[..], &long[..], &long[..]];
+            assert!(
+                dot4_rows_w16le_i32(r, d, &x, &maxima, &mut sums, &mut wide).is_none(),
+                "d {d}"
+            );
+        }
+        let r = [&long[..], &long[..], &short[..], &long[..]];
+        assert!(dot4_rows_w16le_i32(r, 32, &x, &maxima, &mut sums, &mut wide).is_none());
+        let r = [&long[..]; QUAD];
+        assert!(dot4_rows_w16le_i32(r, 32, &x, &maxima, &mut sums, &mut wide).is_none());
+        let got = dot4_rows_w16le_i32(r, 32, &x, &maxima, &mut sums[..32], &mut wide[..32]);
+        assert!(!strict || got.is_some() == runs);
+        if got.is_some() {
+            assert_eq!(got, Some(0));
+            assert_eq!(sums[..32], [[32 * 257; QUAD]; 32]);
+        }
+    }
+
     /// Random requantizers in the fast form of `N` lanes: biases and
     /// multipliers of every magnitude, shifts `hs` of 0 to 30 (`half =
     /// 2^(31 + hs)`), the lower clamp 0 for even cases, `-32768` for odd.
@@ -1531,6 +1659,7 @@ mod tests {
             dot_rows_w8_i32_vs_exact();
             dot_rows_w16_vs_exact();
             dot_rows_w16_bounded_vs_exact();
+            dot4_rows_w16le_i32_cases(true);
             requant_block_vs_scalar();
             paired_rows_match_single_rows();
             dots_random_vs_i128();

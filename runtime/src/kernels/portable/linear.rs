@@ -13,13 +13,13 @@ use crate::layers::{acc_get, acc_set};
 
 use super::{
     block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w16le_bounded,
-    dot2_rows_w8_i32, dot4_packed_rows_w8_i32, dot_rows_w16, dot_rows_w16_bounded,
-    dot_rows_w16_i32, dot_rows_w16le_short, dot_rows_w8, dot_rows_w8_i32, dot_w16, dot_w8, i4_at,
-    i4_row_as_packed_i8, i4_row_bytes, packed_index, pairs_requant_w16, pairs_requant_w8,
-    quad_rows, requant_block, requant_quads, requantize_i32, split_w16, tail_rows_requant,
-    unpack_i4_row, unpack_i8_row, unpack_i8_rows2, w16_bounded, BlockRequant, FastRequant,
-    InputMaxima, QuadRequant, SplitBlock, TailPairs, TailRows, WideRequant, BOUNDED, I8_CHUNK, MVE,
-    OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS, TAIL_PAIRS,
+    dot2_rows_w8_i32, dot4_packed_rows_w8_i32, dot4_rows_w16le_i32, dot_rows_w16,
+    dot_rows_w16_bounded, dot_rows_w16_i32, dot_rows_w16le_short, dot_rows_w8, dot_rows_w8_i32,
+    dot_w16, dot_w8, i4_at, i4_row_as_packed_i8, i4_row_bytes, packed_index, pairs_requant_w16,
+    pairs_requant_w8, quad_rows, requant_block, requant_quads, requantize_i32, split_w16,
+    tail_rows_requant, unpack_i4_row, unpack_i8_row, unpack_i8_rows2, w16_bounded, BlockRequant,
+    FastRequant, InputMaxima, QuadRequant, SplitBlock, TailPairs, TailRows, WideRequant, BOUNDED,
+    I8_CHUNK, MVE, OUT_BLOCK, PAIRED_ROWS, PAIRS_MAX, QUAD, ROWS_FOR_W16, SMALL_INPUTS, TAIL_PAIRS,
 };
 
 /// Requantize one accumulator (bias included), saturate to `i16`,
@@ -566,17 +566,56 @@ fn quad16(
     let mut s32 = [[0i32; QUAD]; SUMS];
     let mut col = [[0i64; 2]; SUMS];
     let mut o = from;
+    let row = |o: usize| l.weight.get(2 * o * d_in..2 * (o + 1) * d_in);
     while o + QUAD <= end {
         let mut bias = [0i32; QUAD];
         let mut rq = [Requant::IDENTITY; QUAD];
+        for k in 0..QUAD {
+            (bias[k], rq[k]) = (l.bias(o + k), l.requant(o + k));
+        }
+        let lanes = Lanes::<QUAD>::new(&rq, relu);
+        let at0 = o - o0;
+        // Four rows whose sums the kernel shows to fit i32 go straight to
+        // the vector requantization (almost every quad on the shipped
+        // models); any other quad takes the i64 sums below.
+        if let (Some(q), Some(r0), Some(r1), Some(r2), Some(r3)) =
+            (&lanes, row(o), row(o + 1), row(o + 2), row(o + 3))
+        {
+            let (s32, s64) = (&mut s32[..rows], &mut s64[..rows]);
+            if let Some(mask) = dot4_rows_w16le_i32([r0, r1, r2, r3], d_in, xs, maxima, s32, s64) {
+                let fast = QuadRequant {
+                    bias,
+                    mult: q.m,
+                    half: q.half,
+                    hs: q.hs,
+                    lo: if relu { 0 } else { i16::MIN },
+                };
+                // Runs of joints whose sums are i32 in vector form (what
+                // the vector form leaves of a run, and the joints in i64,
+                // one joint at a time).
+                let mut j = 0;
+                while j < rows {
+                    let at = at0 + j * stride;
+                    if mask & (1 << j) != 0 {
+                        requant_group(&s64[j], Some(q), &bias, &rq, relu, QUAD, out, at);
+                        j += 1;
+                        continue;
+                    }
+                    let e = (j..rows).find(|&k| mask & (1 << k) != 0).unwrap_or(rows);
+                    let done = j + requant_quads(&s32[j..e], &fast, out, at, stride);
+                    for (k, sums) in s32.iter().enumerate().take(e).skip(done) {
+                        requant_group(sums, Some(q), &bias, &rq, relu, QUAD, out, at0 + k * stride);
+                    }
+                    j = e;
+                }
+                o += QUAD;
+                continue;
+            }
+        }
         for i in (0..QUAD).step_by(2) {
-            let row = |o: usize| l.weight.get(2 * o * d_in..2 * (o + 1) * d_in);
             let (Some(r0), Some(r1)) = (row(o + i), row(o + i + 1)) else {
                 return o;
             };
-            for k in i..i + 2 {
-                (bias[k], rq[k]) = (l.bias(o + k), l.requant(o + k));
-            }
             if !dot2_rows_w16le_bounded([r0, r1], d_in, xs, maxima, &mut col[..rows], w) {
                 return o;
             }
@@ -584,8 +623,6 @@ fn quad16(
                 (g[i], g[i + 1]) = (v[0], v[1]);
             }
         }
-        let lanes = Lanes::<QUAD>::new(&rq, relu);
-        let at0 = o - o0;
         let mut done = 0;
         if let Some(q) = &lanes {
             let mut fits = true;

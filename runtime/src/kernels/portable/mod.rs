@@ -929,6 +929,28 @@ pub(crate) fn dot2_rows_w16le_bounded(
     true
 }
 
+/// The sums of [`dot2_rows_w16le_bounded`] for four weight rows at once,
+/// `Σₖ w[i][k] · x[r][k]` for `r < min(x.len() / d, sums.len(),
+/// wide.len())`, where the build has a kernel that can tell which fit
+/// `i32` (AVX2, for rows whose every 32-bit lane stays exact under
+/// `xmax`; everywhere else this returns `None` at once): joint `r`'s four
+/// sums are in `sums[r]` as `i32` where bit `r` of the returned mask is
+/// clear, else in `wide[r]` as `i64` (the kernel decides per pass of
+/// joints; at most 32 joints). `None` otherwise, with `sums` and `wide`
+/// unspecified: the caller then takes the `i64` sums of
+/// [`dot2_rows_w16le_bounded`], the same integers.
+#[inline]
+pub(crate) fn dot4_rows_w16le_i32(
+    w: [&[u8]; QUAD],
+    d: usize,
+    x: &[i16],
+    xmax: &InputMaxima,
+    sums: &mut [[i32; QUAD]],
+    wide: &mut [[i64; QUAD]],
+) -> Option<u32> {
+    Fast::dot4_rows_w16le_i32(w, d, x, xmax.inputs(), sums, wide)
+}
+
 /// [`dot_rows_w16`] of one short row of `d` little-endian `i16` words
 /// (`w`, `2 · d` bytes, as the blob stores a `bits = 16` row), where the
 /// build has a kernel for it (AVX2 for `d` a multiple of 16 up to 64 and

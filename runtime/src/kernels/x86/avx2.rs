@@ -40,10 +40,10 @@ use core::arch::x86_64::{
     _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_i32gather_epi32,
     _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16, _mm256_min_epi32,
     _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16,
-    _mm256_mullo_epi32, _mm256_or_si256, _mm256_permutevar8x32_epi32, _mm256_set1_epi16,
-    _mm256_set1_epi32, _mm256_setr_epi32, _mm256_setzero_si256, _mm256_sign_epi32,
-    _mm256_slli_epi32, _mm256_slli_epi64, _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32,
-    _mm256_srli_epi32, _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
+    _mm256_mullo_epi32, _mm256_or_si256, _mm256_permute2x128_si256, _mm256_permutevar8x32_epi32,
+    _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setr_epi32, _mm256_setzero_si256,
+    _mm256_sign_epi32, _mm256_slli_epi32, _mm256_slli_epi64, _mm256_sra_epi32, _mm256_srai_epi32,
+    _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
     _mm256_unpackhi_epi64, _mm256_unpacklo_epi64, _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64,
     _mm_adds_epi16, _mm_cvtsi32_si128, _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32,
     _mm_setr_epi8, _mm_setzero_si128, _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128,
@@ -475,6 +475,200 @@ pub(super) fn dot2_rows_w16le_bounded(
     unsafe { rows_w16_bounded::<2>(w, d, x, xmax, sums) }
 }
 
+/// Joints per pass of [`rows4_w16_i32`]: with four weight rows, eight
+/// `i32` accumulators, the four weight vectors, one activation vector and
+/// one product.
+const W16Q_JOINTS: usize = 2;
+
+/// [`super::super::portable::dot4_rows_w16le_i32`]: four weight rows of
+/// `d` little-endian `i16` words (`2 · d` bytes, read straight from the
+/// blob) against every row of `x`, `Σₖ w[i][k] · x[r][k]` for `r <
+/// min(x.len() / d, sums.len(), wide.len())`, as `i32` in `sums[r][i]`
+/// where a pass's sums all fit: the sums of a whole quad of outputs in the
+/// layout the vector requantization takes, with no `i64` on the way.
+///
+/// It takes only rows that are one run of [`w16_runs`] each
+/// ([`w16_whole`]: every 32-bit lane's `Σ |w[k]| · xmax[k]` below `2³¹`,
+/// so each lane's partial sums are exact in `i32`, as in
+/// [`rows_w16_bounded`]), four rows × [`W16Q_JOINTS`] joints per pass (per
+/// 16 inputs four weight and two activation loads for eight `VPMADDWD`s).
+/// The eight lanes of a sum are added exactly without widening: each lane
+/// `v = 2¹⁶ · (v >> 16) + (v & 0xFFFF)`, the high parts (`|v >> 16| ≤
+/// 2¹⁵`) and the low ones (`< 2¹⁶`) summed in two `VPHADDD` trees (at most
+/// `2¹⁸` and `2¹⁹`: exact), so the sum is `S = 2¹⁶ · T + L` with `T = Σhi +
+/// (Σlo >> 16)` and `0 ≤ L = Σlo & 0xFFFF < 2¹⁶`; `S` fits `i32` exactly
+/// when `-2¹⁵ ≤ T < 2¹⁵`, and is then `(T << 16) | L` in wrapping `i32`.
+///
+/// A pass whose sums do not all fit `i32` writes its joints' sums into
+/// `wide` as `i64` (`2¹⁶ · T + L`) instead and sets their bits in the
+/// returned mask (bit `r`: joint `r`'s sums are in `wide[r]`, else in
+/// `sums[r]`). Returns `None` (with `sums` and `wide` unspecified: the
+/// caller computes the quad another way) for `d` not a positive multiple
+/// of 16, more than [`W16B_RUNS`] blocks, fewer maxima than inputs, a row
+/// of fewer than `2 · d` bytes, more than 32 joints, or a row that is not
+/// one run.
+#[inline]
+pub(super) fn dot4_rows_w16le_i32(
+    _: Avx2,
+    w: [&[u8]; QUAD],
+    d: usize,
+    x: &[i16],
+    xmax: &[u16],
+    sums: &mut [[i32; QUAD]],
+    wide: &mut [[i64; QUAD]],
+) -> Option<u32> {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { rows4_w16_i32(w, d, x, xmax, sums, wide) }
+}
+
+#[target_feature(enable = "avx2")]
+fn rows4_w16_i32(
+    w: [&[u8]; QUAD],
+    d: usize,
+    x: &[i16],
+    xmax: &[u16],
+    sums: &mut [[i32; QUAD]],
+    wide: &mut [[i64; QUAD]],
+) -> Option<u32> {
+    if d == 0
+        || !d.is_multiple_of(LANES16)
+        || d / LANES16 > W16B_RUNS
+        || xmax.len() < d
+        || w.iter().any(|r| r.len() < 2 * d)
+    {
+        return None;
+    }
+    let m = (x.len() / d).min(sums.len()).min(wide.len());
+    if m > 32 {
+        return None;
+    }
+    let wb: [&[u8]; QUAD] = core::array::from_fn(|i| &w[i][..2 * d]);
+    if !w16_whole(wb, &xmax[..d], d / LANES16) {
+        return None;
+    }
+    let (x, sums, wide) = (x.get(..m * d)?, sums.get_mut(..m)?, wide.get_mut(..m)?);
+    let mut mask = 0u32;
+    let mut r = 0;
+    while r < m {
+        let nj = (m - r).min(W16Q_JOINTS);
+        let xs = &x[r * d..(r + nj) * d];
+        let s = if nj == 2 {
+            w16q_pass::<2>(wb, xs, d)
+        } else {
+            w16q_pass::<1>(wb, xs, d)
+        };
+        match s? {
+            Ok(s) => {
+                for (dst, src) in sums[r..r + nj].iter_mut().zip(s.as_chunks::<QUAD>().0) {
+                    *dst = *src;
+                }
+            }
+            Err(s) => {
+                for (dst, src) in wide[r..r + nj].iter_mut().zip(s.as_chunks::<QUAD>().0) {
+                    *dst = *src;
+                }
+                mask |= ((1u32 << nj) - 1) << r;
+            }
+        }
+        r += nj;
+    }
+    Some(mask)
+}
+
+/// One pass of [`rows4_w16_i32`] over `NJ ≤ 2` joints (`xs`: `NJ · d`
+/// words; `w`: four byte rows of `d` words, `d` a multiple of 16): the
+/// exact sums `[joint][row]` flattened, as `i32` (`Ok`) where all eight
+/// fit, else as `i64` (`Err`); `None` where the shapes disagree.
+#[inline]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::type_complexity)]
+fn w16q_pass<const NJ: usize>(
+    w: [&[u8]; QUAD],
+    xs: &[i16],
+    d: usize,
+) -> Option<Result<[i32; 8], [i64; 8]>> {
+    if NJ == 0
+        || NJ > W16Q_JOINTS
+        || !d.is_multiple_of(LANES16)
+        || xs.len() != NJ * d
+        || w.iter().any(|r| r.len() != 2 * d)
+    {
+        return None;
+    }
+    let xp = xs.as_ptr();
+    let mut acc = [_mm256_setzero_si256(); 2 * QUAD];
+    let mut k = 0;
+    while k < d {
+        // SAFETY: `k + 16 ≤ d`: 16 words inside each row of `w` (`2 · d`
+        // bytes) and, for `j < NJ`, inside row `j` of `xs` (`NJ · d`
+        // words).
+        unsafe {
+            let w0 = load_w16(w[0], k);
+            let w1 = load_w16(w[1], k);
+            let w2 = load_w16(w[2], k);
+            let w3 = load_w16(w[3], k);
+            for j in 0..NJ {
+                let xv = _mm256_loadu_si256(xp.add(j * d + k).cast::<__m256i>());
+                let a = &mut acc[QUAD * j..QUAD * j + QUAD];
+                a[0] = _mm256_add_epi32(a[0], _mm256_madd_epi16(w0, xv));
+                a[1] = _mm256_add_epi32(a[1], _mm256_madd_epi16(w1, xv));
+                a[2] = _mm256_add_epi32(a[2], _mm256_madd_epi16(w2, xv));
+                a[3] = _mm256_add_epi32(a[3], _mm256_madd_epi16(w3, xv));
+            }
+        }
+        k += LANES16;
+    }
+    let low = _mm256_set1_epi32(0xFFFF);
+    let mut his = acc;
+    let mut los = acc;
+    for ((h, l), &a) in his.iter_mut().zip(los.iter_mut()).zip(&acc) {
+        *h = _mm256_srai_epi32::<16>(a);
+        *l = _mm256_and_si256(a, low);
+    }
+    let hi = reduce8(his);
+    let lo = reduce8(los);
+    let t = _mm256_add_epi32(hi, _mm256_srli_epi32::<16>(lo));
+    let out_of_range = _mm256_or_si256(
+        _mm256_cmpgt_epi32(t, _mm256_set1_epi32(i32::from(i16::MAX))),
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(i32::from(i16::MIN)), t),
+    );
+    let l = _mm256_and_si256(lo, low);
+    let mut out = [0i32; 8];
+    if _mm256_movemask_epi8(out_of_range) != 0 {
+        // S = 2¹⁶ · T + L in i64 (a pass in several of the shipped
+        // models' quads).
+        let mut ls = [0i32; 8];
+        // SAFETY: 32 bytes into each 8-element `i32` array.
+        unsafe {
+            _mm256_storeu_si256(out.as_mut_ptr().cast::<__m256i>(), t);
+            _mm256_storeu_si256(ls.as_mut_ptr().cast::<__m256i>(), l);
+        }
+        let mut wide = [0i64; 8];
+        for ((w, &t), &l) in wide.iter_mut().zip(&out).zip(&ls) {
+            *w = (i64::from(t) << 16) + i64::from(l);
+        }
+        return Some(Err(wide));
+    }
+    let s = _mm256_or_si256(_mm256_slli_epi32::<16>(t), l);
+    // SAFETY: 32 bytes into the 8-element `i32` array.
+    unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast::<__m256i>(), s) };
+    Some(Ok(out))
+}
+
+/// The eight lane sums of `v[0..8]` (wrapping; exact where no partial sum
+/// leaves `i32`), in order: two rounds of `VPHADDD` on four and two
+/// vectors, then the two 128-bit halves of the two results added.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn reduce8(v: [__m256i; 8]) -> __m256i {
+    let q0 = _mm256_hadd_epi32(_mm256_hadd_epi32(v[0], v[1]), _mm256_hadd_epi32(v[2], v[3]));
+    let q1 = _mm256_hadd_epi32(_mm256_hadd_epi32(v[4], v[5]), _mm256_hadd_epi32(v[6], v[7]));
+    _mm256_add_epi32(
+        _mm256_permute2x128_si256::<0x20>(q0, q1),
+        _mm256_permute2x128_si256::<0x31>(q0, q1),
+    )
+}
+
 /// 16 little-endian `i16` words at word `k` of the byte row `w`.
 ///
 /// # Safety
@@ -560,6 +754,37 @@ unsafe fn w16_units(w: &[u8], b: usize, xm: __m256i) -> __m256i {
     )
 }
 
+/// Whether the first `blocks` 16-word blocks of every byte row of `w`
+/// are one run of [`w16_runs`] (each lane's `Σ (⌊|w[k]| · xmax[k] / 2¹⁶⌋
+/// + 1)` at most [`W16B_LANE_LIMIT`] in every row): the words' units added
+/// with unsigned saturation (a saturated word, 65535, fails the test),
+/// then each lane's two words. `false` where a row or `xmax` is shorter
+/// than `16 · blocks` words.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn w16_whole<const NR: usize>(w: [&[u8]; NR], xmax: &[u16], blocks: usize) -> bool {
+    if xmax.len() < LANES16 * blocks || w.iter().any(|r| r.len() < 2 * LANES16 * blocks) {
+        return false;
+    }
+    let mut whole = [_mm256_setzero_si256(); NR];
+    for b in 0..blocks {
+        // SAFETY: `16 · b + 16 ≤ 16 · blocks`: 16 words of `xmax` and of
+        // each row (both checked above).
+        unsafe {
+            let xm = _mm256_loadu_si256(xmax.as_ptr().add(LANES16 * b).cast::<__m256i>());
+            for (t, r) in whole.iter_mut().zip(&w) {
+                *t = _mm256_adds_epu16(*t, w16_units(r, b, xm));
+            }
+        }
+    }
+    let limit = _mm256_set1_epi32(W16B_LANE_LIMIT);
+    let low = _mm256_set1_epi32(0xFFFF);
+    let lanes = |t: __m256i| _mm256_add_epi32(_mm256_and_si256(t, low), _mm256_srli_epi32::<16>(t));
+    !whole
+        .iter()
+        .any(|&t| _mm256_movemask_epi8(_mm256_cmpgt_epi32(lanes(t), limit)) != 0)
+}
+
 /// The runs of [`rows_w16_bounded`]: the 16-word blocks of the byte rows
 /// `w` (at most [`W16B_RUNS`]) cut greedily so that over each run every
 /// lane's `Σ (⌊|w[k]| · xmax[k] / 2¹⁶⌋ + 1)` ([`w16_units`], the two
@@ -591,21 +816,8 @@ fn w16_runs<const NR: usize>(
     let ones = _mm256_set1_epi16(1);
     let over = |v: __m256i| _mm256_movemask_epi8(_mm256_cmpgt_epi32(v, limit)) != 0;
     // The whole row as one run first (almost every row on the shipped
-    // models): the words' units added with unsigned saturation (a
-    // saturated word, 65535, fails the test), then each lane's two words.
-    let mut whole = [_mm256_setzero_si256(); NR];
-    for b in 0..blocks {
-        // SAFETY: `16 · b + 16 ≤ len`: 16 words of `xmax` and of each row.
-        unsafe {
-            let xm = _mm256_loadu_si256(xmax.as_ptr().add(LANES16 * b).cast::<__m256i>());
-            for (t, r) in whole.iter_mut().zip(&w) {
-                *t = _mm256_adds_epu16(*t, w16_units(r, b, xm));
-            }
-        }
-    }
-    let low = _mm256_set1_epi32(0xFFFF);
-    let lanes = |t: __m256i| _mm256_add_epi32(_mm256_and_si256(t, low), _mm256_srli_epi32::<16>(t));
-    if !whole.iter().any(|&t| over(lanes(t))) {
+    // models).
+    if w16_whole(w, xmax, blocks) {
         *ends.first_mut()? = LANES16 * blocks;
         return Some(1);
     }

@@ -79,6 +79,17 @@ impl FastPaths for X86 {
         cpu::avx2().is_some_and(|t| avx2::dot2_rows_w16le_bounded(t, w, d, x, xmax, sums))
     }
     #[inline]
+    fn dot4_rows_w16le_i32(
+        w: [&[u8]; QUAD],
+        d: usize,
+        x: &[i16],
+        xmax: &[u16],
+        sums: &mut [[i32; QUAD]],
+        wide: &mut [[i64; QUAD]],
+    ) -> Option<u32> {
+        cpu::avx2().and_then(|t| avx2::dot4_rows_w16le_i32(t, w, d, x, xmax, sums, wide))
+    }
+    #[inline]
     fn requant_quads(
         sums: &[[i32; QUAD]],
         q: &QuadRequant,
