@@ -352,7 +352,13 @@ class InterAug(nn.Module):
 #: the start-up (w_start) and acceleration (w_acc) terms of `motion_loss`. These are the
 #: defaults; a training run may override any of them (`train.train`'s `recipe`, recorded in
 #: its checkpoint and in REPORT.md).
-LOSS_WEIGHTS = {"w1": 0.75, "w2": 0.1, "w3": 0.5, "w4": 0.1, "w_start": 0.5, "w_acc": 0.5}
+LOSS_WEIGHTS = {"w1": 0.75, "w2": 0.1, "w3": 0.5, "w4": 0.1, "w_start": 0.5, "w_acc": 0.5,
+                "w_bone_max": 0.0, "bone_margin": 0.004}
+#: `w_bone_max` (0: off) weighs a term on the worst bone of every frame (ours): with
+#: o = max(|length error| − bone_margin, 0) per bone and frame (metres), the mean over frames
+#: of the largest o of the frame, plus 0.01 · mean (o / bone_margin)². The mean bone-length
+#: term leaves single bones of single frames 35–55 mm off their length while the mean error
+#: is 2–4 mm; this one only sees errors past the margin, and the largest of each frame most.
 #: The position and bone-length terms are L1 below a knee and quadratic above it
 #: (|e| + e² / (2·knee), metres). With a plain L1 the many clips where A barely moves (one
 #: bone of B changed a little) pulled G-GRU2's output to zero for every clip, uniform
@@ -402,8 +408,13 @@ def motion_loss(pred, target, kl, parents, w=LOSS_WEIGHTS):
     l_bl = _l1_knee(e_bl, BONE_KNEE)
     k = START_FRAMES
     l_start = w["w1"] * _l1_knee(pred[:, :k] - target[:, :k], POS_KNEE) + w["w3"] * _l1_knee(e_bl[:, :k], BONE_KNEE)
-    return (w["w1"] * l_pos + w["w2"] * l_vel + w["w3"] * l_bl + w["w4"] * kl + w["w_start"] * l_start
-            + w["w_acc"] * l_acc)
+    out = (w["w1"] * l_pos + w["w2"] * l_vel + w["w3"] * l_bl + w["w4"] * kl + w["w_start"] * l_start
+           + w["w_acc"] * l_acc)
+    if w.get("w_bone_max", 0.0) > 0:
+        m = w["bone_margin"]
+        o = torch.relu(e_bl.abs() - m)
+        out = out + w["w_bone_max"] * (o.amax(-1).mean() + 0.01 * (o / m).pow(2).mean())
+    return out
 
 
 def loss(out, b_s, qa, qb, parents, w=LOSS_WEIGHTS):

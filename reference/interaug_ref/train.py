@@ -149,10 +149,16 @@ def _lr(frac, peak=LR):
 
 
 def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint=None,
-          checkpoint_every_s=120.0, lr=LR, recipe=None):
+          checkpoint_every_s=120.0, lr=LR, recipe=None, init_from=None):
     """Train for `budget_s` seconds of training time (warm-up included), resumable.
 
     `recipe` overrides loss weights and the uniform scalings' repeat (`full_recipe`).
+
+    `init_from` (a checkpoint path) makes the run a fine-tune: a new run (fresh optimiser,
+    its own budget and recipe) that starts from that checkpoint's weights, all of it in the
+    frozen-BatchNorm phase (the weights it starts from end in it) with no warm-up, the
+    learning rate a cosine from `min(lr, FREEZE_LR)`. The checkpoint and the returned info
+    record what it started from; a fine-tune resumes from its own checkpoint as any run.
 
     Training time is the CPU time of this process (`time.process_time`, all its threads),
     not the wall clock: on a machine shared with other work a budget stretches in wall time
@@ -183,9 +189,24 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
     used = 0.0          # training seconds of earlier sittings
     history, epoch, warm_epochs, sittings = [], 0, 0, 1
     threads = {torch.get_num_threads()}   # torch threads of every sitting that trained
+    base = None         # what a fine-tune started from
+    if init_from is not None:
+        ck0 = torch.load(init_from, weights_only=False)
+        base = {"checkpoint": os.path.basename(init_from), "seconds": ck0["seconds"],
+                "epochs": ck0["epoch"], "recipe": full_recipe(ck0.get("recipe"))}
+        if base["recipe"]["zero_bone_scale"] != recipe["zero_bone_scale"]:
+            raise ValueError(f"{init_from} was trained on the zero_bone_scale rule "
+                             f"{base['recipe']['zero_bone_scale']!r}, not {recipe['zero_bone_scale']!r}")
+        if checkpoint is None or not os.path.exists(checkpoint):
+            model.load_state_dict(ck0["model"])
+            log(f"[{cfg['name']}] fine-tune from {init_from} ({ck0['seconds'] / 60:.1f} min, "
+                f"epoch {ck0['epoch']})")
     if checkpoint is not None and os.path.exists(checkpoint):
         ck = torch.load(checkpoint, weights_only=False)
         had = full_recipe(ck.get("recipe"))
+        if (ck.get("init_from") or {}).get("checkpoint") != (base or {}).get("checkpoint"):
+            raise ValueError(f"{checkpoint} started from {ck.get('init_from')}, not {base}: "
+                             "move it away to train anew")
         if had != recipe:
             raise ValueError(f"{checkpoint} was trained on the recipe {recipe_changes(had)}, "
                              f"not {recipe_changes(recipe)}: move it away to train anew")
@@ -214,14 +235,15 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
                     "torch_rng": torch.get_rng_state(), "np_rng": rng.bit_generator.state,
                     "seconds": elapsed(), "loss": history, "epoch": epoch,
                     "warm_epochs": warm_epochs, "sittings": sittings,
-                    "threads": sorted(threads), "recipe": recipe}, tmp)
+                    "threads": sorted(threads), "recipe": recipe, "init_from": base}, tmp)
         os.replace(tmp, checkpoint)
 
     uniform_idx = [i for i in train_idx if ds["label"][i].startswith("uniform")]
     by_template = {}
     for i in train_idx:
         by_template.setdefault(ds["template"][i], []).append(i)
-    freeze_at = (1.0 - BN_FREEZE_SHARE) * budget_s
+    freeze_at = 0.0 if base is not None else (1.0 - BN_FREEZE_SHARE) * budget_s
+    warmup_share = 0.0 if base is not None else WARMUP_SHARE
 
     def lr_now():
         if elapsed() < freeze_at:
@@ -229,7 +251,7 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
         return _lr((elapsed() - freeze_at) / max(budget_s - freeze_at, 1e-9), min(FREEZE_LR, lr))
 
     while elapsed() < budget_s:
-        warm = elapsed() < WARMUP_SHARE * budget_s
+        warm = elapsed() < warmup_share * budget_s
         frozen = elapsed() >= freeze_at
         # warm-up on the uniform scalings only: on the full mix the decoders first settle on
         # the template (most clips change one bone a little) and are slow to leave it
@@ -261,7 +283,7 @@ def train(cfg, ds, templates, train_idx, budget_s, seed=0, log=print, checkpoint
     save()
     model.eval()
     return model, {"epochs": epoch, "warmup_epochs": warm_epochs, "sittings": sittings, "seconds": elapsed(),
-                   "loss": history, "recipe": recipe,
+                   "loss": history, "recipe": recipe, "init_from": base,
                    "machine": f"{platform.processor() or platform.machine()}, "
                               f"torch threads {'/'.join(map(str, sorted(threads))) or 'not recorded'}, "
                               f"torch {torch.__version__}"}
