@@ -299,6 +299,62 @@ pub(crate) mod tests {
         random_layers_vs_model(31, 300, |rng| if rng.below(2) == 0 { 8 } else { 16 });
     }
 
+    /// 16-bit layers whose sums pass `i32` on some joints and not on
+    /// others (weights near 3000 of one sign; even joints' activations
+    /// near 4000, odd ones small), each lane's bound still met: on AVX2 the
+    /// four-row kernel's `i32` and `i64` forms side by side in one quad,
+    /// and on every target the model's integers, whole layers and output
+    /// ranges.
+    #[test]
+    pub(crate) fn w16_quads_past_i32_vs_model() {
+        let mut rng = Rng(36);
+        for case in 0..60 {
+            let d_in = [64usize, 256, 512][case % 3];
+            let rows = [25usize, 32, 7, 1][case % 4];
+            let d_out = 4 + rng.below(37) as usize;
+            let relu = case % 2 == 0;
+            let mut l = Layer::random(&mut rng, 16, d_out, d_in);
+            for v in l.natural.iter_mut() {
+                *v = 3000 + i32::from(rng.i16() >> 6);
+            }
+            l.w = l
+                .natural
+                .iter()
+                .flat_map(|&v| (v as i16).to_le_bytes())
+                .collect();
+            let x: Vec<i16> = (0..rows * d_in)
+                .map(|k| {
+                    if (k / d_in).is_multiple_of(2) {
+                        4000 + (rng.i16() >> 8)
+                    } else {
+                        rng.i16() >> 8
+                    }
+                })
+                .collect();
+            let o0 = rng.below(d_out as u64) as usize;
+            let n = d_out - o0;
+            let mut scratch = vec![0i16; 2 * d_in];
+            let mut out = vec![7i16; rows * d_out];
+            linear(&l.rec(), &x, rows, relu, &mut out, &mut scratch);
+            let mut tile = vec![7i16; rows * n];
+            linear_range(&l.rec(), &x, rows, o0, n, relu, &mut tile, n, &mut scratch);
+            for r in 0..rows {
+                for o in 0..d_out {
+                    let want = model(
+                        l.sum(o, &x[r * d_in..(r + 1) * d_in]),
+                        l.bias[o],
+                        l.requant[o],
+                        relu,
+                    );
+                    assert_eq!(out[r * d_out + o], want, "case {case} r {r} o {o}");
+                    if o >= o0 {
+                        assert_eq!(tile[r * n + o - o0], want, "case {case} r {r} o {o} range");
+                    }
+                }
+            }
+        }
+    }
+
     /// [`layers_random_vs_model`] with packed `i4` weights: every path a
     /// layer can take (rows, output-blocked, ranges, input splits at any
     /// nibble) gives the model's integers.

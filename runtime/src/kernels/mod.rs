@@ -1672,6 +1672,7 @@ mod tests {
             crate::layers::tests::int4_layers_vs_model();
             int4_pack_unpack_round_trip();
             crate::layers::tests::quad_path_vs_model();
+            crate::layers::tests::w16_quads_past_i32_vs_model();
             crate::layers::tests::tail_after_sums_is_linear();
             assert_eq!(active(), set, "another test forced a set");
             std::println!("kernel set {set}: ok");
