@@ -500,13 +500,7 @@ pub(crate) fn quad(
             (bias[i], rq[i]) = (l.bias(o + i), l.requant(o + i));
         }
         let lanes = Lanes::<QUAD>::new(&rq, relu);
-        let vector = lanes.as_ref().map(|q| QuadRequant {
-            bias,
-            mult: q.m,
-            half: q.half,
-            hs: q.hs,
-            lo: if relu { 0 } else { i16::MIN },
-        });
+        let vector = lanes.as_ref().map(|q| q.quad(bias));
         let mut r = 0;
         for xs in x.chunks(SUMS * d_in).take(rows.div_ceil(SUMS)) {
             let m = (xs.len() / d_in).min(rows.saturating_sub(r)).min(SUMS);
@@ -574,22 +568,16 @@ fn quad16(
             (bias[k], rq[k]) = (l.bias(o + k), l.requant(o + k));
         }
         let lanes = Lanes::<QUAD>::new(&rq, relu);
+        let fast = lanes.as_ref().map(|q| q.quad(bias));
         let at0 = o - o0;
         // Four rows whose sums the kernel shows to fit i32 go straight to
         // the vector requantization (almost every quad on the shipped
         // models); any other quad takes the i64 sums below.
-        if let (Some(q), Some(r0), Some(r1), Some(r2), Some(r3)) =
-            (&lanes, row(o), row(o + 1), row(o + 2), row(o + 3))
+        if let (Some(q), Some(fast), Some(r0), Some(r1), Some(r2), Some(r3)) =
+            (&lanes, &fast, row(o), row(o + 1), row(o + 2), row(o + 3))
         {
             let (s32, s64) = (&mut s32[..rows], &mut s64[..rows]);
             if let Some(mask) = dot4_rows_w16le_i32([r0, r1, r2, r3], d_in, xs, maxima, s32, s64) {
-                let fast = QuadRequant {
-                    bias,
-                    mult: q.m,
-                    half: q.half,
-                    hs: q.hs,
-                    lo: if relu { 0 } else { i16::MIN },
-                };
                 // Runs of joints whose sums are i32 in vector form (what
                 // the vector form leaves of a run, and the joints in i64,
                 // one joint at a time).
@@ -602,7 +590,7 @@ fn quad16(
                         continue;
                     }
                     let e = (j..rows).find(|&k| mask & (1 << k) != 0).unwrap_or(rows);
-                    let done = j + requant_quads(&s32[j..e], &fast, out, at, stride);
+                    let done = j + requant_quads(&s32[j..e], fast, out, at, stride);
                     for (k, sums) in s32.iter().enumerate().take(e).skip(done) {
                         requant_group(sums, Some(q), &bias, &rq, relu, QUAD, out, at0 + k * stride);
                     }
@@ -624,7 +612,7 @@ fn quad16(
             }
         }
         let mut done = 0;
-        if let Some(q) = &lanes {
+        if let Some(q) = &fast {
             let mut fits = true;
             for (n, g) in s32.iter_mut().zip(&s64[..rows]) {
                 for (d, &v) in n.iter_mut().zip(g) {
@@ -633,14 +621,7 @@ fn quad16(
                 }
             }
             if fits {
-                let q = QuadRequant {
-                    bias,
-                    mult: q.m,
-                    half: q.half,
-                    hs: q.hs,
-                    lo: if relu { 0 } else { i16::MIN },
-                };
-                done = requant_quads(&s32[..rows], &q, out, at0, stride);
+                done = requant_quads(&s32[..rows], q, out, at0, stride);
             }
         }
         for (k, sums) in s64[..rows].iter().enumerate().skip(done) {
@@ -1290,6 +1271,19 @@ struct Lanes<const N: usize> {
     half: [i64; N],
     hs: [u32; N],
     relu: bool,
+}
+
+impl Lanes<QUAD> {
+    /// These four lanes with `bias` in the form of [`requant_quads`].
+    fn quad(&self, bias: [i32; QUAD]) -> QuadRequant {
+        QuadRequant {
+            bias,
+            mult: self.m,
+            half: self.half,
+            hs: self.hs,
+            lo: if self.relu { 0 } else { i16::MIN },
+        }
+    }
 }
 
 impl<const N: usize> Lanes<N> {
