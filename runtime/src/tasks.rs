@@ -574,9 +574,40 @@ impl Rollout<'_, '_> {
                 p = Some(StepPart::Head2(0));
                 continue;
             }
+            if part == StepPart::Head2(0) && self.head2_wide(r) {
+                p = Some(StepPart::Output);
+                continue;
+            }
             self.part(r, part);
             p = self.after(part);
         }
+    }
+
+    /// All of [`StepPart::Head2`] with as many channels per call as the
+    /// tiles hold (all `GATE_TILES` of them as one `[J, n]` tile: 64
+    /// channels instead of [`LINEAR_CHUNK`]), so that the per-call work of
+    /// `L_2` (the 16-bit layers' input maxima among it) is done a quarter
+    /// as often. The same integers as the parts: each output of `L_2` is
+    /// its own exact sum, and the `L_o` partial sums are exact `i64`
+    /// additions in any grouping. `false`, having done nothing, where the
+    /// tiles hold fewer than two chunks' worth (the parts then run).
+    fn head2_wide(&self, r: &mut Regions<'_>) -> bool {
+        let (j, d) = (self.j, self.d);
+        let per = r.tiles.len() / j.max(1) / LINEAR_CHUNK * LINEAR_CHUNK;
+        if j == 0 || per < 2 * LINEAR_CHUNK {
+            return false;
+        }
+        r.delta_acc.iter_mut().for_each(|v| *v = 0);
+        let g = self.g;
+        let mut o0 = 0;
+        while o0 < d {
+            let n = per.min(d - o0);
+            let t = r.tiles.get_mut(..j * n).unwrap_or(&mut []);
+            linear_range(&g.head[1], r.g, j, o0, n, true, t, n, r.scratch);
+            accumulate(&g.head[2], t, j, o0, n, r.delta_acc, r.scratch);
+            o0 += n;
+        }
+        true
     }
 
     /// One part of a step (see [`StepPart`]); the parts of one step must
