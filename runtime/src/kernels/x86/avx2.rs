@@ -33,26 +33,24 @@
 #![allow(unsafe_code)]
 
 use core::arch::x86_64::{
-    __m128i, __m256i, _mm256_abs_epi16, _mm256_abs_epi32, _mm256_add_epi16, _mm256_add_epi32,
-    _mm256_add_epi64, _mm256_adds_epu16, _mm256_and_si256, _mm256_andnot_si256, _mm256_blend_epi32,
-    _mm256_blendv_epi8, _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cmpeq_epi16,
+    __m128i, __m256i, _mm256_abs_epi16, _mm256_add_epi16, _mm256_add_epi32, _mm256_add_epi64,
+    _mm256_adds_epi16, _mm256_adds_epu16, _mm256_and_si256, _mm256_andnot_si256,
+    _mm256_blend_epi32, _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cmpeq_epi16,
     _mm256_cmpeq_epi64, _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64,
-    _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_i32gather_epi32,
-    _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16, _mm256_min_epi32,
-    _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16,
+    _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_loadu_si256,
+    _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16, _mm256_movemask_epi8,
+    _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16, _mm256_mulhrs_epi16,
     _mm256_mullo_epi32, _mm256_or_si256, _mm256_permute2x128_si256, _mm256_permutevar8x32_epi32,
     _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setr_epi32, _mm256_setzero_si256,
-    _mm256_sign_epi32, _mm256_slli_epi32, _mm256_slli_epi64, _mm256_sra_epi32, _mm256_srai_epi32,
-    _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
+    _mm256_slli_epi32, _mm256_slli_epi64, _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32,
+    _mm256_srli_epi32, _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
     _mm256_unpackhi_epi64, _mm256_unpacklo_epi64, _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64,
-    _mm_adds_epi16, _mm_cvtsi32_si128, _mm_loadu_si128, _mm_mulhrs_epi16, _mm_packs_epi32,
-    _mm_setr_epi8, _mm_setzero_si128, _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128,
-    _mm_unpackhi_epi64,
+    _mm_cvtsi32_si128, _mm_loadu_si128, _mm_packs_epi32, _mm_setr_epi8, _mm_setzero_si128,
+    _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
 };
 
 use super::cpu::Avx2;
-use crate::activation::{TANH_TABLE, TANH_TABLE_LEN, Y_SAT};
-use crate::fixed::Q15_MAX;
+use crate::activation::{sigmoid_q11, tanh_q11};
 use crate::kernels::portable::{
     BlockRequant, QuadRequant, TailRows, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS, TAIL_PAIRS,
 };
@@ -1153,13 +1151,15 @@ fn split_dot(
     out
 }
 
-/// The activation table at a fixed address, for the gathers.
-static TABLE: [u16; TANH_TABLE_LEN] = TANH_TABLE;
-
 /// Elements per activation vector (`i32` lanes).
 const LANES32: usize = 8;
 
-/// [`super::super::portable::gate_sigmoid`] on whole groups of 8; returns how many it did.
+/// [`super::super::portable::gate_sigmoid`] on whole groups of 16; returns how many it
+/// did: the saturating sums by `VPADDSW`, then each sum's `sigmoid_q11`
+/// read from [`SIGMOID_Q11`] (the function itself, tabulated at build
+/// time over every `i16`; 128 KB, of which a gate's inputs touch a few
+/// cache lines around 0). Replaces the gather of the interpolation's knots
+/// (about a third of the time of the gates on the shipped models).
 #[inline]
 pub(super) fn gate_sigmoid(_: Avx2, a: &mut [i16], b: &[i16]) -> usize {
     // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
@@ -1168,20 +1168,54 @@ pub(super) fn gate_sigmoid(_: Avx2, a: &mut [i16], b: &[i16]) -> usize {
 
 #[target_feature(enable = "avx2")]
 fn sigmoid_groups(a: &mut [i16], b: &[i16]) -> usize {
-    let n = a.len().min(b.len()) / LANES32 * LANES32;
+    let n = a.len().min(b.len()) / LANES16 * LANES16;
     let mut k = 0;
     while k < n {
-        // SAFETY: `k + 8 ≤ n`: 8 words of `a` and `b`.
+        let mut x = [0u16; LANES16];
+        // SAFETY: `k + 16 ≤ n`: 16 words of `a` and `b`; 32 bytes into `x`.
         unsafe {
-            let x = _mm_adds_epi16(load8(a.as_ptr().add(k)), load8(b.as_ptr().add(k)));
-            store8(a.as_mut_ptr().add(k), sigmoid8(x));
+            let v = _mm256_adds_epi16(
+                _mm256_loadu_si256(a.as_ptr().add(k).cast::<__m256i>()),
+                _mm256_loadu_si256(b.as_ptr().add(k).cast::<__m256i>()),
+            );
+            _mm256_storeu_si256(x.as_mut_ptr().cast::<__m256i>(), v);
         }
-        k += LANES32;
+        for (d, &i) in a[k..k + LANES16].iter_mut().zip(&x) {
+            *d = SIGMOID_Q11[usize::from(i)];
+        }
+        k += LANES16;
     }
     n
 }
 
-/// [`super::super::portable::gate_tanh`] on whole groups of 8; returns how many it did.
+/// `sigmoid_q11` of every `i16` (index: the input's bits as `u16`),
+/// computed at build time from the `const fn` itself, so the table holds
+/// its integers by construction (`gates_vs_scalar` reads every entry
+/// through [`gate_sigmoid`] too).
+static SIGMOID_Q11: [i16; 65536] = {
+    let mut t = [0i16; 65536];
+    let mut i = 0;
+    while i < 65536 {
+        t[i] = sigmoid_q11(i as u16 as i16);
+        i += 1;
+    }
+    t
+};
+
+/// `tanh_q11` of every `i16`, as [`SIGMOID_Q11`].
+static TANH_Q11: [i16; 65536] = {
+    let mut t = [0i16; 65536];
+    let mut i = 0;
+    while i < 65536 {
+        t[i] = tanh_q11(i as u16 as i16);
+        i += 1;
+    }
+    t
+};
+
+/// [`super::super::portable::gate_tanh`] on whole groups of 16; returns how many it did:
+/// the pre-activations in vector form, then each one's `tanh_q11` read
+/// from [`TANH_Q11`], as [`gate_sigmoid`].
 #[inline]
 pub(super) fn gate_tanh(_: Avx2, c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
     // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
@@ -1190,20 +1224,26 @@ pub(super) fn gate_tanh(_: Avx2, c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
 
 #[target_feature(enable = "avx2")]
 fn tanh_groups(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
-    let n = c.len().min(x.len()).min(r.len()) / LANES32 * LANES32;
+    let n = c.len().min(x.len()).min(r.len()) / LANES16 * LANES16;
     let mut k = 0;
     while k < n {
-        // SAFETY: `k + 8 ≤ n`: 8 words of `c`, `x` and `r`.
+        let mut p = [0u16; LANES16];
+        // SAFETY: `k + 16 ≤ n`: 16 words of `c`, `x` and `r`; 32 bytes into `p`.
         unsafe {
-            let cv = load8(c.as_ptr().add(k));
+            let cv = _mm256_loadu_si256(c.as_ptr().add(k).cast::<__m256i>());
             // VPMULHRSW: (r · c + 2¹⁴) >> 15, the round-half-up product
             // (exact for r ≥ 0, which never makes the one wrapping case
             // -32768 · -32768).
-            let rhc = _mm_mulhrs_epi16(load8(r.as_ptr().add(k)), cv);
-            let pre = _mm_adds_epi16(load8(x.as_ptr().add(k)), rhc);
-            store8(c.as_mut_ptr().add(k), tanh8(pre));
+            let rhc =
+                _mm256_mulhrs_epi16(_mm256_loadu_si256(r.as_ptr().add(k).cast::<__m256i>()), cv);
+            let pre =
+                _mm256_adds_epi16(_mm256_loadu_si256(x.as_ptr().add(k).cast::<__m256i>()), rhc);
+            _mm256_storeu_si256(p.as_mut_ptr().cast::<__m256i>(), pre);
         }
-        k += LANES32;
+        for (d, &i) in c[k..k + LANES16].iter_mut().zip(&p) {
+            *d = TANH_Q11[usize::from(i)];
+        }
+        k += LANES16;
     }
     n
 }
@@ -1255,73 +1295,6 @@ unsafe fn load8(p: *const i16) -> __m128i {
 unsafe fn store8(p: *mut i16, v: __m128i) {
     // SAFETY: the caller's contract.
     unsafe { _mm_storeu_si128(p.cast::<__m128i>(), v) }
-}
-
-/// `tanh(y / 4096) · 2²⁵` of `activation::interp_q25` on 8 lanes of
-/// `0 ≤ y ≤ 65536`: the segment's knot and fraction chosen by compares,
-/// both knots read by one 32-bit gather of the `u16` table at byte `2i`
-/// (`i ≤ 223`, so the 4 bytes end inside the 450-byte table), the
-/// saturated end blended in for `y ≥ 8 · 4096`.
-#[inline]
-#[target_feature(enable = "avx2")]
-fn interp8(y: __m256i) -> __m256i {
-    let ysat = _mm256_set1_epi32(Y_SAT as i32);
-    let sat = _mm256_cmpgt_epi32(y, _mm256_sub_epi32(ysat, _mm256_set1_epi32(1)));
-    let yc = _mm256_min_epi32(y, _mm256_set1_epi32(Y_SAT as i32 - 1));
-    // Segment 0: y < 2 · 4096, step 64.
-    let i0 = _mm256_srli_epi32::<6>(yc);
-    let f0 = _mm256_slli_epi32::<3>(_mm256_and_si256(yc, _mm256_set1_epi32(63)));
-    // Segment 1: y < 4 · 4096, step 128.
-    let z1 = _mm256_sub_epi32(yc, _mm256_set1_epi32(2 << 12));
-    let i1 = _mm256_add_epi32(_mm256_set1_epi32(128), _mm256_srai_epi32::<7>(z1));
-    let f1 = _mm256_slli_epi32::<2>(_mm256_and_si256(z1, _mm256_set1_epi32(127)));
-    // Segment 2: step 512.
-    let z2 = _mm256_sub_epi32(yc, _mm256_set1_epi32(4 << 12));
-    let i2 = _mm256_add_epi32(_mm256_set1_epi32(192), _mm256_srai_epi32::<9>(z2));
-    let f2 = _mm256_and_si256(z2, _mm256_set1_epi32(511));
-    let in0 = _mm256_cmpgt_epi32(_mm256_set1_epi32(2 << 12), yc);
-    let in1 = _mm256_cmpgt_epi32(_mm256_set1_epi32(4 << 12), yc);
-    let i = _mm256_blendv_epi8(_mm256_blendv_epi8(i2, i1, in1), i0, in0);
-    let f = _mm256_blendv_epi8(_mm256_blendv_epi8(f2, f1, in1), f0, in0);
-    // SAFETY: every lane of `i` is in 0 ..= 223 (yc < 8 · 4096), so each
-    // gather reads bytes 2i .. 2i + 4 ≤ 450 of the table.
-    let pair = unsafe {
-        _mm256_i32gather_epi32::<1>(TABLE.as_ptr().cast::<i32>(), _mm256_add_epi32(i, i))
-    };
-    let lo = _mm256_and_si256(pair, _mm256_set1_epi32(0xFFFF));
-    let hi = _mm256_srli_epi32::<16>(pair);
-    let v = _mm256_add_epi32(
-        _mm256_slli_epi32::<9>(lo),
-        _mm256_mullo_epi32(_mm256_sub_epi32(hi, lo), f),
-    );
-    let top = _mm256_set1_epi32(i32::from(TANH_TABLE[TANH_TABLE_LEN - 1]) << 9);
-    _mm256_blendv_epi8(v, top, sat)
-}
-
-/// `activation::sigmoid_q11` of 8 Q4.11 values.
-#[inline]
-#[target_feature(enable = "avx2")]
-fn sigmoid8(x: __m128i) -> __m128i {
-    let x = _mm256_cvtepi16_epi32(x);
-    let v = interp8(_mm256_abs_epi32(x));
-    let one = _mm256_set1_epi32(1 << 25);
-    let neg = _mm256_cmpgt_epi32(_mm256_setzero_si256(), x);
-    let twice = _mm256_blendv_epi8(_mm256_add_epi32(one, v), _mm256_sub_epi32(one, v), neg);
-    let out = _mm256_srai_epi32::<11>(_mm256_add_epi32(twice, _mm256_set1_epi32(1 << 10)));
-    pack8(_mm256_min_epi32(out, _mm256_set1_epi32(i32::from(Q15_MAX))))
-}
-
-/// `activation::tanh_q11` of 8 Q4.11 values.
-#[inline]
-#[target_feature(enable = "avx2")]
-fn tanh8(x: __m128i) -> __m128i {
-    let x = _mm256_cvtepi16_epi32(x);
-    let mag = _mm256_abs_epi32(x);
-    let v = interp8(_mm256_add_epi32(mag, mag));
-    let out = _mm256_srai_epi32::<10>(_mm256_add_epi32(v, _mm256_set1_epi32(1 << 9)));
-    let out = _mm256_min_epi32(out, _mm256_set1_epi32(i32::from(Q15_MAX)));
-    // The sign of x (0 stays 0).
-    pack8(_mm256_sign_epi32(out, x))
 }
 
 /// The state update of 8 lanes ([`gru_update`]); `false`, having stored
