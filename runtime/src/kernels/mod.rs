@@ -1741,9 +1741,11 @@ mod tests {
     /// takes the `i64` path. Both are exact.
     #[test]
     fn adjacency_i32_bound() {
-        // J = 3; only row 0 of a is non-zero. d = 8 and 40 take the AVX2
-        // rows where they run (8 and 32 + 8 channels per pass).
-        for d in [2usize, 8, 40] {
+        // J = 3; only row 0 of a is non-zero. d = 8, 16, 40 and 56 take the
+        // AVX2 rows where they run (8, 16, 32 + 8 and 32 + 16 + 8 channels
+        // per pass; the 16-channel passes pair joints 0 and 1, then joint 2
+        // with a zero coefficient).
+        for d in [2usize, 8, 16, 40, 56] {
             for extra in [0i16, 1] {
                 let a = [32767, 32767, 1 + extra, 0, 0, 0, 0, 0, 0];
                 let h = vec![i16::MIN; 3 * d];
@@ -1763,7 +1765,7 @@ mod tests {
     /// both exact, with `d` taking the vector rows and the portable tail.
     #[test]
     fn adjacency_bounded_by_h() {
-        for d in [3usize, 8, 40] {
+        for d in [3usize, 8, 16, 40, 56] {
             for hv in [16383i16, 16384, -16384, -16385] {
                 let a = [
                     32767, 32767, 32767, 32767, 8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,

@@ -40,11 +40,12 @@ use core::arch::x86_64::{
     _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_loadu_si256,
     _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16, _mm256_movemask_epi8,
     _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16, _mm256_mulhrs_epi16,
-    _mm256_mullo_epi32, _mm256_or_si256, _mm256_permute2x128_si256, _mm256_permutevar8x32_epi32,
-    _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setr_epi32, _mm256_setzero_si256,
-    _mm256_slli_epi32, _mm256_slli_epi64, _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32,
-    _mm256_srli_epi32, _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32,
-    _mm256_unpackhi_epi64, _mm256_unpacklo_epi64, _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64,
+    _mm256_mullo_epi32, _mm256_or_si256, _mm256_packs_epi32, _mm256_permute2x128_si256,
+    _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setr_epi32,
+    _mm256_setzero_si256, _mm256_slli_epi32, _mm256_slli_epi64, _mm256_sra_epi32,
+    _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
+    _mm256_storeu_si256, _mm256_sub_epi32, _mm256_unpackhi_epi16, _mm256_unpackhi_epi64,
+    _mm256_unpacklo_epi16, _mm256_unpacklo_epi64, _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64,
     _mm_cvtsi32_si128, _mm_loadu_si128, _mm_packs_epi32, _mm_setr_epi8, _mm_setzero_si128,
     _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
 };
@@ -1027,14 +1028,93 @@ fn adjacency(a_row: &[i16], h: &[i16], d: usize, frac_bits: u32, out_row: &mut [
     let mut c0 = 0;
     while c0 < d {
         if c0 + ADJ_PASS <= d {
-            adjacency_pass::<4>(a_row, h, d, c0, frac_bits, out_row);
+            adjacency_pairs::<2>(a_row, h, d, c0, frac_bits, out_row);
             c0 += ADJ_PASS;
+        } else if c0 + 2 * LANES32 <= d {
+            adjacency_pairs::<1>(a_row, h, d, c0, frac_bits, out_row);
+            c0 += 2 * LANES32;
         } else {
             adjacency_pass::<1>(a_row, h, d, c0, frac_bits, out_row);
             c0 += LANES32;
         }
     }
     true
+}
+
+/// Channels `c0 .. c0 + 16 · NG` of [`adjacency`] (`c0 + 16 · NG ≤ d`,
+/// checked by the caller's loop), two joints per `VPMADDWD`: rows `j` and
+/// `j + 1` of `h` interleaved word by word (`VPUNPCKLWD` / `VPUNPCKHWD`,
+/// channels 0–3 and 8–11 of the 16 in one vector, 4–7 and 12–15 in the
+/// other) against the broadcast pair `a_row[j], a_row[j + 1]` (an odd last
+/// joint paired with a zero coefficient). Each `VPMADDWD` lane is
+/// `a_row[j] · h[j][c] + a_row[j + 1] · h[j + 1][c]`, a partial sum of the
+/// row, below `2³¹` in magnitude under the caller's bound (so never the one
+/// wrapping case `2 · (-2¹⁵)²`), and every running sum is one too: the
+/// `i32` lanes are exact, the integers of [`adjacency_pass`]. The rounded
+/// halves are packed back in channel order by `VPACKSSDW` (which works
+/// within 128-bit halves, undoing the unpacking's order).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn adjacency_pairs<const NG: usize>(
+    a_row: &[i16],
+    h: &[i16],
+    d: usize,
+    c0: usize,
+    frac_bits: u32,
+    out_row: &mut [i16],
+) {
+    let joints = a_row.len();
+    if c0 + 2 * LANES32 * NG > d || h.len() < joints * d || out_row.len() < d {
+        return;
+    }
+    let mut lo = [_mm256_setzero_si256(); NG];
+    let mut hi = [_mm256_setzero_si256(); NG];
+    let mut j = 0;
+    while j < joints {
+        let a0 = u32::from(a_row[j] as u16);
+        let (a1, next) = match a_row.get(j + 1) {
+            Some(&a) => (u32::from(a as u16), j + 1),
+            // The odd last joint: its own row twice, the second times 0.
+            None => (0, j),
+        };
+        let av = _mm256_set1_epi32((a0 | (a1 << 16)) as i32);
+        for g in 0..NG {
+            let c = c0 + 2 * LANES32 * g;
+            // SAFETY: `j, next < joints` and `c + 16 ≤ d` (checked above):
+            // 16 words of rows `j` and `next` of `h` (`joints · d` words).
+            let (h0, h1) = unsafe {
+                (
+                    _mm256_loadu_si256(h.as_ptr().add(j * d + c).cast::<__m256i>()),
+                    _mm256_loadu_si256(h.as_ptr().add(next * d + c).cast::<__m256i>()),
+                )
+            };
+            lo[g] = _mm256_add_epi32(lo[g], _mm256_madd_epi16(_mm256_unpacklo_epi16(h0, h1), av));
+            hi[g] = _mm256_add_epi32(hi[g], _mm256_madd_epi16(_mm256_unpackhi_epi16(h0, h1), av));
+        }
+        j += 2;
+    }
+    let f = _mm_cvtsi32_si128(frac_bits as i32);
+    let f1 = _mm_cvtsi32_si128(frac_bits as i32 - 1);
+    let one = _mm256_set1_epi32(1);
+    let round = |a: __m256i| {
+        _mm256_add_epi32(
+            _mm256_sra_epi32(a, f),
+            _mm256_and_si256(_mm256_sra_epi32(a, f1), one),
+        )
+    };
+    for g in 0..NG {
+        let y = _mm256_packs_epi32(round(lo[g]), round(hi[g]));
+        // SAFETY: `c0 + 16 · (g + 1) ≤ d ≤ out_row.len()` (checked above).
+        unsafe {
+            _mm256_storeu_si256(
+                out_row
+                    .as_mut_ptr()
+                    .add(c0 + 2 * LANES32 * g)
+                    .cast::<__m256i>(),
+                y,
+            );
+        }
+    }
 }
 
 /// Channels `c0 .. c0 + 8 · NV` of [`adjacency`] (`c0 + 8 · NV ≤ d`,
