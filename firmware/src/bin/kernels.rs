@@ -677,13 +677,14 @@ fn main() -> ! {
             }
         }
     }
-    // The fused i16 pair: d = 10 and 25 take the assembly, others the
-    // portable code; rows and x at any 2-byte offset, out at any i16
-    // offset, strides even and odd, shifts that fit and that do not.
-    let mut wbytes = [0u8; 4 * 32 + 2];
-    let mut wnat = [[0i16; 32]; 2];
+    // The fused i16 pair: d = 10, 25, 64 and 256 (with ReLU) take the
+    // assembly, others the portable code; rows and x at any 2-byte offset,
+    // out at any i16 offset, strides even and odd, shifts that fit and
+    // that do not.
+    let mut wbytes = [0u8; 4 * 256 + 2];
+    let mut wnat = [[0i16; 256]; 2];
     for _case in 0..FUSED {
-        let d = [10, 25, 10, 25, 1, 7, 32][rng.below(7)];
+        let d = [10, 25, 10, 25, 1, 7, 32, 64, 256][rng.below(9)];
         let n = rng.below(MAX_ROWS as u64 + 1);
         let (po, xo, oo) = (2 * rng.below(2), rng.below(2), rng.below(2));
         let stride = [2, 16, 32, 17, 40, 1, 3][rng.below(7)];
@@ -987,8 +988,8 @@ fn batches(rng: &mut Rng, xbuf: &mut [i16]) {
     const P: usize = PAIRS_MAX + 2;
     let mut rows8 = [0u8; 2 * P * 256 + 3];
     let mut nat8 = [[0i8; 256]; 2 * P];
-    let mut rows16 = [0u8; 4 * P * 25 + 2];
-    let mut nat16 = [[0i16; 25]; 2 * P];
+    let mut rows16 = [0u8; 4 * P * 64 + 2];
+    let mut nat16 = [[0i16; 64]; 2 * P];
     let mut y = [0i16; 26 * (2 * P + 3) + 4];
     let mut w2 = [0i16; 2 * 256 + 2];
     // Pairs done by batches of more than one pair, per kind (the test
@@ -997,7 +998,7 @@ fn batches(rng: &mut Rng, xbuf: &mut [i16]) {
     for case in 0..2 * BATCHES {
         let wide = case % 2 == 1;
         let d = if wide {
-            [10, 25, 7][rng.below(3)]
+            [10, 25, 7, 64][rng.below(4)]
         } else {
             [64, 256, 128, 100][rng.below(4)]
         };

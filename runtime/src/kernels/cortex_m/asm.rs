@@ -1527,7 +1527,7 @@ macro_rules! force_redo {
 /// - an odd last joint alone in `i64`, then the next pair of rows, as in
 ///   [`pair3_asm`].
 macro_rules! pair16_asm {
-    ($args:expr, $d:expr, $sat:literal, $bits:literal) => {
+    ($args:expr, $d:expr, $four:expr, $sat:literal, $bits:literal) => {
         asm!(
             "push {{r0, r1, r6, r7}}",
             "20:",
@@ -1550,7 +1550,7 @@ macro_rules! pair16_asm {
             "mov r5, r11",
             "mov r8, r11",
             "mov r9, r11",
-            ".rept {pairs}",
+            ".rept {pairs4}",
             "ldr r11, [r6, #{s}]",
             "ldr r10, [r6], #4",
             "ldr r12, [r7, #{s}]",
@@ -1566,7 +1566,7 @@ macro_rules! pair16_asm {
             "smlad r0, r10, r12, r0",
             "smlad r4, r11, r12, r4",
             ".endr",
-            ".rept {odd}",
+            ".rept {odd4}",
             "ldrh r11, [r6, #{s}]",
             "ldrh r10, [r6], #2",
             "ldrh r12, [r7, #{s}]",
@@ -1831,6 +1831,9 @@ macro_rules! pair16_asm {
             s3 = const 6 * $d,
             pairs = const $d / 2,
             odd = const $d % 2,
+            // The four-joint body only where the passes run ($four).
+            pairs4 = const if $four { $d / 2 } else { 0 },
+            odd4 = const if $four { $d % 2 } else { 0 },
             inout("r0") $args => _,
             out("r1") _,
             out("r2") _,
@@ -1847,8 +1850,24 @@ macro_rules! pair16_asm {
     };
 }
 
+/// The widest layer whose pairs of rows run [`pair16_asm`]'s four-joint
+/// `i32` passes (the G-GRUs' `x_*` layers, 10 and 25 inputs). The wider
+/// ones (64 and 256: the `d_h × d_h` layers of the two models) run only the
+/// two-joint `i64` passes, which cost the same per MAC there (per two
+/// inputs four pipelined `LDR`s and four `SMLALD`s for eight MACs, about
+/// 9 cycles, against 18 for sixteen in the four-joint pass), need no `Q`
+/// flag and so have no worse case; the four-joint body is then not
+/// assembled at all (`.rept 0`), which keeps the flash they take down.
+const FOUR_JOINT_MAX_D: usize = 25;
+
+/// The widest layer for which [`pair16`] holds the form without ReLU
+/// (`SSAT`): 256-input layers get the ReLU form only (the heads' `L_1`
+/// and `L_2`), half the flash; [`pairs_requant_w16`] refuses the others.
+const SIGNED_MAX_D: usize = 64;
+
 /// The pairs of rows of [`pairs_requant_w16`] for `D` inputs, in one
-/// assembly block (see [`pair16_asm`]).
+/// assembly block (see [`pair16_asm`]); does nothing for `D >`
+/// [`SIGNED_MAX_D`] without `relu` (the caller never asks).
 ///
 /// # Safety
 ///
@@ -1857,7 +1876,8 @@ macro_rules! pair16_asm {
 /// count + 2 · pairs2 + single` rows of `D` i16, `out` (equal to
 /// `out_pair` on entry) writable at `out + 4p + k · stride` bytes for 4
 /// bytes for every pair `p ≤ more` and `k < n`, `single` 0 or 1, `pairs2`
-/// 0 or 1, `n ≥ 2`, 4-byte aligned with `stride` even, `count` and
+/// 0 or 1 where `D ≤ FOUR_JOINT_MAX_D` (any count otherwise, with `count`
+/// 0: the four-joint body is not assembled), `n ≥ 2`, 4-byte aligned with `stride` even, `count` and
 /// `single` the same in `per_pair`, `next` readable for `more` pairs of
 /// requantizers (`hs` in `1 ..= 31`), and no other live reference to the
 /// memory written. (The requantizers must [fit](super::super::portable::WideRequant::fits)
@@ -1872,9 +1892,9 @@ unsafe fn pair16<const D: usize>(args: &mut Pair16Args, relu: bool) {
     // 16..56) and `out` as stated.
     unsafe {
         if relu {
-            pair16_asm!(p, D, "usat", "15");
-        } else {
-            pair16_asm!(p, D, "ssat", "16");
+            pair16_asm!(p, D, D <= FOUR_JOINT_MAX_D, "usat", "15");
+        } else if D <= SIGNED_MAX_D {
+            pair16_asm!(p, D, D <= FOUR_JOINT_MAX_D, "ssat", "16");
         }
     }
 }
@@ -1900,7 +1920,9 @@ pub(super) fn pair_requant_w16(
 /// pairs of rows in one [`pair16`] block, two joints per pass and an odd
 /// last one alone: returns how many pairs it did (all of `q`, or the
 /// first [`PAIRS_MAX`]), or `None` (nothing written) unless `d` is 10 or
-/// 25 (the G-GRUs' `x_*` layers, `d_in = 10` and `d_c + 9`), `n ≥ 2`,
+/// 25 (the G-GRUs' `x_*` layers, `d_in = 10` and `d_c + 9`), 64, or 256
+/// with `relu` (the `d_h × d_h` layers of `cmu25-small` and `cmu25-paper`,
+/// two joints per pass only: [`FOUR_JOINT_MAX_D`]), `n ≥ 2`,
 /// `out[at]` is 4-byte aligned, `stride` even, `q` not empty and every
 /// `hs` in `1 ..= 31`. The caller has checked that every requantizer fits
 /// (what makes the result exact, not a memory-safety condition); the
@@ -1917,7 +1939,10 @@ pub(super) fn pairs_requant_w16(
     at: usize,
     stride: usize,
 ) -> Option<usize> {
-    if !matches!(d, 10 | 25) || n < 2 || !stride.is_multiple_of(2) {
+    if !matches!(d, 10 | 25 | 64 | 256) || (d > SIGNED_MAX_D && !relu) {
+        return None;
+    }
+    if n < 2 || !stride.is_multiple_of(2) {
         return None;
     }
     let q = q.get(..q.len().min(PAIRS_MAX))?;
@@ -1931,7 +1956,13 @@ pub(super) fn pairs_requant_w16(
     if !aligned(out.as_ptr()) {
         return None;
     }
-    let count = (n / 4) as u32;
+    // Four joints per pass where that body is assembled, then the pairs
+    // left; the wider layers take all their pairs two joints at a time.
+    let (count, pairs2) = if d <= FOUR_JOINT_MAX_D {
+        ((n / 4) as u32, ((n % 4) / 2) as u32)
+    } else {
+        (0, (n / 2) as u32)
+    };
     let single = (n % 2) as u32;
     let mut args = Pair16Args {
         w: rows.as_ptr(),
@@ -1946,13 +1977,14 @@ pub(super) fn pairs_requant_w16(
         out_pair: out.as_mut_ptr(),
         passes2: 0,
         per_pair: [count, single],
-        pairs2: ((n % 4) / 2) as u32,
+        pairs2,
         redo: 0,
     };
     // SAFETY: `rows` holds the 4·d bytes of each of the `pairs` pairs
     // (pair p at 4·d·p), `x` n·d i16, all n = 4·count + 2·pairs2 +
     // single rows read for every pair (count = n / 4, pairs2 = (n mod 4) /
-    // 2, single = n mod 2; n ≥ 2), `out` spans the last pair's last joint (at +
+    // 2 where the four-joint body is assembled, d ≤ FOUR_JOINT_MAX_D; else
+    // count = 0, pairs2 = n / 2; single = n mod 2; n ≥ 2), `out` spans the last pair's last joint (at +
     // 2·(pairs − 1) + (n−1)·stride + 2, checked above), each pair's
     // outputs 2 i16 after the previous one's, aligned (checked) with an
     // even stride; the block reads the `more = pairs − 1` entries of `q`
@@ -1960,10 +1992,11 @@ pub(super) fn pairs_requant_w16(
     // all with `hs` in 1 ..= 31 (checked). `out` is `&mut`, `rows`, `x`
     // and `q` are not written.
     unsafe {
-        if d == 10 {
-            pair16::<10>(&mut args, relu);
-        } else {
-            pair16::<25>(&mut args, relu);
+        match d {
+            10 => pair16::<10>(&mut args, relu),
+            25 => pair16::<25>(&mut args, relu),
+            64 => pair16::<64>(&mut args, relu),
+            _ => pair16::<256>(&mut args, relu),
         }
     }
     Some(pairs)
