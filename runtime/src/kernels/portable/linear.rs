@@ -660,7 +660,9 @@ pub(crate) fn paired16(
     stride: usize,
 ) -> usize {
     let d_in = usize::from(l.inputs);
-    if !w16_pair_takes(d_in, relu) {
+    // One row (MLP2's layers) takes the row path on Cortex-M4/M7: the
+    // assembly needs two joints.
+    if !w16_pair_takes(d_in, relu) || (PAIRED_ROWS && rows < 2) {
         return o0;
     }
     let Some(n) = x.len().checked_div(d_in) else {
