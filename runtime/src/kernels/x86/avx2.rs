@@ -1093,15 +1093,7 @@ fn adjacency_pairs<const NG: usize>(
         }
         j += 2;
     }
-    let f = _mm_cvtsi32_si128(frac_bits as i32);
-    let f1 = _mm_cvtsi32_si128(frac_bits as i32 - 1);
-    let one = _mm256_set1_epi32(1);
-    let round = |a: __m256i| {
-        _mm256_add_epi32(
-            _mm256_sra_epi32(a, f),
-            _mm256_and_si256(_mm256_sra_epi32(a, f1), one),
-        )
-    };
+    let round = |a: __m256i| adjacency_round(a, frac_bits);
     for g in 0..NG {
         let y = _mm256_packs_epi32(round(lo[g]), round(hi[g]));
         // SAFETY: `c0 + 16 · (g + 1) ≤ d ≤ out_row.len()` (checked above).
@@ -1142,17 +1134,25 @@ fn adjacency_pass<const NV: usize>(
             *a = _mm256_add_epi32(*a, _mm256_mullo_epi32(av, _mm256_cvtepi16_epi32(hv)));
         }
     }
-    let f = _mm_cvtsi32_si128(frac_bits as i32);
-    let f1 = _mm_cvtsi32_si128(frac_bits as i32 - 1);
-    let one = _mm256_set1_epi32(1);
     for (v, a) in acc.iter().enumerate() {
-        let r = _mm256_add_epi32(
-            _mm256_sra_epi32(*a, f),
-            _mm256_and_si256(_mm256_sra_epi32(*a, f1), one),
-        );
+        let r = adjacency_round(*a, frac_bits);
         // SAFETY: `c0 + 8v + 8 ≤ d ≤ out_row.len()` (checked above).
         unsafe { store8(out_row.as_mut_ptr().add(c0 + LANES32 * v), pack8(r)) };
     }
+}
+
+/// `A·H`'s rounding of eight `i32` sums, `(v >> f) + (bit f − 1 of v)`
+/// (round half up, as `Acc::output`), `f = frac_bits` in `1 ..= 31`
+/// (checked by [`adjacency`]).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn adjacency_round(a: __m256i, frac_bits: u32) -> __m256i {
+    let f = _mm_cvtsi32_si128(frac_bits as i32);
+    let f1 = _mm_cvtsi32_si128(frac_bits as i32 - 1);
+    _mm256_add_epi32(
+        _mm256_sra_epi32(a, f),
+        _mm256_and_si256(_mm256_sra_epi32(a, f1), _mm256_set1_epi32(1)),
+    )
 }
 
 /// [`super::super::portable::SplitBlock::dot`]: per input pair one broadcast of the two
