@@ -1069,16 +1069,16 @@ fn adjacency_pairs<const NG: usize>(
     }
     let mut lo = [_mm256_setzero_si256(); NG];
     let mut hi = [_mm256_setzero_si256(); NG];
-    let mut j = 0;
-    while j < joints {
-        let a0 = u32::from(a_row[j] as u16);
-        let (a1, next) = match a_row.get(j + 1) {
-            Some(&a) => (u32::from(a as u16), j + 1),
+    for (p, pair) in a_row.chunks(2).enumerate() {
+        let j = 2 * p;
+        let (a0, a1, next) = match *pair {
+            [a0, a1] => (a0, a1, j + 1),
             // The odd last joint: its own row twice, the second times 0.
-            None => (0, j),
+            [a0] => (a0, 0, j),
+            _ => continue,
         };
-        let av = _mm256_set1_epi32((a0 | (a1 << 16)) as i32);
-        for g in 0..NG {
+        let av = _mm256_set1_epi32((u32::from(a0 as u16) | (u32::from(a1 as u16) << 16)) as i32);
+        for (g, (l, hg)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
             let c = c0 + 2 * LANES32 * g;
             // SAFETY: `j, next < joints` and `c + 16 ≤ d` (checked above):
             // 16 words of rows `j` and `next` of `h` (`joints · d` words).
@@ -1088,14 +1088,13 @@ fn adjacency_pairs<const NG: usize>(
                     _mm256_loadu_si256(h.as_ptr().add(next * d + c).cast::<__m256i>()),
                 )
             };
-            lo[g] = _mm256_add_epi32(lo[g], _mm256_madd_epi16(_mm256_unpacklo_epi16(h0, h1), av));
-            hi[g] = _mm256_add_epi32(hi[g], _mm256_madd_epi16(_mm256_unpackhi_epi16(h0, h1), av));
+            *l = _mm256_add_epi32(*l, _mm256_madd_epi16(_mm256_unpacklo_epi16(h0, h1), av));
+            *hg = _mm256_add_epi32(*hg, _mm256_madd_epi16(_mm256_unpackhi_epi16(h0, h1), av));
         }
-        j += 2;
     }
     let round = |a: __m256i| adjacency_round(a, frac_bits);
-    for g in 0..NG {
-        let y = _mm256_packs_epi32(round(lo[g]), round(hi[g]));
+    for (g, (&l, &hg)) in lo.iter().zip(&hi).enumerate() {
+        let y = _mm256_packs_epi32(round(l), round(hg));
         // SAFETY: `c0 + 16 · (g + 1) ≤ d ≤ out_row.len()` (checked above).
         unsafe {
             _mm256_storeu_si256(
@@ -1248,22 +1247,21 @@ pub(super) fn gate_sigmoid(_: Avx2, a: &mut [i16], b: &[i16]) -> usize {
 
 #[target_feature(enable = "avx2")]
 fn sigmoid_groups(a: &mut [i16], b: &[i16]) -> usize {
-    let n = a.len().min(b.len()) / LANES16 * LANES16;
-    let mut k = 0;
-    while k < n {
+    let mut n = 0;
+    for (ac, bc) in a.chunks_exact_mut(LANES16).zip(b.chunks_exact(LANES16)) {
         let mut x = [0u16; LANES16];
-        // SAFETY: `k + 16 ≤ n`: 16 words of `a` and `b`; 32 bytes into `x`.
+        // SAFETY: 16 words in each chunk of `a` and `b`; 32 bytes into `x`.
         unsafe {
             let v = _mm256_adds_epi16(
-                _mm256_loadu_si256(a.as_ptr().add(k).cast::<__m256i>()),
-                _mm256_loadu_si256(b.as_ptr().add(k).cast::<__m256i>()),
+                _mm256_loadu_si256(ac.as_ptr().cast::<__m256i>()),
+                _mm256_loadu_si256(bc.as_ptr().cast::<__m256i>()),
             );
             _mm256_storeu_si256(x.as_mut_ptr().cast::<__m256i>(), v);
         }
-        for (d, &i) in a[k..k + LANES16].iter_mut().zip(&x) {
+        for (d, &i) in ac.iter_mut().zip(&x) {
             *d = SIGMOID_Q11[usize::from(i)];
         }
-        k += LANES16;
+        n += LANES16;
     }
     n
 }
@@ -1304,26 +1302,25 @@ pub(super) fn gate_tanh(_: Avx2, c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
 
 #[target_feature(enable = "avx2")]
 fn tanh_groups(c: &mut [i16], x: &[i16], r: &[i16]) -> usize {
-    let n = c.len().min(x.len()).min(r.len()) / LANES16 * LANES16;
-    let mut k = 0;
-    while k < n {
+    let mut n = 0;
+    let chunks = x.chunks_exact(LANES16).zip(r.chunks_exact(LANES16));
+    for (cc, (xc, rc)) in c.chunks_exact_mut(LANES16).zip(chunks) {
         let mut p = [0u16; LANES16];
-        // SAFETY: `k + 16 ≤ n`: 16 words of `c`, `x` and `r`; 32 bytes into `p`.
+        // SAFETY: 16 words in each chunk of `c`, `x` and `r`; 32 bytes
+        // into `p`.
         unsafe {
-            let cv = _mm256_loadu_si256(c.as_ptr().add(k).cast::<__m256i>());
+            let cv = _mm256_loadu_si256(cc.as_ptr().cast::<__m256i>());
             // VPMULHRSW: (r · c + 2¹⁴) >> 15, the round-half-up product
             // (exact for r ≥ 0, which never makes the one wrapping case
             // -32768 · -32768).
-            let rhc =
-                _mm256_mulhrs_epi16(_mm256_loadu_si256(r.as_ptr().add(k).cast::<__m256i>()), cv);
-            let pre =
-                _mm256_adds_epi16(_mm256_loadu_si256(x.as_ptr().add(k).cast::<__m256i>()), rhc);
+            let rhc = _mm256_mulhrs_epi16(_mm256_loadu_si256(rc.as_ptr().cast::<__m256i>()), cv);
+            let pre = _mm256_adds_epi16(_mm256_loadu_si256(xc.as_ptr().cast::<__m256i>()), rhc);
             _mm256_storeu_si256(p.as_mut_ptr().cast::<__m256i>(), pre);
         }
-        for (d, &i) in c[k..k + LANES16].iter_mut().zip(&p) {
+        for (d, &i) in cc.iter_mut().zip(&p) {
             *d = TANH_Q11[usize::from(i)];
         }
-        k += LANES16;
+        n += LANES16;
     }
     n
 }
