@@ -191,7 +191,7 @@ fn linear_w8_w16(
         // i8 layers of the widths of the fused i16 pairs on Cortex-M4/M7
         // (the G-GRU input gates of the small-flash profile): as i16 rows.
         let mut first = o0;
-        if ROWS_FOR_W16 && l.bits == 8 && w16_pair_takes(d_in, relu) {
+        if ROWS_FOR_W16 && l.bits == 8 && w16_pair_takes(d_in, relu, rows) {
             first = paired8_as_w16(l, x, rows, o0, end, relu, out, stride);
         }
         let out = out.get_mut(first - o0..).unwrap_or(&mut []);
@@ -660,9 +660,7 @@ pub(crate) fn paired16(
     stride: usize,
 ) -> usize {
     let d_in = usize::from(l.inputs);
-    // One row (MLP2's layers) takes the row path on Cortex-M4/M7: the
-    // assembly needs two joints.
-    if !w16_pair_takes(d_in, relu) || (PAIRED_ROWS && rows < 2) {
+    if !w16_pair_takes(d_in, relu, rows) {
         return o0;
     }
     let Some(n) = x.len().checked_div(d_in) else {
@@ -783,15 +781,17 @@ fn pair_requants(l: &Linear<'_>, o: usize, end: usize) -> ([[WideRequant; 2]; PA
     (qs, p)
 }
 
-/// Whether [`paired16`] takes a layer of `d_in` inputs: on Cortex-M4/M7
-/// the widths of the assembly (the portable form of [`pair_requant_w16`]
-/// is slower there than the `SMLALD` row path): the `x_*` layers' 10 and
-/// 25, the `d_h × d_h` layers' 64, and 256 with ReLU (the assembly holds
-/// only that form at 256, `cortex_m::asm::SIGNED_MAX_D`); elsewhere (the
-/// host tests) every width.
+/// Whether [`paired16`] (and [`paired8_as_w16`]) take a layer of `d_in`
+/// inputs over `rows` joints: on Cortex-M4/M7 the shapes of the assembly
+/// (the portable form of [`pair_requant_w16`] is slower there than the
+/// `SMLALD` row path): at least two joints (one row, MLP2's layers, takes
+/// the row path) and the widths the block holds, the `x_*` layers' 10 and
+/// 25, the `d_h × d_h` layers' 64, and 256 with ReLU (only that form at
+/// 256, `cortex_m::asm::SIGNED_MAX_D`); elsewhere (the host tests) every
+/// shape.
 #[inline]
-const fn w16_pair_takes(d_in: usize, relu: bool) -> bool {
-    !PAIRED_ROWS || matches!(d_in, 10 | 25 | 64) || (d_in == 256 && relu)
+const fn w16_pair_takes(d_in: usize, relu: bool, rows: usize) -> bool {
+    !PAIRED_ROWS || (rows >= 2 && (matches!(d_in, 10 | 25 | 64) || (d_in == 256 && relu)))
 }
 
 /// The [`WideRequant`] of bias `b` and requantizer `rq` (a shift of 33
