@@ -595,6 +595,81 @@ pub(crate) mod tests {
         ));
     }
 
+    /// [`kernels::linear_tail`] of 16-bit layers shaped like the G-GRU input
+    /// layers (a tail of 1 to 4 inputs after kept sums, weights, biases and
+    /// inputs of their magnitudes), where the fused whole-block path runs
+    /// (AVX2 while in force), against [`linear`]: any first output and
+    /// count (whole and partial blocks), 1 to 32 rows, and tails holding
+    /// `-32768` (rows the fused kernel leaves to the general path).
+    #[test]
+    pub(crate) fn tail_blocks_are_linear() {
+        let mut rng = Rng(35);
+        for case in 0..300 {
+            let nk = 1 + rng.below(4) as usize;
+            let d_in = nk + 1 + rng.below(24) as usize;
+            let k0 = d_in - nk;
+            let d_out = 16 + rng.below(48) as usize;
+            let rows = 1 + rng.below(32) as usize;
+            let relu = rng.below(2) == 0;
+            let mut l = Layer::random(&mut rng, 16, d_out, d_in);
+            for v in l.natural.iter_mut() {
+                *v >>= 3;
+            }
+            l.w = l
+                .natural
+                .iter()
+                .flat_map(|&v| (v as i16).to_le_bytes())
+                .collect();
+            for b in l.bias.iter_mut() {
+                *b >>= 2;
+            }
+            l.b = l.bias.iter().flat_map(|b| b.to_le_bytes()).collect();
+            let mut x: Vec<i16> = (0..rows * d_in)
+                .map(|i| {
+                    if i % d_in < k0 {
+                        rng.i16() >> 6
+                    } else {
+                        rng.i16() >> 2
+                    }
+                })
+                .collect();
+            if case % 4 == 0 {
+                let r = rng.below(rows as u64) as usize;
+                x[r * d_in + k0 + rng.below(nk as u64) as usize] = i16::MIN;
+            }
+            let mut scratch = vec![0i16; OUT_BLOCK * d_in];
+            let mut want = vec![0i16; rows * d_out];
+            linear(&l.rec(), &x, rows, relu, &mut want, &mut scratch);
+            let mut sums = vec![0i32; rows * d_out];
+            assert!(
+                kernels::linear_sums(&l.rec(), &x, rows, k0, &mut sums, &mut scratch),
+                "case {case}"
+            );
+            let o0 = [0, 16, rng.below(d_out as u64) as usize][case % 3].min(d_out - 1);
+            let n = d_out - o0 - rng.below(2) as usize * rng.below((d_out - o0) as u64) as usize;
+            let mut tile = vec![i16::MIN; rows * n];
+            kernels::linear_tail(
+                &l.rec(),
+                &sums,
+                k0,
+                &x,
+                rows,
+                o0,
+                n,
+                relu,
+                &mut tile,
+                n,
+                &mut scratch,
+            );
+            for r in 0..rows {
+                for k in 0..n {
+                    let w = want[r * d_out + o0 + k];
+                    assert_eq!(tile[r * n + k], w, "case {case} r {r} o {} k0 {k0}", o0 + k);
+                }
+            }
+        }
+    }
+
     /// The two-rows-per-pass path (Cortex-M4/M7's) against the model on any
     /// target: every output it computes is exact, and it stops at the right
     /// output for odd counts.

@@ -1166,6 +1166,83 @@ fn tail_fused(
     tail_rows_requant(&rows_of, &q, out, stride, b.col)
 }
 
+/// The full output blocks of a [`linear_tail`] of an `i16` layer with at
+/// most `2 · TAIL_PAIRS` tail inputs, from `o0` on, through
+/// [`tail_rows_requant`] with its weight pairs and requantizers read from
+/// the blob (no widened tile, no [`SplitBlock`]): the same kernel and the
+/// same integers as [`tail_fused`] in [`blocked`], with a fraction of the
+/// per-block work (the G-GRU input layers run 48 such blocks a step).
+/// Returns the first output it did not do: `o0` where the target has no
+/// such kernel ([`block_requant`]) or the shapes differ, the first block
+/// with a requantizer outside the vector form or a row the kernel leaves,
+/// or the start of a last partial block; the caller does those the
+/// general way.
+#[allow(clippy::too_many_arguments)]
+fn tail_direct(
+    l: &Linear<'_>,
+    k0: usize,
+    sums: &[i32],
+    x: &[i16],
+    rows: usize,
+    o0: usize,
+    end: usize,
+    relu: bool,
+    out: &mut [i16],
+    stride: usize,
+) -> usize {
+    let (d_in, d_out) = (usize::from(l.inputs), usize::from(l.outputs));
+    let nk = d_in.saturating_sub(k0);
+    if !block_requant() || l.bits != 16 || nk == 0 || nk > 2 * TAIL_PAIRS || rows > 32 {
+        return o0;
+    }
+    let all = if rows == 32 {
+        u32::MAX
+    } else {
+        (1u32 << rows) - 1
+    };
+    let mut ob = o0;
+    while ob + OUT_BLOCK <= end {
+        let mut pairs: TailPairs = [[0; 2 * OUT_BLOCK]; TAIL_PAIRS];
+        let mut q = BlockRequant {
+            bias: [0; OUT_BLOCK],
+            mult: [0; OUT_BLOCK],
+            half: [0; OUT_BLOCK],
+            hs: [0; OUT_BLOCK],
+            lo: if relu { 0 } else { i16::MIN },
+        };
+        for i in 0..OUT_BLOCK {
+            let o = ob + i;
+            let at = 2 * (o * d_in + k0);
+            let (Some(bytes), Some(f)) = (l.weight.get(at..at + 2 * nk), Fast::new(l.requant(o)))
+            else {
+                return ob;
+            };
+            for (k, b) in bytes.chunks_exact(2).enumerate() {
+                if let Some(p) = pairs.get_mut(k / 2) {
+                    p[2 * i + k % 2] = i16::from_le_bytes([b[0], b[1]]);
+                }
+            }
+            (q.bias[i], q.mult[i], q.half[i], q.hs[i]) = (l.bias(o), f.m, f.half, f.hs);
+        }
+        let t = TailRows {
+            pairs: &pairs,
+            x,
+            d_in,
+            k0,
+            nk,
+            rows,
+            base: sums,
+            d_out,
+            ob,
+        };
+        if tail_rows_requant(&t, &q, out, stride, ob - o0) & all != all {
+            return ob;
+        }
+        ob += OUT_BLOCK;
+    }
+    ob
+}
+
 /// Every row of `x` against one output block, except those whose bit is
 /// set in `skip` (rows `≥ 32` are never skipped): `sums(r, row)` its exact
 /// sums, requantized into `out[r · stride + col ..]`.
@@ -1411,7 +1488,13 @@ pub fn linear_tail(
     let tail = Some(Tail { k0, sums });
     if nk <= SMALL_INPUTS && scratch.len() >= OUT_BLOCK * nk {
         if l.bits == 16 && split_w16() {
-            blocked_split::<true>(l, x, rows, o0, end, relu, out, stride, scratch, tail);
+            // Whole blocks straight from the blob into the fused kernel;
+            // the first block it leaves, and those after it, as before.
+            let from = tail_direct(l, k0, sums, x, rows, o0, end, relu, out, stride);
+            if from < end {
+                let out = out.get_mut(from - o0..).unwrap_or(&mut []);
+                blocked_split::<true>(l, x, rows, from, end, relu, out, stride, scratch, tail);
+            }
         } else {
             blocked::<true>(l, x, rows, o0, end, relu, out, stride, scratch, None, tail);
         }
