@@ -42,8 +42,8 @@ use core::arch::x86_64::{
     _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16, _mm256_mulhrs_epi16,
     _mm256_mullo_epi32, _mm256_or_si256, _mm256_packs_epi32, _mm256_permute2x128_si256,
     _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setr_epi32,
-    _mm256_setzero_si256, _mm256_slli_epi32, _mm256_slli_epi64, _mm256_sra_epi32,
-    _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
+    _mm256_setzero_si256, _mm256_shuffle_epi32, _mm256_slli_epi32, _mm256_slli_epi64,
+    _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
     _mm256_storeu_si256, _mm256_sub_epi32, _mm256_unpackhi_epi16, _mm256_unpackhi_epi64,
     _mm256_unpacklo_epi16, _mm256_unpacklo_epi64, _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64,
     _mm_cvtsi32_si128, _mm_loadu_si128, _mm_packs_epi32, _mm_setr_epi8, _mm_setzero_si128,
@@ -1449,7 +1449,7 @@ impl Requant8 {
         };
         Self {
             mult,
-            mult_odd: _mm256_srli_epi64::<32>(mult),
+            mult_odd: _mm256_shuffle_epi32::<0xF5>(mult),
             half_even,
             half_odd,
             hs,
@@ -1465,8 +1465,10 @@ impl Requant8 {
     #[target_feature(enable = "avx2")]
     fn apply(&self, v: __m256i) -> __m128i {
         let pe = _mm256_add_epi64(_mm256_mul_epi32(v, self.mult), self.half_even);
+        // The odd lanes moved down by `VPSHUFD` (not a 64-bit shift, which
+        // LLVM turns into a three-`VPMULUDQ` 64-bit product).
         let po = _mm256_add_epi64(
-            _mm256_mul_epi32(_mm256_srli_epi64::<32>(v), self.mult_odd),
+            _mm256_mul_epi32(_mm256_shuffle_epi32::<0xF5>(v), self.mult_odd),
             self.half_odd,
         );
         // High words: the even lanes' moved down, the odd lanes' in place.
