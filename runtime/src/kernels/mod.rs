@@ -597,6 +597,22 @@ trait FastPaths {
     ) -> bool {
         false
     }
+    /// The rows of [`matmul_adjacency`] whose bit is set in `rows`
+    /// (`joints ≤ 32`), each one the caller has shown to have exact `i32`
+    /// sums (as for [`FastPaths::adjacency_row_i32`]), all at once; returns
+    /// the rows done as a bit mask (0: none, nothing written).
+    #[inline]
+    fn adjacency_rows_i32(
+        a: &[i16],
+        joints: usize,
+        h: &[i16],
+        d: usize,
+        frac_bits: u32,
+        rows: u32,
+        out: &mut [i16],
+    ) -> u32 {
+        0
+    }
     /// One output row of [`matmul_adjacency`] with `l1 ≥ 2¹⁶`, or `false`.
     #[inline]
     fn adjacency_row_i64(
@@ -1709,8 +1725,13 @@ mod tests {
     fn adjacency_random_vs_model() {
         let mut rng = Rng(13);
         for case in 0..400 {
-            let j = 1 + rng.below(26) as usize;
-            let d = 1 + rng.below(70) as usize;
+            let j = 1 + rng.below(if case % 8 == 0 { 32 } else { 26 }) as usize;
+            // Multiples of 32 take the AVX2 all-rows kernel.
+            let d = if case % 3 == 0 {
+                32 * (1 + rng.below(3) as usize)
+            } else {
+                1 + rng.below(70) as usize
+            };
             let frac = rng.below(16) as u32;
             // Small entries (the i32 path) in some cases, full range in others.
             let small = rng.below(2) == 0;
@@ -1745,7 +1766,7 @@ mod tests {
         // AVX2 rows where they run (8, 16, 32 + 8 and 32 + 16 + 8 channels
         // per pass; the 16-channel passes pair joints 0 and 1, then joint 2
         // with a zero coefficient).
-        for d in [2usize, 8, 16, 40, 56] {
+        for d in [2usize, 8, 16, 32, 40, 56, 64] {
             for extra in [0i16, 1] {
                 let a = [32767, 32767, 1 + extra, 0, 0, 0, 0, 0, 0];
                 let h = vec![i16::MIN; 3 * d];
@@ -1765,7 +1786,7 @@ mod tests {
     /// both exact, with `d` taking the vector rows and the portable tail.
     #[test]
     fn adjacency_bounded_by_h() {
-        for d in [3usize, 8, 16, 40, 56] {
+        for d in [3usize, 8, 16, 32, 40, 56, 96] {
             for hv in [16383i16, 16384, -16384, -16385] {
                 let a = [
                     32767, 32767, 32767, 32767, 8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,

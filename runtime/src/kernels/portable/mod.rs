@@ -1504,15 +1504,34 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
             .fold((0i16, 0i16), |(m, n), &v| (m.max(v), n.min(v)));
         u64::from(hi.unsigned_abs().max(lo.unsigned_abs()))
     });
-    for (a_row, out_row) in a
+    let l1_of = |a_row: &[i16]| -> u32 { a_row.iter().map(|&v| u32::from(v.unsigned_abs())).sum() };
+    // Every partial sum of a row is at most l1 · max|h| in magnitude.
+    let narrow_of = |l1: u32| {
+        l1 < ADJACENCY_WIDE_L1 || hmax.is_some_and(|m| u64::from(l1) * m <= i32::MAX as u64)
+    };
+    // The i32 rows all at once where the target has a kernel for it
+    // (AVX2, at most 32 joints); the others (and all, without one) below.
+    let mut done = 0u32;
+    if joints <= 32 && a.len() >= joints * joints && out.len() >= joints * d {
+        let mut rows = 0u32;
+        for (i, a_row) in a.chunks_exact(joints).take(joints).enumerate() {
+            if narrow_of(l1_of(a_row)) {
+                rows |= 1 << i;
+            }
+        }
+        done = Fast::adjacency_rows_i32(&a[..joints * joints], joints, h, d, frac_bits, rows, out);
+    }
+    for (i, (a_row, out_row)) in a
         .chunks_exact(joints)
         .zip(out.chunks_exact_mut(d))
         .take(joints)
+        .enumerate()
     {
-        let l1: u32 = a_row.iter().map(|&v| u32::from(v.unsigned_abs())).sum();
-        // Every partial sum of the row is at most l1 · max|h| in magnitude.
-        let narrow = hmax.is_some_and(|m| u64::from(l1) * m <= i32::MAX as u64);
-        if l1 < ADJACENCY_WIDE_L1 || narrow {
+        if i < 32 && done & (1 << i) != 0 {
+            continue;
+        }
+        let l1 = l1_of(a_row);
+        if narrow_of(l1) {
             adjacency_row::<i32>(a_row, l1, h, d, frac_bits, out_row);
         } else {
             adjacency_row::<i64>(a_row, l1, h, d, frac_bits, out_row);

@@ -1108,6 +1108,127 @@ fn adjacency_pairs<const NG: usize>(
     }
 }
 
+/// Joints up to which [`adjacency_rows`] takes a whole `A·H` (a bit per
+/// row in its masks).
+pub(super) const ADJ_ROWS_MAX: usize = 32;
+
+/// The rows of [`super::super::portable::matmul_adjacency`] whose bit is
+/// set in `rows` (each one whose `i32` sums the caller has shown exact, as
+/// for [`adjacency_row`]), in the arithmetic of [`adjacency_pairs`] and
+/// with its integers, by 32 channels for all those rows at once: the
+/// chunk's pairs of `h` rows are interleaved once (`VPUNPCKLWD` /
+/// `VPUNPCKHWD`, an odd last joint paired with itself and a zero
+/// coefficient) and every output row reads them, instead of interleaving
+/// them again for each of the `J` rows. Returns the rows stored as a bit
+/// mask: `rows`, or 0 (nothing written) unless `joints ≤ 32`, `d` is a
+/// multiple of 32, `frac_bits` is in `1 ..= 31`, `a` holds `joints²`
+/// words, `h` `joints · d` and `out` at least `joints · d`.
+#[inline]
+pub(super) fn adjacency_rows(
+    _: Avx2,
+    a: &[i16],
+    joints: usize,
+    h: &[i16],
+    d: usize,
+    frac_bits: u32,
+    rows: u32,
+    out: &mut [i16],
+) -> u32 {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { adjacency_all(a, joints, h, d, frac_bits, rows, out) }
+}
+
+#[target_feature(enable = "avx2")]
+fn adjacency_all(
+    a: &[i16],
+    joints: usize,
+    h: &[i16],
+    d: usize,
+    frac_bits: u32,
+    rows: u32,
+    out: &mut [i16],
+) -> u32 {
+    const PAIRS: usize = ADJ_ROWS_MAX / 2;
+    if joints == 0
+        || joints > ADJ_ROWS_MAX
+        || d == 0
+        || !d.is_multiple_of(ADJ_PASS)
+        || !(1..=31).contains(&frac_bits)
+        || a.len() != joints * joints
+        || h.len() != joints * d
+        || out.len() < joints * d
+    {
+        return 0;
+    }
+    let np = joints.div_ceil(2);
+    // Per row, its coefficient pairs as the broadcast word
+    // `a[j][2p] | a[j][2p + 1] << 16` (0 past the last joint).
+    let mut coef = [[0i32; PAIRS]; ADJ_ROWS_MAX];
+    for (cj, a_row) in coef.iter_mut().zip(a.chunks_exact(joints)) {
+        for (c, pair) in cj.iter_mut().zip(a_row.chunks(2)) {
+            let a1 = pair.get(1).map_or(0, |&v| v as u16);
+            *c = (u32::from(pair[0] as u16) | (u32::from(a1) << 16)) as i32;
+        }
+    }
+    let zero = _mm256_setzero_si256();
+    let mut inter = [[zero; 4]; PAIRS];
+    let mut c0 = 0;
+    while c0 < d {
+        for (p, q) in inter.iter_mut().enumerate().take(np) {
+            let (j, next) = (2 * p, (2 * p + 1).min(joints - 1));
+            for (g, qg) in q.chunks_exact_mut(2).enumerate() {
+                let c = c0 + 2 * LANES32 * g;
+                // SAFETY: `j, next < joints` and `c + 16 ≤ c0 + 32 ≤ d`
+                // (`d` a multiple of 32): 16 words of rows `j` and `next`
+                // of `h` (`joints · d` words, checked above).
+                let (h0, h1) = unsafe {
+                    (
+                        _mm256_loadu_si256(h.as_ptr().add(j * d + c).cast::<__m256i>()),
+                        _mm256_loadu_si256(h.as_ptr().add(next * d + c).cast::<__m256i>()),
+                    )
+                };
+                qg[0] = _mm256_unpacklo_epi16(h0, h1);
+                qg[1] = _mm256_unpackhi_epi16(h0, h1);
+            }
+        }
+        for (j, (cj, o_row)) in coef
+            .iter()
+            .zip(out.chunks_exact_mut(d))
+            .enumerate()
+            .take(joints)
+        {
+            if rows & (1 << j) == 0 {
+                continue;
+            }
+            let mut acc = [zero; 4];
+            for (q, &c) in inter.iter().zip(cj).take(np) {
+                let av = _mm256_set1_epi32(c);
+                for (s, &v) in acc.iter_mut().zip(q) {
+                    *s = _mm256_add_epi32(*s, _mm256_madd_epi16(v, av));
+                }
+            }
+            let round = |v: __m256i| adjacency_round(v, frac_bits);
+            let y0 = _mm256_packs_epi32(round(acc[0]), round(acc[1]));
+            let y1 = _mm256_packs_epi32(round(acc[2]), round(acc[3]));
+            // SAFETY: `c0 + 32 ≤ d = o_row.len()`: 16 words at `c0` and at
+            // `c0 + 16`.
+            unsafe {
+                _mm256_storeu_si256(o_row.as_mut_ptr().add(c0).cast::<__m256i>(), y0);
+                _mm256_storeu_si256(
+                    o_row.as_mut_ptr().add(c0 + 2 * LANES32).cast::<__m256i>(),
+                    y1,
+                );
+            }
+        }
+        c0 += ADJ_PASS;
+    }
+    rows & if joints == 32 {
+        u32::MAX
+    } else {
+        (1u32 << joints) - 1
+    }
+}
+
 /// Channels `c0 .. c0 + 8 · NV` of [`adjacency`] (`c0 + 8 · NV ≤ d`,
 /// checked by the caller's loop).
 #[inline]

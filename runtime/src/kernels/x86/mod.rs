@@ -160,4 +160,18 @@ impl FastPaths for X86 {
     ) -> bool {
         cpu::avx2().is_some_and(|t| avx2::adjacency_row(t, a_row, h, d, frac_bits, out_row))
     }
+    #[inline]
+    fn adjacency_rows_i32(
+        a: &[i16],
+        joints: usize,
+        h: &[i16],
+        d: usize,
+        frac_bits: u32,
+        rows: u32,
+        out: &mut [i16],
+    ) -> u32 {
+        cpu::avx2().map_or(0, |t| {
+            avx2::adjacency_rows(t, a, joints, h, d, frac_bits, rows, out)
+        })
+    }
 }
