@@ -602,6 +602,7 @@ trait FastPaths {
     /// sums (as for [`FastPaths::adjacency_row_i32`]), all at once; returns
     /// the rows done as a bit mask (0: none, nothing written).
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     fn adjacency_rows_i32(
         a: &[i16],
         joints: usize,

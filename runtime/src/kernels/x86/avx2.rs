@@ -1124,6 +1124,7 @@ pub(super) const ADJ_ROWS_MAX: usize = 32;
 /// multiple of 32, `frac_bits` is in `1 ..= 31`, `a` holds `joints²`
 /// words, `h` `joints · d` and `out` at least `joints · d`.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 pub(super) fn adjacency_rows(
     _: Avx2,
     a: &[i16],
@@ -1139,6 +1140,7 @@ pub(super) fn adjacency_rows(
 }
 
 #[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
 fn adjacency_all(
     a: &[i16],
     joints: usize,

@@ -161,6 +161,7 @@ impl FastPaths for X86 {
         cpu::avx2().is_some_and(|t| avx2::adjacency_row(t, a_row, h, d, frac_bits, out_row))
     }
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     fn adjacency_rows_i32(
         a: &[i16],
         joints: usize,
