@@ -1384,6 +1384,7 @@ mod tests {
     fn tail_rows_requant_vs_scalar() {
         let mut rng = Rng(29);
         let mut taken = 0;
+        let mut hazards = 0;
         for case in 0..600 {
             let nk = 1 + rng.below(4) as usize;
             let (k0, d_in, rows, d_out, ob) = (
@@ -1409,18 +1410,32 @@ mod tests {
             let w: Vec<[i16; OUT_BLOCK]> = (0..nk)
                 .map(|_| core::array::from_fn(|_| if big { rng.i16() } else { rng.i16() >> 6 }))
                 .collect();
+            // Some blocks with a weight pair of two -32768 (the one product
+            // pair a `VPMADDWD` lane cannot hold, against an input pair of
+            // two -32768), the others without (then rows with -32768 inputs
+            // may be taken: their products are exact).
+            let min_pair = case % 5 == 0 && nk >= 2;
+            let mut w = w;
+            if min_pair {
+                let o = rng.below(OUT_BLOCK as u64) as usize;
+                (w[0][o], w[1][o]) = (i16::MIN, i16::MIN);
+            }
             for (k, row) in w.iter().enumerate() {
                 for (o, &v) in row.iter().enumerate() {
                     pairs[k / 2][2 * o + k % 2] = v;
                 }
             }
-            let x: Vec<i16> = (0..rows * d_in)
+            let mut x: Vec<i16> = (0..rows * d_in)
                 .map(|_| match rng.below(40) {
                     0 => i16::MIN,
                     _ if big => rng.i16(),
                     _ => rng.i16() >> 4,
                 })
                 .collect();
+            if min_pair {
+                let r = rng.below(rows as u64) as usize;
+                (x[r * d_in + k0], x[r * d_in + k0 + 1]) = (i16::MIN, i16::MIN);
+            }
             let base: Vec<i32> = (0..rows * d_out)
                 .map(|_| (rng.next() as i32) >> (if big { 1 } else { 6 }))
                 .collect();
@@ -1451,10 +1466,10 @@ mod tests {
                     .collect();
                 let fits = sums.iter().all(|&v| v == i64::from(v as i32));
                 let got = done & (1 << r) != 0;
-                assert!(
-                    !got || (fits && !xr.contains(&i16::MIN)),
-                    "case {case} row {r}: taken"
-                );
+                assert!(!got || fits, "case {case} row {r}: taken");
+                if min_pair && xr[..2] == [i16::MIN, i16::MIN] {
+                    hazards += 1;
+                }
                 if got {
                     taken += 1;
                 }
@@ -1476,6 +1491,7 @@ mod tests {
         }
         // Where the kernel runs, most rows are taken.
         assert_eq!(taken > 0, block_requant(), "rows taken: {taken}");
+        assert!(hazards > 0);
     }
 
     #[test]

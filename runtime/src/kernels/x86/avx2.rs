@@ -36,18 +36,19 @@ use core::arch::x86_64::{
     __m128i, __m256i, _mm256_abs_epi16, _mm256_add_epi16, _mm256_add_epi32, _mm256_add_epi64,
     _mm256_adds_epi16, _mm256_adds_epu16, _mm256_and_si256, _mm256_andnot_si256,
     _mm256_blend_epi32, _mm256_castsi256_ps, _mm256_castsi256_si128, _mm256_cmpeq_epi16,
-    _mm256_cmpeq_epi64, _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32, _mm256_cvtepi32_epi64,
-    _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32, _mm256_loadu_si256,
-    _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16, _mm256_movemask_epi8,
-    _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16, _mm256_mulhrs_epi16,
-    _mm256_mullo_epi32, _mm256_or_si256, _mm256_packs_epi32, _mm256_permute2x128_si256,
-    _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setr_epi32,
-    _mm256_setzero_si256, _mm256_shuffle_epi32, _mm256_slli_epi32, _mm256_slli_epi64,
-    _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32, _mm256_srli_epi64,
-    _mm256_storeu_si256, _mm256_sub_epi32, _mm256_unpackhi_epi16, _mm256_unpackhi_epi64,
-    _mm256_unpacklo_epi16, _mm256_unpacklo_epi64, _mm256_xor_si256, _mm_add_epi32, _mm_add_epi64,
-    _mm_cvtsi32_si128, _mm_loadu_si128, _mm_packs_epi32, _mm_setr_epi8, _mm_setzero_si128,
-    _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128, _mm_unpackhi_epi64,
+    _mm256_cmpeq_epi32, _mm256_cmpeq_epi64, _mm256_cmpgt_epi32, _mm256_cvtepi16_epi32,
+    _mm256_cvtepi32_epi64, _mm256_cvtepi8_epi16, _mm256_extracti128_si256, _mm256_hadd_epi32,
+    _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi32, _mm256_max_epu16,
+    _mm256_movemask_epi8, _mm256_movemask_ps, _mm256_mul_epi32, _mm256_mulhi_epu16,
+    _mm256_mulhrs_epi16, _mm256_mullo_epi32, _mm256_or_si256, _mm256_packs_epi32,
+    _mm256_permute2x128_si256, _mm256_permutevar8x32_epi32, _mm256_set1_epi16, _mm256_set1_epi32,
+    _mm256_setr_epi32, _mm256_setzero_si256, _mm256_shuffle_epi32, _mm256_slli_epi32,
+    _mm256_slli_epi64, _mm256_sra_epi32, _mm256_srai_epi32, _mm256_srav_epi32, _mm256_srli_epi32,
+    _mm256_srli_epi64, _mm256_storeu_si256, _mm256_sub_epi32, _mm256_unpackhi_epi16,
+    _mm256_unpackhi_epi64, _mm256_unpacklo_epi16, _mm256_unpacklo_epi64, _mm256_xor_si256,
+    _mm_add_epi32, _mm_add_epi64, _mm_cvtsi32_si128, _mm_loadu_si128, _mm_packs_epi32,
+    _mm_setr_epi8, _mm_setzero_si128, _mm_shuffle_epi8, _mm_storel_epi64, _mm_storeu_si128,
+    _mm_unpackhi_epi64,
 };
 
 use super::cpu::Avx2;
@@ -1671,9 +1672,10 @@ fn requant_block16(sums: &[i64; OUT_BLOCK], q: &BlockRequant, out: &mut [i16]) -
 
 /// [`super::super::portable::tail_rows_requant`]: per row, the 16 sums as
 /// `i32` lanes, `base + Σ_p VPMADDWD(pair p of the weights, the row's input
-/// pair p) + bias` (each `VPMADDWD` exact: a row holding an input of
-/// `-32768` is left to the caller, so every product is below `2³⁰` in
-/// magnitude and each pair's sum below `2³¹`), every addition checked for
+/// pair p) + bias` (each `VPMADDWD` exact: a lane's two products sum
+/// to `2³¹`, which wraps, only for two weights and two inputs of `-32768`,
+/// so where the block has such a weight pair a row holding an input of
+/// `-32768` is left to the caller), every addition checked for
 /// signed overflow (a row where one overflows is left to the caller), then
 /// requantized in the arithmetic of [`requant_block16`] (the same integers
 /// for sums that fit `i32`, which these are). Returns the rows stored as a
@@ -1724,6 +1726,53 @@ fn tail_rows(
             _mm256_loadu_si256(q.bias.as_ptr().add(HALF).cast::<__m256i>()),
         ]
     };
+    // A `VPMADDWD` lane can wrap only as `2 · (-2¹⁵)²`: both weights and
+    // both inputs -32768. Without such a weight pair no row needs the test
+    // of its inputs.
+    let mut min_pair = zero;
+    for wp in w.iter().take(np) {
+        for &v in wp {
+            min_pair = _mm256_or_si256(
+                min_pair,
+                _mm256_cmpeq_epi32(v, _mm256_set1_epi32(0x8000_8000_u32 as i32)),
+            );
+        }
+    }
+    let check_x = _mm256_movemask_epi8(min_pair) != 0;
+    let (w, b, rq) = (&w, &b, &rq);
+    let mut done = 0u32;
+    for r in 0..t.rows {
+        let row = if np == 1 {
+            tail_row::<1>(t, r, w, b, rq, check_x, out, stride, col)
+        } else {
+            tail_row::<2>(t, r, w, b, rq, check_x, out, stride, col)
+        };
+        if row {
+            done |= 1 << r;
+        }
+    }
+    done
+}
+
+/// Row `r` of [`tail_rows`] with `NP` input pairs: its 16 sums, each
+/// addition checked for signed overflow, requantized and stored; `false`
+/// (nothing stored) where one overflows, the row is missing, or (with
+/// `check_x`) it holds an input of -32768.
+#[inline]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn tail_row<const NP: usize>(
+    t: &TailRows<'_>,
+    r: usize,
+    w: &[[__m256i; 2]; TAIL_PAIRS],
+    b: &[__m256i; 2],
+    rq: &[Requant8; 2],
+    check_x: bool,
+    out: &mut [i16],
+    stride: usize,
+    col: usize,
+) -> bool {
+    const HALF: usize = OUT_BLOCK / 2;
     // a + b, with the lanes where it overflowed (sign bit set) or-ed into ovf.
     let add = |a: __m256i, b: __m256i, ovf: &mut __m256i| {
         let s = _mm256_add_epi32(a, b);
@@ -1733,49 +1782,45 @@ fn tail_rows(
         );
         s
     };
-    let mut done = 0u32;
-    for r in 0..t.rows {
-        let xa = r * t.d_in + t.k0;
-        let ba = r * t.d_out + t.ob;
-        let oa = r * stride + col;
-        let (Some(xr), Some(base), Some(dst)) = (
-            t.x.get(xa..xa + t.nk),
-            t.base.get(ba..ba + OUT_BLOCK),
-            out.get_mut(oa..oa + OUT_BLOCK),
-        ) else {
-            continue;
-        };
-        if xr.contains(&i16::MIN) {
-            continue;
-        }
-        let mut xv = [zero; TAIL_PAIRS];
-        for (p, v) in xv.iter_mut().enumerate().take(np) {
-            let x0 = u32::from(xr[2 * p] as u16);
-            let x1 = u32::from(xr.get(2 * p + 1).map_or(0, |&v| v as u16));
-            *v = _mm256_set1_epi32((x0 | (x1 << 16)) as i32);
-        }
-        let mut ovf = zero;
-        let mut y = [_mm_setzero_si128(); 2];
-        for (h, yh) in y.iter_mut().enumerate() {
-            // SAFETY: 8 `i32` at `8 · h ≤ 8` of the 16-word `base`.
-            let mut v =
-                unsafe { _mm256_loadu_si256(base.as_ptr().add(HALF * h).cast::<__m256i>()) };
-            for p in 0..np {
-                v = add(v, _mm256_madd_epi16(w[p][h], xv[p]), &mut ovf);
-            }
-            *yh = rq[h].apply(add(v, b[h], &mut ovf));
-        }
-        if _mm256_movemask_ps(_mm256_castsi256_ps(ovf)) != 0 {
-            continue;
-        }
-        // SAFETY: `dst` holds 16 words: 8 at 0 and at 8.
-        unsafe {
-            store8(dst.as_mut_ptr(), y[0]);
-            store8(dst.as_mut_ptr().add(HALF), y[1]);
-        }
-        done |= 1 << r;
+    let xa = r * t.d_in + t.k0;
+    let ba = r * t.d_out + t.ob;
+    let oa = r * stride + col;
+    let (Some(xr), Some(base), Some(dst)) = (
+        t.x.get(xa..xa + t.nk),
+        t.base.get(ba..ba + OUT_BLOCK),
+        out.get_mut(oa..oa + OUT_BLOCK),
+    ) else {
+        return false;
+    };
+    if check_x && xr.contains(&i16::MIN) {
+        return false;
     }
-    done
+    let zero = _mm256_setzero_si256();
+    let mut xv = [zero; NP];
+    for (v, pair) in xv.iter_mut().zip(xr.chunks(2)) {
+        let x0 = u32::from(pair[0] as u16);
+        let x1 = u32::from(pair.get(1).map_or(0, |&v| v as u16));
+        *v = _mm256_set1_epi32((x0 | (x1 << 16)) as i32);
+    }
+    let mut ovf = zero;
+    let mut y = [_mm_setzero_si128(); 2];
+    for (h, (yh, c)) in y.iter_mut().zip(base.chunks_exact(HALF)).enumerate() {
+        // SAFETY: 8 `i32` (32 bytes) of the 8-element chunk.
+        let mut v = unsafe { _mm256_loadu_si256(c.as_ptr().cast::<__m256i>()) };
+        for (wp, &xp) in w.iter().zip(&xv) {
+            v = add(v, _mm256_madd_epi16(wp[h], xp), &mut ovf);
+        }
+        *yh = rq[h].apply(add(v, b[h], &mut ovf));
+    }
+    if _mm256_movemask_ps(_mm256_castsi256_ps(ovf)) != 0 {
+        return false;
+    }
+    // SAFETY: `dst` holds 16 words: 8 at 0 and at 8.
+    unsafe {
+        store8(dst.as_mut_ptr(), y[0]);
+        store8(dst.as_mut_ptr().add(HALF), y[1]);
+    }
+    true
 }
 
 /// [`super::super::portable::requant_quads`]: two joints (8 outputs) per pass (an odd last one with its sums twice). The biased
