@@ -1165,6 +1165,37 @@ mod tests {
         if strict && runs {
             assert!(seen_i32 > 0 && seen_i64 > 0 && declined > 0);
         }
+        // At the edge of the i32 form: lanes of 2¹⁶ · 4096 + 65535 (seven)
+        // and 2¹⁶ · 4095 + 65535, so the lanes' high parts sum to 32767 and
+        // the sum, 2 147 942 392, is past i32 (x: 2¹⁴ and 1 per lane).
+        let lane = |v: i32| [(v >> 14) as i16, (v & 0x3FFF) as i16];
+        let row: Vec<i16> = (0..8)
+            .flat_map(|l| {
+                lane(if l < 7 {
+                    4096 * 65536 + 65535
+                } else {
+                    4095 * 65536 + 65535
+                })
+            })
+            .collect();
+        let x: Vec<i16> = (0..2 * 16)
+            .map(|k| if k % 2 == 0 { 16384 } else { 1 })
+            .collect();
+        let exact: i64 = row
+            .iter()
+            .zip(&x)
+            .map(|(&w, &v)| i64::from(w) * i64::from(v))
+            .sum();
+        assert_eq!(exact, 2_147_942_392);
+        let le: Vec<u8> = row.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let maxima = InputMaxima::of(&x, 16, 2).unwrap();
+        let (mut sums, mut wide) = ([[0i32; QUAD]; 2], [[0i64; QUAD]; 2]);
+        let got = dot4_rows_w16le_i32([&le[..]; QUAD], 16, &x, &maxima, &mut sums, &mut wide);
+        assert!(!strict || got.is_some() == runs);
+        if let Some(mask) = got {
+            assert_eq!(mask, 0b11);
+            assert_eq!(wide, [[exact; QUAD]; 2]);
+        }
         // Refusals: widths, a short row, 33 joints.
         let maxima = InputMaxima::of(&[1i16; 33 * 32], 32, 33).unwrap();
         let (long, short) = (vec![1u8; 64], vec![1u8; 62]);

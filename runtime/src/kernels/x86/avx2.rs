@@ -492,12 +492,13 @@ const W16Q_JOINTS: usize = 2;
 /// so each lane's partial sums are exact in `i32`, as in
 /// [`rows_w16_bounded`]), four rows × [`W16Q_JOINTS`] joints per pass (per
 /// 16 inputs four weight and two activation loads for eight `VPMADDWD`s).
-/// The eight lanes of a sum are added exactly without widening: each lane
-/// `v = 2¹⁶ · (v >> 16) + (v & 0xFFFF)`, the high parts (`|v >> 16| ≤
-/// 2¹⁵`) and the low ones (`< 2¹⁶`) summed in two `VPHADDD` trees (at most
-/// `2¹⁸` and `2¹⁹`: exact), so the sum is `S = 2¹⁶ · T + L` with `T = Σhi +
-/// (Σlo >> 16)` and `0 ≤ L = Σlo & 0xFFFF < 2¹⁶`; `S` fits `i32` exactly
-/// when `-2¹⁵ ≤ T < 2¹⁵`, and is then `(T << 16) | L` in wrapping `i32`.
+/// The eight lanes of a sum are added without widening: each lane `v =
+/// 2¹⁶ · (v >> 16) + (v & 0xFFFF)`, so the sum is `S = 2¹⁶ · H + L` with
+/// `H` the sum of the high parts (`|v >> 16| ≤ 2¹⁵`, a `VPHADDD` tree of
+/// at most `2¹⁸`: exact) and `0 ≤ L < 8 · 2¹⁶`; the lanes' wrapping sum
+/// (a second tree) is `S mod 2³²`, which is `S` itself wherever `-2¹⁵ ≤ H
+/// ≤ 2¹⁵ − 8` (then `-2³¹ ≤ S < 2³¹`). Elsewhere `L = (S − 2¹⁶ · H) mod
+/// 2³²` gives `S` exactly in `i64`.
 ///
 /// A pass whose sums do not all fit `i32` writes its joints' sums into
 /// `wide` as `i64` (`2¹⁶ · T + L`) instead and sets their bits in the
@@ -618,40 +619,35 @@ fn w16q_pass<const NJ: usize>(
         }
         k += LANES16;
     }
-    let low = _mm256_set1_epi32(0xFFFF);
+    // S = 2¹⁶ · Σhi + L with hi = v >> 16 per lane (|Σhi| ≤ 2¹⁸) and 0 ≤ L
+    // = Σ(v & 0xFFFF) < 8 · 2¹⁶; the wrapping lane sum is S mod 2³², so it
+    // is S itself wherever -2¹⁵ ≤ Σhi ≤ 2¹⁵ − 8 (then -2³¹ ≤ S < 2³¹).
     let mut his = acc;
-    let mut los = acc;
-    for ((h, l), &a) in his.iter_mut().zip(los.iter_mut()).zip(&acc) {
-        *h = _mm256_srai_epi32::<16>(a);
-        *l = _mm256_and_si256(a, low);
+    for h in his.iter_mut() {
+        *h = _mm256_srai_epi32::<16>(*h);
     }
     let hi = reduce8(his);
-    let lo = reduce8(los);
-    let t = _mm256_add_epi32(hi, _mm256_srli_epi32::<16>(lo));
+    let sw = reduce8(acc);
     let out_of_range = _mm256_or_si256(
-        _mm256_cmpgt_epi32(t, _mm256_set1_epi32(i32::from(i16::MAX))),
-        _mm256_cmpgt_epi32(_mm256_set1_epi32(i32::from(i16::MIN)), t),
+        _mm256_cmpgt_epi32(hi, _mm256_set1_epi32(i32::from(i16::MAX) - 7)),
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(i32::from(i16::MIN)), hi),
     );
-    let l = _mm256_and_si256(lo, low);
     let mut out = [0i32; 8];
+    // SAFETY: 32 bytes into the 8-element `i32` array.
+    unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast::<__m256i>(), sw) };
     if _mm256_movemask_epi8(out_of_range) != 0 {
-        // S = 2¹⁶ · T + L in i64 (a pass in several of the shipped
-        // models' quads).
-        let mut ls = [0i32; 8];
-        // SAFETY: 32 bytes into each 8-element `i32` array.
-        unsafe {
-            _mm256_storeu_si256(out.as_mut_ptr().cast::<__m256i>(), t);
-            _mm256_storeu_si256(ls.as_mut_ptr().cast::<__m256i>(), l);
-        }
+        // S in i64: L = (S − 2¹⁶ · Σhi) mod 2³² (below 2¹⁹), so S = 2¹⁶ ·
+        // Σhi + L exactly (a pass in several of the shipped models' quads).
+        let mut hs = [0i32; 8];
+        // SAFETY: as above.
+        unsafe { _mm256_storeu_si256(hs.as_mut_ptr().cast::<__m256i>(), hi) };
         let mut wide = [0i64; 8];
-        for ((w, &t), &l) in wide.iter_mut().zip(&out).zip(&ls) {
-            *w = (i64::from(t) << 16) + i64::from(l);
+        for ((w, &s), &h) in wide.iter_mut().zip(&out).zip(&hs) {
+            let l = s.wrapping_sub(h.wrapping_shl(16)) as u32;
+            *w = (i64::from(h) << 16) + i64::from(l);
         }
         return Some(Err(wide));
     }
-    let s = _mm256_or_si256(_mm256_slli_epi32::<16>(t), l);
-    // SAFETY: 32 bytes into the 8-element `i32` array.
-    unsafe { _mm256_storeu_si256(out.as_mut_ptr().cast::<__m256i>(), s) };
     Some(Ok(out))
 }
 
