@@ -576,6 +576,20 @@ trait FastPaths {
     fn gru_update_prefix(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
         0
     }
+    /// All of [`portable::gru_update_rows`] (every row whole), or `false`
+    /// having updated nothing.
+    #[inline]
+    fn gru_update_rows(
+        h: &mut [i16],
+        d: usize,
+        o0: usize,
+        n: usize,
+        u: &[i16],
+        c: &[i16],
+        rows: usize,
+    ) -> bool {
+        false
+    }
     /// Whether [`matmul_adjacency`] also sums in `i32` the rows whose
     /// `l1 = Σ|a|` times the largest `|h|` is below `2³¹` (the same
     /// exact sums; `adjacency_row_i32` then takes those rows too).
@@ -646,8 +660,8 @@ trait FastPaths {
 // `portable`, which is its specification and asks `Fast` for the target's
 // path inside.
 pub use portable::{
-    gate_sigmoid, gate_tanh, gru_update, linear, linear_partial, linear_sums, linear_tail,
-    matmul_adjacency,
+    gate_sigmoid, gate_tanh, gru_update, gru_update_rows, linear, linear_partial, linear_sums,
+    linear_tail, matmul_adjacency,
 };
 
 // The packed `i8` layout (the exporter writes it, the operations read it)
@@ -1645,6 +1659,39 @@ mod tests {
     /// formulas: every `i16` activation input, random operands with the
     /// saturating cases, the state update's extremes, and lengths that
     /// leave a tail for the portable loop.
+    /// [`gru_update_rows`] against [`gru_update`] row by row: chunks of
+    /// any width and offset in a wider state, negative `u` in some rows
+    /// (the vector form's leftovers), rows past the tiles.
+    #[test]
+    fn update_rows_vs_rows() {
+        let mut rng = Rng(47);
+        for case in 0..300 {
+            let rows = rng.below(30) as usize;
+            let n = 1 + rng.below(40) as usize;
+            let d = n + rng.below(40) as usize;
+            let o0 = rng.below((d - n + 1) as u64) as usize;
+            let h0: Vec<i16> = (0..rows * d).map(|_| rng.i16()).collect();
+            let u: Vec<i16> = (0..rows * n)
+                .map(|_| {
+                    if case % 5 == 0 {
+                        rng.i16()
+                    } else {
+                        (rng.next() & 0x7FFF) as i16
+                    }
+                })
+                .collect();
+            let c: Vec<i16> = (0..rows * n).map(|_| rng.i16()).collect();
+            let mut want = h0.clone();
+            for r in 0..rows {
+                let (a, b) = (r * d + o0, r * n);
+                gru_update(&mut want[a..a + n], &u[b..b + n], &c[b..b + n]);
+            }
+            let mut got = h0.clone();
+            gru_update_rows(&mut got, d, o0, n, &u, &c, rows + 2);
+            assert_eq!(got, want, "case {case}");
+        }
+    }
+
     #[test]
     fn gates_vs_scalar() {
         let all: Vec<i16> = (i16::MIN..=i16::MAX).collect();

@@ -1322,7 +1322,42 @@ pub fn gru_update(h: &mut [i16], u: &[i16], c: &[i16]) {
         return;
     }
     let done = Fast::gru_update_prefix(h, u, c);
-    let (h, u, c) = (after_mut(h, done), after(u, done), after(c, done));
+    gru_update_scalar(after_mut(h, done), after(u, done), after(c, done));
+}
+
+/// [`gru_update`] of a `[rows, n]` tile of gates against `n` channels from
+/// `o0` of a `[rows, d]` state: `h[r · d + o0 ..][..n]` with `u[r · n
+/// ..][..n]` and `c[r · n ..][..n]` for each row `r < rows` present in all
+/// three (the G-GRU's update of one channel chunk of every joint), in one
+/// call of the target's kernel where it has one (AVX2).
+pub fn gru_update_rows(
+    h: &mut [i16],
+    d: usize,
+    o0: usize,
+    n: usize,
+    u: &[i16],
+    c: &[i16],
+    rows: usize,
+) {
+    if n == 0 || Fast::gru_update_rows(h, d, o0, n, u, c, rows) {
+        return;
+    }
+    for (r, (u_row, c_row)) in u
+        .chunks_exact(n)
+        .zip(c.chunks_exact(n))
+        .take(rows)
+        .enumerate()
+    {
+        let Some(h_row) = h.get_mut(r * d + o0..r * d + o0 + n) else {
+            break;
+        };
+        gru_update(h_row, u_row, c_row);
+    }
+}
+
+/// [`gru_update`] element by element, in its own arithmetic (what the
+/// vector forms leave of a row).
+pub(crate) fn gru_update_scalar(h: &mut [i16], u: &[i16], c: &[i16]) {
     for ((h, &u), &c) in h.iter_mut().zip(u).zip(c) {
         *h = if u >= 0 {
             // In i32 for u in [0, 32767] (a sigmoid): with A = u · h and

@@ -54,7 +54,8 @@ use core::arch::x86_64::{
 use super::cpu::Avx2;
 use crate::activation::{sigmoid_q11, tanh_q11};
 use crate::kernels::portable::{
-    BlockRequant, QuadRequant, TailRows, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS, TAIL_PAIRS,
+    gru_update_scalar, BlockRequant, QuadRequant, TailRows, I8_CHUNK, OUT_BLOCK, QUAD, SPLIT_PAIRS,
+    TAIL_PAIRS,
 };
 
 /// `i16` words per vector.
@@ -1457,6 +1458,58 @@ pub(super) fn gru_update(_: Avx2, h: &mut [i16], u: &[i16], c: &[i16]) -> usize 
     unsafe { update_groups(h, u, c) }
 }
 
+/// [`super::super::portable::gru_update_rows`]: every row's whole groups
+/// of 8 by [`update_groups`], the rest of the row (and a group with a
+/// negative `u`) by [`gru_update_scalar`], all rows in one call. Always
+/// `true`.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn gru_update_rows(
+    _: Avx2,
+    h: &mut [i16],
+    d: usize,
+    o0: usize,
+    n: usize,
+    u: &[i16],
+    c: &[i16],
+    rows: usize,
+) -> bool {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { update_rows(h, d, o0, n, u, c, rows) }
+}
+
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn update_rows(
+    h: &mut [i16],
+    d: usize,
+    o0: usize,
+    n: usize,
+    u: &[i16],
+    c: &[i16],
+    rows: usize,
+) -> bool {
+    if n == 0 {
+        return true;
+    }
+    for (r, (u_row, c_row)) in u
+        .chunks_exact(n)
+        .zip(c.chunks_exact(n))
+        .take(rows)
+        .enumerate()
+    {
+        let Some(h_row) = h.get_mut(r * d + o0..r * d + o0 + n) else {
+            break;
+        };
+        let k = update_groups(h_row, u_row, c_row);
+        if let (Some(h), Some(u), Some(c)) = (h_row.get_mut(k..), u_row.get(k..), c_row.get(k..)) {
+            gru_update_scalar(h, u, c);
+        }
+    }
+    true
+}
+
+#[inline]
 #[target_feature(enable = "avx2")]
 fn update_groups(h: &mut [i16], u: &[i16], c: &[i16]) -> usize {
     let n = h.len().min(u.len()).min(c.len()) / LANES32 * LANES32;

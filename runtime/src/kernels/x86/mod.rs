@@ -146,6 +146,18 @@ impl FastPaths for X86 {
         cpu::avx2().map_or(0, |t| avx2::gru_update(t, h, u, c))
     }
     #[inline]
+    fn gru_update_rows(
+        h: &mut [i16],
+        d: usize,
+        o0: usize,
+        n: usize,
+        u: &[i16],
+        c: &[i16],
+        rows: usize,
+    ) -> bool {
+        cpu::avx2().is_some_and(|t| avx2::gru_update_rows(t, h, d, o0, n, u, c, rows))
+    }
+    #[inline]
     fn adjacency_bounded() -> bool {
         cpu::avx2().is_some()
     }
