@@ -12,8 +12,10 @@
 //! build. The JSON names the set that ran.
 //!
 //! Only the task call is timed: the blob and the weights are read and
-//! checked before, and the outputs go to a sink that folds them into a
-//! CRC-32 (printed, so two builds can be checked for the same bits).
+//! checked before, one untimed call of each path comes first (as the
+//! PyTorch side of `bench/host_vs_pytorch.py` has), and the outputs go to a
+//! sink that folds them into a CRC-32 (printed, so two builds can be
+//! checked for the same bits).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -142,6 +144,18 @@ fn run(a: &Args) -> Result<serde_json::Value, String> {
     let mut fixed_ms = Vec::new();
     let mut fixed_cpu_ms = Vec::new();
     let mut digest = 0u32;
+    // One untimed run first, as the PyTorch side has (bench/host_vs_pytorch.py):
+    // the first call of a process pays its page faults and cold caches.
+    model
+        .retarget(
+            &mut ws,
+            index,
+            &b_s,
+            frac,
+            Latents::Zero,
+            &mut |_: Character, _: u32, _: &[i16]| {},
+        )
+        .map_err(|e| e.to_string())?;
     for _ in 0..a.runs {
         let mut bytes_out: Vec<u8> = Vec::with_capacity(2 * 6 * sizes.joints * frames as usize);
         let mut sink = |_: Character, _: u32, f: &[i16]| {
@@ -165,7 +179,15 @@ fn run(a: &Args) -> Result<serde_json::Value, String> {
     let b_s_f = vec![a.scale; dir.config.joints - 1];
     let lat = FloatLatents::zero(&dir.config);
     let mut float_ms = Vec::new();
-    for _ in 0..a.float_runs.unwrap_or(a.runs.div_ceil(3)) {
+    let float_runs = a.float_runs.unwrap_or(a.runs.div_ceil(3));
+    if float_runs > 0 {
+        // Untimed, as above.
+        let out = float
+            .retarget(tpl, &b_s_f, &lat, 0)
+            .map_err(|e| e.to_string())?;
+        std::hint::black_box(out);
+    }
+    for _ in 0..float_runs {
         let t = Instant::now();
         let out = float
             .retarget(tpl, &b_s_f, &lat, 0)
