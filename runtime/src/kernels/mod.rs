@@ -361,6 +361,24 @@ trait FastPaths {
     fn quad_rows() -> bool {
         false
     }
+    /// [`portable::dot4_packed_rows_w8_i32`] then [`portable::requant_quads`]
+    /// of its sums in one call: `Some` (the joints requantized) or `None`
+    /// (nothing written).
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn dot4_requant(
+        rows: [&[u8]; portable::QUAD],
+        x: &[i16],
+        d: usize,
+        sums: &mut [[i32; portable::QUAD]],
+        wide: &mut [i16],
+        q: &portable::QuadRequant,
+        out: &mut [i16],
+        start: usize,
+        stride: usize,
+    ) -> Option<usize> {
+        None
+    }
     /// All of [`portable::dot4_packed_rows_w8_i32`], or `false`.
     #[inline]
     fn dot4_packed_rows_w8_i32(

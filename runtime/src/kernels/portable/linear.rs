@@ -13,7 +13,7 @@ use crate::layers::{acc_get, acc_set};
 
 use super::{
     block_dot_w16, block_dot_w8, block_requant, decode_i16_row, dot2_rows_w16le_bounded,
-    dot2_rows_w8_i32, dot4_packed_rows_w8_i32, dot4_rows_w16le_i32, dot_rows_w16,
+    dot2_rows_w8_i32, dot4_packed_rows_w8_i32, dot4_requant, dot4_rows_w16le_i32, dot_rows_w16,
     dot_rows_w16_bounded, dot_rows_w16_i32, dot_rows_w16le_short, dot_rows_w8, dot_rows_w8_i32,
     dot_w16, dot_w8, i4_at, i4_row_as_packed_i8, i4_row_bytes, packed_index, pairs_requant_w16,
     pairs_requant_w8, quad_rows, requant_block, requant_quads, requantize_i32, split_w16,
@@ -507,13 +507,22 @@ pub(crate) fn quad(
             let (Some(xs), Some(t)) = (xs.get(..m * d_in), s.get_mut(..m)) else {
                 return o;
             };
-            if !dot4_packed_rows_w8_i32(group, xs, d_in, t.as_flattened_mut(), &mut wide) {
-                return o;
-            }
             // Joint by joint, the four outputs are adjacent in `out`; the
-            // vector form first, where there is one.
+            // vector form first, where there is one (with the dot products
+            // in one call where the target has that).
             let at0 = r * stride + (o - o0);
-            let done = vector.map_or(0, |q| requant_quads(t, &q, out, at0, stride));
+            let fused = vector
+                .as_ref()
+                .and_then(|q| dot4_requant(group, xs, d_in, t, &mut wide, q, out, at0, stride));
+            let done = match fused {
+                Some(done) => done,
+                None => {
+                    if !dot4_packed_rows_w8_i32(group, xs, d_in, t.as_flattened_mut(), &mut wide) {
+                        return o;
+                    }
+                    vector.map_or(0, |q| requant_quads(t, &q, out, at0, stride))
+                }
+            };
             for (k, sums) in t.iter().enumerate().skip(done) {
                 let at = (r + k) * stride + (o - o0);
                 requant_group(sums, lanes.as_ref(), &bias, &rq, relu, QUAD, out, at);

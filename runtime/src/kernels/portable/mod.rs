@@ -415,6 +415,30 @@ pub fn dot4_packed_rows_w8_i32(
     true
 }
 
+/// [`dot4_packed_rows_w8_i32`] then [`requant_quads`] of its sums in one
+/// call of the target's kernel, where it has one (AVX2): `Some(done)` with
+/// the sums of every row of `x` in `sums` and the first `done` joints
+/// requantized into `out`, or `None` (nothing written; the caller takes the
+/// two calls). The same integers as those two.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn dot4_requant(
+    rows: [&[u8]; QUAD],
+    x: &[i16],
+    d: usize,
+    sums: &mut [[i32; QUAD]],
+    wide: &mut [i16],
+    q: &QuadRequant,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) -> Option<usize> {
+    if d == 0 || d > I8_CHUNK || rows.iter().any(|r| r.len() < d) || wide.len() < QUAD * d {
+        return None;
+    }
+    Fast::dot4_requant(rows, x, d, sums, wide, q, out, start, stride)
+}
+
 /// One output's requantizer in the form the fused kernels take
 /// ([`pair_requant_w8`]): for an `i32` sum `v` (bias included, see
 /// [`FastRequant::apply`]), `⌊(v · m + 2^(31 + hs)) / 2^(32 + hs)⌋`, i.e.

@@ -89,6 +89,49 @@ pub(super) fn dot4_packed_rows(
     unsafe { dot4_rows(rows, x, d, sums, wide) }
 }
 
+/// [`dot4_packed_rows`] then [`requant_quads`] of its sums in one call
+/// (one dispatch, the sums still in cache): `Some(done)`, the joints
+/// requantized from the first (the caller does the others from the sums),
+/// or `None`, having written nothing, where [`dot4_packed_rows`] refuses.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn dot4_requant(
+    _: Avx2,
+    rows: [&[u8]; QUAD],
+    x: &[i16],
+    d: usize,
+    sums: &mut [[i32; QUAD]],
+    wide: &mut [i16],
+    q: &QuadRequant,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) -> Option<usize> {
+    // SAFETY: the `Avx2` proof: this CPU runs AVX2 code.
+    unsafe { dot4_requant_avx2(rows, x, d, sums, wide, q, out, start, stride) }
+}
+
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn dot4_requant_avx2(
+    rows: [&[u8]; QUAD],
+    x: &[i16],
+    d: usize,
+    sums: &mut [[i32; QUAD]],
+    wide: &mut [i16],
+    q: &QuadRequant,
+    out: &mut [i16],
+    start: usize,
+    stride: usize,
+) -> Option<usize> {
+    let m = x.len().checked_div(d).unwrap_or(0);
+    let sums = sums.get_mut(..m.min(sums.len()))?;
+    if !dot4_rows(rows, x, d, sums.as_flattened_mut(), wide) {
+        return None;
+    }
+    Some(requant_pairs(sums, q, out, start, stride))
+}
+
 #[target_feature(enable = "avx2")]
 fn dot4_rows(rows: [&[u8]; QUAD], x: &[i16], d: usize, sums: &mut [i32], wide: &mut [i16]) -> bool {
     if d == 0

@@ -39,6 +39,22 @@ impl FastPaths for X86 {
         cpu::in_force() == KernelSet::Avx2
     }
     #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn dot4_requant(
+        rows: [&[u8]; QUAD],
+        x: &[i16],
+        d: usize,
+        sums: &mut [[i32; QUAD]],
+        wide: &mut [i16],
+        q: &QuadRequant,
+        out: &mut [i16],
+        start: usize,
+        stride: usize,
+    ) -> Option<usize> {
+        cpu::avx2()
+            .and_then(|t| avx2::dot4_requant(t, rows, x, d, sums, wide, q, out, start, stride))
+    }
+    #[inline]
     fn dot4_packed_rows_w8_i32(
         rows: [&[u8]; QUAD],
         x: &[i16],
