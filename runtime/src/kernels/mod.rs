@@ -18,6 +18,7 @@
 //! | the sigmoid gates `r`, `u` | [`gate_sigmoid`] |
 //! | the tanh candidate gate | [`gate_tanh`] |
 //! | the state update | [`gru_update`] |
+//! | the state update of one channel chunk of every joint (a `[J, n]` gate tile against the `[J, d]` state) | [`gru_update_rows`] |
 //!
 //! Callers (`crate::layers`, `crate::tasks`) name only these: how a
 //! layer is blocked (output-blocked tiles for few inputs, four rows per
