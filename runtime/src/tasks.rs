@@ -52,7 +52,8 @@ use crate::format::{
     read_i16, GGru, Linear, Sizes, Template, GATE_FRAC, H_FRAC, LINEAR_CHUNK, MAX_BLOCKS, REGIONS,
 };
 use crate::kernels::{
-    gate_sigmoid, gate_tanh, gru_update_rows, linear_sums, linear_tail, matmul_adjacency,
+    gate_sigmoid, gate_tanh, gru_update, gru_update_rows, linear_sums, linear_tail,
+    matmul_adjacency,
 };
 use crate::layers::{accumulate, affine_relu, convert, decode_i16, finish, linear, linear_range};
 use crate::model::{Model, Workspace};
@@ -691,8 +692,20 @@ impl Rollout<'_, '_> {
             lin(&g.h[2], r.g, t2, r.scratch);
             lin_x(2, r.x, t3, r.scratch);
             gate_tanh(t2.get_mut(..jn).unwrap_or(&mut []), t3, t0);
-            // H' = u ⊙ H + (1 − u) ⊙ c, in place for these channels.
-            gru_update_rows(r.h, d, o0, n, t1, t2, j);
+            // H' = u ⊙ H + (1 − u) ⊙ c, in place for these channels: in
+            // one call on x86-64 (its AVX2 form takes all rows at once);
+            // row by row elsewhere, where the one call measured 0.5 % more
+            // estimated M4 cycles for the same integers.
+            if cfg!(target_arch = "x86_64") {
+                gru_update_rows(r.h, d, o0, n, t1, t2, j);
+            } else {
+                for (jj, (u_row, c_row)) in t1.chunks_exact(n).zip(t2.chunks_exact(n)).enumerate() {
+                    let Some(h_row) = r.h.get_mut(jj * d + o0..jj * d + o0 + n) else {
+                        break;
+                    };
+                    gru_update(h_row, u_row, c_row);
+                }
+            }
         }
     }
 

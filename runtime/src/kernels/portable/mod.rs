@@ -1569,9 +1569,10 @@ pub fn matmul_adjacency(a: &[i16], joints: usize, h: &[i16], frac_bits: u32, out
         l1 < ADJACENCY_WIDE_L1 || hmax.is_some_and(|m| u64::from(l1) * m <= i32::MAX as u64)
     };
     // The i32 rows all at once where the target has a kernel for it
-    // (AVX2, at most 32 joints); the others (and all, without one) below.
+    // (AVX2, the targets that take the bound: at most 32 joints); the
+    // others (and all, without one) below.
     let mut done = 0u32;
-    if joints <= 32 && a.len() >= joints * joints && out.len() >= joints * d {
+    if bounded && joints <= 32 && a.len() >= joints * joints && out.len() >= joints * d {
         let mut rows = 0u32;
         for (i, a_row) in a.chunks_exact(joints).take(joints).enumerate() {
             if narrow_of(l1_of(a_row)) {
