@@ -393,7 +393,7 @@ pub fn dot4_packed_rows_w8_i32(
     sums: &mut [i32],
     wide: &mut [i16],
 ) -> bool {
-    if d == 0 || d > I8_CHUNK || rows.iter().any(|r| r.len() < d) || wide.len() < QUAD * d {
+    if !dot4_shape(rows, d, wide) {
         return false;
     }
     let m = (x.len() / d).min(sums.len() / QUAD);
@@ -415,6 +415,14 @@ pub fn dot4_packed_rows_w8_i32(
     true
 }
 
+/// The shapes [`dot4_packed_rows_w8_i32`] and [`dot4_requant`] take: `d`
+/// positive and at most [`I8_CHUNK`], every row at least `d` bytes, and
+/// `wide` the four widened rows.
+#[inline]
+fn dot4_shape(rows: [&[u8]; QUAD], d: usize, wide: &[i16]) -> bool {
+    d > 0 && d <= I8_CHUNK && rows.iter().all(|r| r.len() >= d) && wide.len() >= QUAD * d
+}
+
 /// [`dot4_packed_rows_w8_i32`] then [`requant_quads`] of its sums in one
 /// call of the target's kernel, where it has one (AVX2): `Some(done)` with
 /// the sums of every row of `x` in `sums` and the first `done` joints
@@ -433,7 +441,7 @@ pub(crate) fn dot4_requant(
     start: usize,
     stride: usize,
 ) -> Option<usize> {
-    if d == 0 || d > I8_CHUNK || rows.iter().any(|r| r.len() < d) || wide.len() < QUAD * d {
+    if !dot4_shape(rows, d, wide) {
         return None;
     }
     Fast::dot4_requant(rows, x, d, sums, wide, q, out, start, stride)

@@ -70,6 +70,14 @@ const PASS_ROWS: usize = 2;
 /// product fit the 16 vector registers with none spilled (4 × 3 spills).
 const QUAD_JOINTS: usize = 5;
 
+/// Two `i16` as one 32-bit lane, `lo` in the low word: the pair a
+/// `VPMADDWD` multiplies against a lane's two words (broadcast, it is a
+/// coefficient or input pair for every lane).
+#[inline]
+const fn pair_word(lo: i16, hi: i16) -> i32 {
+    (lo as u16 as u32 | (hi as u16 as u32) << 16) as i32
+}
+
 /// [`super::super::portable::dot4_packed_rows_w8_i32`]: the four packed rows against every
 /// joint, [`PASS_ROWS`] rows × [`QUAD_JOINTS`] joints per pass: the four
 /// rows widened once into `wide` (`4 · d` words, [`widen_row`]), then per
@@ -545,7 +553,7 @@ const W16Q_JOINTS: usize = 2;
 /// 2³²` gives `S` exactly in `i64`.
 ///
 /// A pass whose sums do not all fit `i32` writes its joints' sums into
-/// `wide` as `i64` (`2¹⁶ · T + L`) instead and sets their bits in the
+/// `wide` as `i64` (`2¹⁶ · H + L`) instead and sets their bits in the
 /// returned mask (bit `r`: joint `r`'s sums are in `wide[r]`, else in
 /// `sums[r]`). Returns `None` (with `sums` and `wide` unspecified: the
 /// caller computes the quad another way) for `d` not a positive multiple
@@ -1118,7 +1126,7 @@ fn adjacency_pairs<const NG: usize>(
             [a0] => (a0, 0, j),
             _ => continue,
         };
-        let av = _mm256_set1_epi32((u32::from(a0 as u16) | (u32::from(a1 as u16) << 16)) as i32);
+        let av = _mm256_set1_epi32(pair_word(a0, a1));
         for (g, (l, hg)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
             let c = c0 + 2 * LANES32 * g;
             // SAFETY: `j, next < joints` and `c + 16 ≤ d` (checked above):
@@ -1209,8 +1217,7 @@ fn adjacency_all(
     let mut coef = [[0i32; PAIRS]; ADJ_ROWS_MAX];
     for (cj, a_row) in coef.iter_mut().zip(a.chunks_exact(joints)) {
         for (c, pair) in cj.iter_mut().zip(a_row.chunks(2)) {
-            let a1 = pair.get(1).map_or(0, |&v| v as u16);
-            *c = (u32::from(pair[0] as u16) | (u32::from(a1) << 16)) as i32;
+            *c = pair_word(pair[0], pair.get(1).copied().unwrap_or(0));
         }
     }
     let zero = _mm256_setzero_si256();
@@ -1354,9 +1361,9 @@ fn split_dot(
 ) -> [i64; OUT_BLOCK] {
     let mut acc = [_mm256_setzero_si256(); 4];
     for (p, part) in parts.iter().enumerate().take(x.len().div_ceil(2)) {
-        let x0 = x.get(2 * p).copied().unwrap_or(0) as u16;
-        let x1 = x.get(2 * p + 1).copied().unwrap_or(0) as u16;
-        let xv = _mm256_set1_epi32((u32::from(x0) | (u32::from(x1) << 16)) as i32);
+        let x0 = x.get(2 * p).copied().unwrap_or(0);
+        let x1 = x.get(2 * p + 1).copied().unwrap_or(0);
+        let xv = _mm256_set1_epi32(pair_word(x0, x1));
         for (h, row) in part.iter().enumerate() {
             // SAFETY: words 0 .. 16 and 16 .. 32 of a 32-word array.
             let (a, b) = unsafe {
@@ -1890,9 +1897,7 @@ fn tail_row<const NP: usize>(
     let zero = _mm256_setzero_si256();
     let mut xv = [zero; NP];
     for (v, pair) in xv.iter_mut().zip(xr.chunks(2)) {
-        let x0 = u32::from(pair[0] as u16);
-        let x1 = u32::from(pair.get(1).map_or(0, |&v| v as u16));
-        *v = _mm256_set1_epi32((x0 | (x1 << 16)) as i32);
+        *v = _mm256_set1_epi32(pair_word(pair[0], pair.get(1).copied().unwrap_or(0)));
     }
     let mut ovf = zero;
     let mut y = [_mm_setzero_si128(); 2];
