@@ -1217,7 +1217,10 @@ fn adjacency_all(
     let mut coef = [[0i32; PAIRS]; ADJ_ROWS_MAX];
     for (cj, a_row) in coef.iter_mut().zip(a.chunks_exact(joints)) {
         for (c, pair) in cj.iter_mut().zip(a_row.chunks(2)) {
-            *c = pair_word(pair[0], pair.get(1).copied().unwrap_or(0));
+            *c = pair_word(
+                pair.first().copied().unwrap_or(0),
+                pair.get(1).copied().unwrap_or(0),
+            );
         }
     }
     let zero = _mm256_setzero_si256();
@@ -1897,7 +1900,10 @@ fn tail_row<const NP: usize>(
     let zero = _mm256_setzero_si256();
     let mut xv = [zero; NP];
     for (v, pair) in xv.iter_mut().zip(xr.chunks(2)) {
-        *v = _mm256_set1_epi32(pair_word(pair[0], pair.get(1).copied().unwrap_or(0)));
+        *v = _mm256_set1_epi32(pair_word(
+            pair.first().copied().unwrap_or(0),
+            pair.get(1).copied().unwrap_or(0),
+        ));
     }
     let mut ovf = zero;
     let mut y = [_mm_setzero_si128(); 2];
